@@ -1,0 +1,61 @@
+"""Poses and world <-> body frame transforms (world: x east, y north; body: x forward, y left)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A 4-DoF pose: position in metres and yaw in radians (CCW from +x)."""
+
+    x: float
+    y: float
+    z: float = 1.0
+    yaw: float = 0.0
+
+    @property
+    def xy(self) -> np.ndarray:
+        return np.array([self.x, self.y])
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def world_to_body(pose: Pose, xy: np.ndarray) -> np.ndarray:
+    """World points (..., 2) -> body-frame points (..., 2) of a drone at ``pose``."""
+    p = np.asarray(xy, dtype=float) - np.array([pose.x, pose.y])
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return np.stack([c * p[..., 0] + s * p[..., 1], -s * p[..., 0] + c * p[..., 1]], axis=-1)
+
+
+def body_to_world(pose: Pose, xy: np.ndarray) -> np.ndarray:
+    """Body-frame points (..., 2) -> world points (..., 2)."""
+    p = np.asarray(xy, dtype=float)
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return np.stack([pose.x + c * p[..., 0] - s * p[..., 1], pose.y + s * p[..., 0] + c * p[..., 1]], axis=-1)
+
+
+def lookahead_yaw(xy: np.ndarray, steps: int = 5) -> np.ndarray:
+    """Yaw per point of a path: phi_i = atan2 of the vector to the point ``steps`` ahead
+    (or the last point). The last point keeps the previous yaw (its own vector is zero).
+    """
+    xy = np.asarray(xy, dtype=float)
+    n = len(xy)
+    if n == 0:
+        return np.zeros(0)
+    if n == 1:
+        return np.zeros(1)
+    ahead = np.minimum(np.arange(n) + steps, n - 1)
+    d = xy[ahead] - xy
+    yaw = np.arctan2(d[:, 1], d[:, 0])
+    yaw[-1] = yaw[-2]
+    for i in range(n - 2, -1, -1):  # repeated points: their look-ahead vector is zero
+        if not np.any(d[i]):
+            yaw[i] = yaw[i + 1]
+    return yaw
