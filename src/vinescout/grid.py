@@ -69,3 +69,45 @@ class GridSpec:
         """Whether cells (..., 2) lie inside the grid."""
         c = np.asarray(rc)
         return (c[..., 0] >= 0) & (c[..., 0] < self.shape[0]) & (c[..., 1] >= 0) & (c[..., 1] < self.shape[1])
+
+
+def safety_ring(occupied: np.ndarray, cells: int = 2) -> np.ndarray:
+    """Cells within ``cells`` (Chebyshev distance) of an occupied cell, occupied ones excluded."""
+    from scipy.ndimage import binary_dilation
+
+    occupied = np.asarray(occupied, dtype=bool)
+    if cells <= 0 or not occupied.any():
+        return np.zeros_like(occupied)
+    grown = binary_dilation(occupied, structure=np.ones((2 * cells + 1, 2 * cells + 1), dtype=bool))
+    return grown & ~occupied
+
+
+def polyline_cells(grid: GridSpec, xy: np.ndarray, inside_only: bool = True) -> np.ndarray:
+    """Cells (K, 2) a metric polyline passes through, in order, without gaps.
+
+    Conservative: where the line crosses a cell corner diagonally, both orthogonal
+    neighbours are included, so the cells form a 4-connected chain (no obstacle can be
+    "jumped" between two diagonal cells). Consecutive duplicates are removed.
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if len(xy) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    pts = [xy[:1]]
+    for a, b in zip(xy[:-1], xy[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / (grid.cell / 8.0))))
+        t = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        pts.append(a + t * (b - a))
+    cells = grid.to_cell(np.concatenate(pts))
+    keep = np.ones(len(cells), dtype=bool)
+    keep[1:] = np.any(cells[1:] != cells[:-1], axis=1)
+    cells = cells[keep]
+    if len(cells) > 1:
+        out = [cells[:1]]
+        for p, q in zip(cells[:-1], cells[1:]):
+            if p[0] != q[0] and p[1] != q[1]:  # diagonal move: add both corner neighbours
+                out.append(np.array([[p[0], q[1]], [q[0], p[1]]]))
+            out.append(q[None])
+        cells = np.concatenate(out)
+    if inside_only:
+        cells = cells[grid.contains(cells)]
+    return cells.astype(np.int64)

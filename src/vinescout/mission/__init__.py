@@ -1,0 +1,1 @@
+"""Missions: scenarios (world + barrels + coverage), fleet split, hotspots, tractor plan."""

@@ -1,0 +1,140 @@
+"""Local replanning on the body-frame ToF map (paper "Routing" and "Simulation and onboard
+implementation"): detect that the global path is blocked, pick the destination, run A*
+with metric W or S, and return world-frame 4-DoF waypoints.
+
+The planner only reads a local map (classes in a body-frame grid with the drone at the
+middle of its rear edge); it knows nothing of the simulator, so it runs unchanged on
+recorded or live sensor data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+
+from vinescout.geometry import Pose, body_to_world, lookahead_yaw, world_to_body
+from vinescout.grid import CellClass, GridSpec, polyline_cells
+from vinescout.planning.astar import astar
+from vinescout.planning.costs import METRIC_W, CostScheme, cell_costs
+
+
+class LocalMapLike(Protocol):
+    """What the planner needs of a local map: classes on a body-frame grid at a pose."""
+
+    classes: np.ndarray
+    grid: GridSpec
+    pose: Pose
+
+
+@dataclass(frozen=True)
+class LocalPlan:
+    """A local detour: cells in the local map and world-frame (x, y, z, yaw) waypoints."""
+
+    cells: np.ndarray
+    waypoints: np.ndarray
+    cost: float
+    expanded: int
+    metric: str
+    source: tuple[int, int]
+    destination: tuple[int, int]
+
+
+def source_cell(grid: GridSpec) -> tuple[int, int]:
+    """The drone's cell: middle of the rear edge (paper: (floor(L_map / L_cell) / 2, 0))."""
+    return (grid.shape[0] // 2, 0)
+
+
+def global_path_cells(local_map: LocalMapLike, global_path_xy: np.ndarray) -> np.ndarray:
+    """Cells of the local map that the world-frame global path runs through, in order."""
+    body = world_to_body(local_map.pose, np.asarray(global_path_xy, dtype=float)[:, :2])
+    return polyline_cells(local_map.grid, body)
+
+
+def path_blocked(local_map: LocalMapLike, global_path_xy: np.ndarray, include_safety: bool = False) -> bool:
+    """Whether an obstacle (or, optionally, its safety ring) lies on the global path ahead."""
+    cells = global_path_cells(local_map, global_path_xy)
+    if len(cells) == 0:
+        return False
+    cls = local_map.classes[cells[:, 0], cells[:, 1]]
+    bad = cls == CellClass.OBSTACLE
+    if include_safety:
+        bad |= cls == CellClass.SAFETY
+    return bool(bad.any())
+
+
+def project_destination(local_map: LocalMapLike, target_xy: np.ndarray | tuple[float, float]) -> tuple[int, int] | None:
+    """The destination cell for a world-frame target (normally the next waypoint).
+
+    Rule: inside the map, the target's own cell; outside, the last point of the segment
+    drone -> target that is still inside the map. If that cell is an obstacle or safety
+    cell, the nearest (Euclidean, in cells) cell that is neither; failing that, the nearest
+    non-obstacle cell. ``None`` when the map has no traversable cell at all.
+    """
+    grid = local_map.grid
+    p = world_to_body(local_map.pose, np.asarray(target_xy, dtype=float)[:2])
+    x0, x1, y0, y1 = grid.extent
+    eps = 1e-6 * grid.cell
+    src = grid.to_metric(source_cell(grid))
+    if not (x0 <= p[0] < x1 and y0 <= p[1] < y1):
+        d = p - src
+        t = 1.0
+        for k, (lo, hi) in enumerate(((x0, x1), (y0, y1))):
+            if d[k] > 0:
+                t = min(t, (hi - eps - src[k]) / d[k])
+            elif d[k] < 0:
+                t = min(t, (lo + eps - src[k]) / d[k])
+        p = src + max(t, 0.0) * d
+    cell = tuple(int(v) for v in grid.to_cell(p))
+    cls = local_map.classes
+    for blocked in (np.isin(cls, (CellClass.OBSTACLE, CellClass.SAFETY)), cls == CellClass.OBSTACLE):
+        if not blocked[cell]:
+            return cell
+        if blocked.all():
+            continue
+        _, (ri, ci) = distance_transform_edt(blocked, return_indices=True)
+        return (int(ri[cell]), int(ci[cell]))
+    return None
+
+
+def replan(
+    local_map: LocalMapLike,
+    target_xy: np.ndarray | tuple[float, float],
+    metric: str = "W",
+    scheme: CostScheme = METRIC_W,
+    altitude: float = 1.0,
+    yaw_lookahead: int = 5,
+) -> LocalPlan | None:
+    """Plan from the drone to the projected target with A* on the local map.
+
+    The drone's own cell is made traversable (an obstacle seen within 10 cm must not stop
+    it from backing off). Returns ``None`` when no route exists in the local map (the
+    caller decides what to do: the paper's blockage case).
+    """
+    costs = cell_costs(local_map.classes, metric, scheme)
+    src = source_cell(local_map.grid)
+    if not np.isfinite(costs[src]):
+        costs = costs.copy()
+        costs[src] = scheme.safety if metric.upper() == "W" else 0.0
+    dst = project_destination(local_map, target_xy)
+    if dst is None:
+        return None
+    result = astar(costs, src, dst)
+    if result.path is None:
+        return None
+    body = local_map.grid.to_metric(result.path)
+    body[0] = (0.0, 0.0)  # start at the drone, not at its cell centre
+    xy = body_to_world(local_map.pose, body)
+    yaw = lookahead_yaw(xy, yaw_lookahead)
+    waypoints = np.column_stack([xy, np.full(len(xy), altitude), yaw])
+    return LocalPlan(
+        cells=result.path,
+        waypoints=waypoints,
+        cost=float(result.cost),
+        expanded=int(result.expanded),
+        metric=metric.upper(),
+        source=src,
+        destination=dst,
+    )

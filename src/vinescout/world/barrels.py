@@ -1,0 +1,248 @@
+"""Random barrel placement for the obstacle experiments (paper Table 5).
+
+Barrels are cylinders of 1 m^2 footprint dropped uniformly at random in the map,
+"without overlapping waypoints and checking that there is always at least one path
+available to reach the next waypoint of the path". Here that is made exact on the same
+rasterized grid the planners use.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from scipy import ndimage
+
+from vinescout.grid import L_CELL, GridSpec
+from vinescout.world.model import BARREL_AREA, BARREL_HEIGHT, BARREL_RADIUS, Circle, World
+from vinescout.world.raster import circle_cells, rasterize, world_grid
+
+WAYPOINT_CLEARANCE = 0.15
+"""Metres between a barrel's footprint and any waypoint. Larger than the diagonal of a
+0.1 m cell (0.1414 m), so a barrel never touches the cell a waypoint lies in."""
+
+_FOUR = ndimage.generate_binary_structure(2, 1)
+
+
+class BarrelPlacementError(ValueError):
+    """The requested barrels could not be placed (too many, or attempts exhausted)."""
+
+    def __init__(self, message: str, placed: int, requested: int) -> None:
+        super().__init__(message)
+        self.placed = placed
+        self.requested = requested
+
+
+def barrel_count(world: World, percent: float) -> int:
+    """Barrels covering ``percent`` of the world's bounds area: round(p/100 * A / 1 m^2).
+
+    Rounds half up (not to even), so counts do not jump oddly between nearby percents.
+    10 % of Env 3 (1600 m^2) is 160 barrels, as in the paper.
+    """
+    if not (math.isfinite(percent) and 0.0 <= percent <= 100.0):
+        raise ValueError(f"percent must be in [0, 100], got {percent}")
+    return int(math.floor(percent / 100.0 * world.width * world.height / BARREL_AREA + 0.5))
+
+
+def place_barrels(
+    world: World,
+    percent: float | None,
+    waypoints: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    count: int | None = None,
+    clearance: float = WAYPOINT_CLEARANCE,
+    max_attempts: int | None = None,
+    cell: float = L_CELL,
+    radius: float = BARREL_RADIUS,
+    height: float = BARREL_HEIGHT,
+) -> World:
+    """``world`` with barrels covering ``percent`` of its area (or exactly ``count`` of them).
+
+    ``waypoints`` is (N, 2) metric x, y in visiting order (extra columns, e.g. z and
+    yaw of a 4-DoF path, are ignored). Give either ``percent`` or ``count=`` (then pass
+    ``percent=None``). Any barrels already in ``world`` are replaced. Each barrel is a
+    circle of ``radius`` whose centre is drawn uniformly so that it lies fully inside
+    the bounds, and it is kept only if
+
+    - it does not overlap the rows, the posts or the barrels placed before it;
+    - its footprint stays ``clearance`` metres away from every waypoint;
+    - on the conservative raster (``cell``) of all obstacles, every waypoint ``i + 1``
+      stays reachable from waypoint ``i``.
+
+    Reachability: the planners move on the 8-connected grid without corner cutting (a
+    diagonal step needs both orthogonal neighbours free). Such a diagonal step can be
+    replaced by the two orthogonal steps through either neighbour, and every orthogonal
+    step is also an 8-connected step, so two free cells are joined by an 8-connected
+    no-corner-cutting path exactly when they are in the same 4-connected component of
+    free cells. Components are therefore labelled with 4-connectivity.
+
+    To stay fast the check is local first: the new cells can only cut paths that pass
+    through them, and every such path can be rerouted if all free cells bordering the
+    new cells are 4-connected to each other within a small window around the barrel.
+    Only when that local test fails is the whole grid relabelled (exact either way).
+
+    Deterministic for a given ``rng`` state. Raises ``BarrelPlacementError`` when the
+    barrels cannot fit the free area, or after ``max_attempts`` draws (default
+    ``1000 + 100 * count``); ``ValueError`` when a waypoint is outside the bounds, on an
+    obstacle, or not reachable from the previous one even without barrels.
+    """
+    if (percent is None) == (count is None):
+        raise ValueError("give exactly one of percent or count")
+    n = barrel_count(world, percent) if count is None else int(count)
+    if n < 0:
+        raise ValueError(f"count must be >= 0, got {count}")
+    if not radius > 0:
+        raise ValueError(f"radius must be positive, got {radius}")
+    if clearance < 0:
+        raise ValueError(f"clearance must be >= 0, got {clearance}")
+    wp = _waypoints_xy(waypoints)
+    base_world = world.with_barrels(())
+    grid = world_grid(base_world, cell)
+    occ = rasterize(base_world, grid)
+    wp_cells = _check_waypoints(base_world, grid, occ, wp)
+    if n == 0:
+        return base_world
+
+    xmin, ymin, xmax, ymax = world.bounds
+    if xmax - xmin < 2 * radius or ymax - ymin < 2 * radius:
+        raise BarrelPlacementError(f"placed 0 of {n} barrels: the world is smaller than one barrel", 0, n)
+    free_area = float((~occ).sum()) * grid.cell**2
+    need = n * math.pi * radius**2
+    if need > free_area:
+        raise BarrelPlacementError(
+            f"placed 0 of {n} barrels: they need {need:.1f} m^2 but only {free_area:.1f} m^2 "
+            f"of the {world.width * world.height:.1f} m^2 map is free of rows and posts",
+            0,
+            n,
+        )
+    budget = 1000 + 100 * n if max_attempts is None else int(max_attempts)
+
+    rows = [r.footprint for r in world.rows if r.canopy_width > 0]
+    tree = shapely.STRtree(rows) if rows else None
+    posts = np.array([[p.x, p.y, p.radius] for p in world.posts], dtype=float).reshape(-1, 3)
+    placed = np.zeros((n, 2))
+    k = 0
+    pairs = (wp_cells[:-1], wp_cells[1:]) if len(wp_cells) > 1 else None
+    wp_flat = np.ravel_multi_index(wp_cells.T, grid.shape) if len(wp_cells) else np.zeros(0, np.int64)
+    attempts = 0
+    while k < n:
+        if attempts >= budget:
+            raise BarrelPlacementError(
+                f"placed {k} of {n} barrels: no valid position found in {budget} attempts "
+                "(free space too fragmented, or too crowded to keep the waypoints connected)",
+                k,
+                n,
+            )
+        attempts += 1
+        x = float(rng.uniform(xmin + radius, xmax - radius))
+        y = float(rng.uniform(ymin + radius, ymax - radius))
+        if k and np.any(np.hypot(placed[:k, 0] - x, placed[:k, 1] - y) < 2 * radius):
+            continue
+        if len(wp) and np.any(np.hypot(wp[:, 0] - x, wp[:, 1] - y) < radius + clearance):
+            continue
+        if len(posts) and np.any(np.hypot(posts[:, 0] - x, posts[:, 1] - y) < radius + posts[:, 2]):
+            continue
+        if tree is not None and _touches_rows(tree, x, y, radius):
+            continue
+        rs, cs, mask = circle_cells(grid, x, y, radius)
+        window = occ[rs, cs]
+        new = mask & ~window
+        if new.any():
+            if np.any(np.isin(wp_flat, _flat_cells(grid, rs, cs, new))):
+                continue
+            if not _locally_harmless(occ, rs, cs, new) and not _still_connected(occ, rs, cs, new, pairs):
+                continue
+            window |= mask  # view into occ
+        placed[k] = (x, y)
+        k += 1
+    barrels = tuple(Circle(float(px), float(py), float(radius), float(height)) for px, py in placed)
+    return base_world.with_barrels(barrels)
+
+
+def _waypoints_xy(waypoints: np.ndarray) -> np.ndarray:
+    """(N, 2) x, y of waypoints given as (N, >= 2) rows (extra columns such as z and yaw
+    are ignored) or as one (2,) point."""
+    a = np.asarray(waypoints, dtype=float)
+    if a.size == 0:
+        return np.zeros((0, 2))
+    if a.ndim == 1 and a.shape[0] >= 2:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] < 2:
+        raise ValueError(f"waypoints must be an (N, 2) array of metric x, y, got shape {a.shape}")
+    return np.ascontiguousarray(a[:, :2])
+
+
+def _check_waypoints(world: World, grid: GridSpec, occ: np.ndarray, wp: np.ndarray) -> np.ndarray:
+    """Waypoint cells (N, 2); ValueError naming the first waypoint that cannot work."""
+    if not np.all(np.isfinite(wp)):
+        i = int(np.nonzero(~np.all(np.isfinite(wp), axis=1))[0][0])
+        raise ValueError(f"waypoint {i} is not finite: {wp[i].tolist()}")
+    xmin, ymin, xmax, ymax = world.bounds
+    cells = grid.to_cell(wp) if len(wp) else np.zeros((0, 2), dtype=np.int64)
+    for i, ((x, y), rc) in enumerate(zip(wp, cells)):
+        if not (xmin <= x <= xmax and ymin <= y <= ymax) or not grid.contains(rc):
+            raise ValueError(f"waypoint {i} at ({x:.3f}, {y:.3f}) is outside the world bounds {world.bounds}")
+        if occ[rc[0], rc[1]]:
+            raise ValueError(
+                f"waypoint {i} at ({x:.3f}, {y:.3f}) is on an obstacle: its cell {tuple(int(v) for v in rc)} "
+                "is occupied by a row or a post"
+            )
+    if len(cells) > 1:
+        labels, _ = ndimage.label(~occ, structure=_FOUR)
+        lab = labels[cells[:, 0], cells[:, 1]]
+        bad = np.nonzero(lab[1:] != lab[:-1])[0]
+        if len(bad):
+            i = int(bad[0])
+            raise ValueError(f"waypoint {i + 1} is not reachable from waypoint {i} even without barrels")
+    return cells
+
+
+def _touches_rows(tree: shapely.STRtree, x: float, y: float, radius: float) -> bool:
+    """Whether a disk of ``radius`` at (x, y) overlaps a row canopy (touching is overlap)."""
+    return len(tree.query(shapely.Point(x, y), predicate="dwithin", distance=radius)) > 0
+
+
+def _flat_cells(grid: GridSpec, rs: slice, cs: slice, mask: np.ndarray) -> np.ndarray:
+    r, c = np.nonzero(mask)
+    return (r + rs.start) * grid.shape[1] + (c + cs.start)
+
+
+def _locally_harmless(occ: np.ndarray, rs: slice, cs: slice, new: np.ndarray, margin: int = 3) -> bool:
+    """Sufficient test that occupying ``new`` cells disconnects no two free cells.
+
+    If all free cells 4-adjacent to the new cells are 4-connected among themselves
+    inside a window around them, any path through the new cells can detour there.
+    """
+    r0, r1 = max(rs.start - margin, 0), min(rs.stop + margin, occ.shape[0])
+    c0, c1 = max(cs.start - margin, 0), min(cs.stop + margin, occ.shape[1])
+    blocked = occ[r0:r1, c0:c1].copy()
+    added = np.zeros_like(blocked)
+    added[rs.start - r0 : rs.stop - r0, cs.start - c0 : cs.stop - c0] = new
+    blocked |= added
+    free = ~blocked
+    ring = ndimage.binary_dilation(added, structure=_FOUR) & free
+    if not ring.any():
+        return True
+    labels, _ = ndimage.label(free, structure=_FOUR)
+    return bool(np.unique(labels[ring]).size == 1)
+
+
+def _still_connected(
+    occ: np.ndarray, rs: slice, cs: slice, new: np.ndarray, pairs: tuple[np.ndarray, np.ndarray] | None
+) -> bool:
+    """Exact global test: every consecutive waypoint pair shares a 4-component once
+    ``new`` is occupied."""
+    if pairs is None:
+        return True
+    window = occ[rs, cs]
+    before = window.copy()
+    window |= new
+    try:
+        labels, _ = ndimage.label(~occ, structure=_FOUR)
+    finally:
+        occ[rs, cs] = before
+    a, b = pairs
+    la, lb = labels[a[:, 0], a[:, 1]], labels[b[:, 0], b[:, 1]]
+    return bool(np.all((la == lb) & (la > 0)))

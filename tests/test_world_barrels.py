@@ -1,0 +1,218 @@
+"""Random barrel placement: counts, overlaps, waypoint clearance and reachability."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import shapely
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from vinescout.world.barrels import WAYPOINT_CLEARANCE, BarrelPlacementError, barrel_count, place_barrels
+from vinescout.world.model import BARREL_HEIGHT, BARREL_RADIUS, VineRow, World
+from vinescout.world.raster import rasterize, world_grid
+from vinescout.world.vineyard import generate_vineyard
+
+
+def boustrophedon(world: World, step: float = 4.0) -> np.ndarray:
+    """Waypoints down the aisles (midway between consecutive rows), alternating direction."""
+    ys = [r.start[1] for r in world.rows]
+    x0, x1 = world.rows[0].start[0], world.rows[0].end[0]
+    xs = np.arange(x0, x1 + 1e-9, step)
+    pts = []
+    for i, y in enumerate((a + b) / 2 for a, b in zip(ys[:-1], ys[1:])):
+        pts += [(x, y) for x in (xs if i % 2 == 0 else xs[::-1])]
+    return np.array(pts)
+
+
+def components_8_no_corner_cutting(free: np.ndarray) -> np.ndarray:
+    """Component label per cell of the planner's graph: 8-connected, diagonal steps only
+    when both orthogonal neighbours are free (built directly, not via 4-connectivity)."""
+    rows, cols = free.shape
+    idx = np.arange(free.size).reshape(free.shape)
+    src, dst = [], []
+    for dr, dc in [(0, 1), (1, 0), (1, 1), (1, -1)]:
+        r0, r1 = 0, rows - dr
+        c0, c1 = max(0, -dc), cols - max(0, dc)
+        a = (slice(r0, r1), slice(c0, c1))
+        b = (slice(r0 + dr, r1 + dr), slice(c0 + dc, c1 + dc))
+        ok = free[a] & free[b]
+        if dr and dc:  # both orthogonal neighbours of the diagonal step
+            ok &= free[r0 + dr : r1 + dr, c0:c1] & free[r0:r1, c0 + dc : c1 + dc]
+        src.append(idx[a][ok])
+        dst.append(idx[b][ok])
+    s, d = np.concatenate(src), np.concatenate(dst)
+    graph = coo_matrix((np.ones(len(s)), (s, d)), shape=(free.size, free.size))
+    _, labels = connected_components(graph, directed=False)
+    return labels.reshape(free.shape)
+
+
+def assert_valid(world: World, result: World, waypoints: np.ndarray, n: int) -> None:
+    bar = np.array([[b.x, b.y] for b in result.barrels])
+    assert len(result.barrels) == n
+    assert all(b.radius == BARREL_RADIUS and b.height == BARREL_HEIGHT for b in result.barrels)
+    assert result.rows == world.rows and result.posts == world.posts
+    xmin, ymin, xmax, ymax = world.bounds
+    assert np.all(bar[:, 0] - BARREL_RADIUS >= xmin) and np.all(bar[:, 0] + BARREL_RADIUS <= xmax)
+    assert np.all(bar[:, 1] - BARREL_RADIUS >= ymin) and np.all(bar[:, 1] + BARREL_RADIUS <= ymax)
+    d = np.hypot(bar[:, None, 0] - bar[None, :, 0], bar[:, None, 1] - bar[None, :, 1])
+    np.fill_diagonal(d, np.inf)
+    assert d.min() >= 2 * BARREL_RADIUS - 1e-12
+    centres = shapely.points(bar)
+    for row in world.rows:
+        assert shapely.distance(centres, row.footprint).min() >= BARREL_RADIUS
+    for p in world.posts:
+        assert np.hypot(bar[:, 0] - p.x, bar[:, 1] - p.y).min() >= BARREL_RADIUS + p.radius
+    if len(waypoints):
+        dw = np.hypot(bar[:, None, 0] - waypoints[None, :, 0], bar[:, None, 1] - waypoints[None, :, 1])
+        assert dw.min() >= BARREL_RADIUS + WAYPOINT_CLEARANCE
+    grid = world_grid(result)
+    free = ~rasterize(result, grid)
+    cells = grid.to_cell(waypoints)
+    assert free[cells[:, 0], cells[:, 1]].all()
+    labels = components_8_no_corner_cutting(free)
+    wl = labels[cells[:, 0], cells[:, 1]]
+    assert np.all(wl[1:] == wl[:-1]), "a waypoint is cut off from the previous one"
+
+
+@pytest.fixture(scope="module")
+def env3() -> World:
+    return generate_vineyard("env3")
+
+
+def test_barrel_count(env3: World) -> None:
+    assert barrel_count(env3, 10) == 160
+    assert barrel_count(env3, 2) == 32
+    assert barrel_count(env3, 0) == 0
+    assert barrel_count(generate_vineyard("env1"), 5) == 5
+    with pytest.raises(ValueError):
+        barrel_count(env3, -1)
+    with pytest.raises(ValueError):
+        barrel_count(env3, float("nan"))
+
+
+def test_ten_percent_of_env3(env3: World) -> None:
+    wps = boustrophedon(env3)
+    t = time.perf_counter()
+    result = place_barrels(env3, 10, wps, np.random.default_rng(0))
+    elapsed = time.perf_counter() - t
+    assert_valid(env3, result, wps, 160)
+    assert elapsed < 10.0, f"placing 160 barrels took {elapsed:.2f} s"
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_two_percent_dense_waypoints(env3: World, seed: int) -> None:
+    wps = boustrophedon(env3, step=1.0)
+    result = place_barrels(env3, 2, wps, np.random.default_rng(seed))
+    assert_valid(env3, result, wps, 32)
+
+
+def test_deterministic_for_a_seed(env3: World) -> None:
+    wps = boustrophedon(env3)
+    a = place_barrels(env3, 2, wps, np.random.default_rng(7))
+    b = place_barrels(env3, 2, wps, np.random.default_rng(7))
+    c = place_barrels(env3, 2, wps, np.random.default_rng(8))
+    assert a.barrels == b.barrels
+    assert a.barrels != c.barrels
+
+
+def test_count_keyword_and_zero(env3: World) -> None:
+    wps = boustrophedon(env3)
+    assert len(place_barrels(env3, None, wps, np.random.default_rng(0), count=7).barrels) == 7
+    assert place_barrels(env3, 0, wps, np.random.default_rng(0)).barrels == ()
+    with pytest.raises(ValueError, match="exactly one"):
+        place_barrels(env3, 2, wps, np.random.default_rng(0), count=3)
+    with pytest.raises(ValueError, match="exactly one"):
+        place_barrels(env3, None, wps, np.random.default_rng(0))
+
+
+def test_existing_barrels_are_replaced(env3: World) -> None:
+    wps = boustrophedon(env3)
+    once = place_barrels(env3, 1, wps, np.random.default_rng(0))
+    twice = place_barrels(once, 1, wps, np.random.default_rng(0))
+    assert twice.barrels == once.barrels
+
+
+def test_narrow_corridor_is_never_blocked() -> None:
+    """A 1.5 m corridor (a wall of canopy above it): a barrel nearly closes it, so the
+    reachability check decides; the end waypoints must stay connected."""
+    wall = VineRow((0.0, 2.0), (6.0, 2.0), 1.0)  # canopy y in [1.5, 2.5]
+    world = World((0.0, 0.0, 6.0, 2.5), rows=(wall,))
+    wps = np.array([[0.25, 0.75], [5.75, 0.75]])
+    for seed in range(6):
+        result = place_barrels(world, None, wps, np.random.default_rng(seed), count=3, max_attempts=3000)
+        assert_valid(world, result, wps, 3)
+
+
+def test_too_many_barrels_raise_quickly() -> None:
+    world = generate_vineyard("env1")
+    t = time.perf_counter()
+    with pytest.raises(BarrelPlacementError, match=r"placed 0 of 90 barrels.*m\^2") as info:
+        place_barrels(world, 90, np.zeros((0, 2)), np.random.default_rng(0))
+    assert info.value.placed == 0 and info.value.requested == 90
+    assert isinstance(info.value, ValueError)
+    assert time.perf_counter() - t < 1.0
+
+
+def test_attempts_exhausted_raise_with_progress() -> None:
+    world = generate_vineyard("env1")
+    wps = boustrophedon(world, step=0.5)
+    t = time.perf_counter()
+    with pytest.raises(BarrelPlacementError, match=r"placed \d+ of 40 barrels: no valid position found in 300") as info:
+        place_barrels(world, 40, wps, np.random.default_rng(0), max_attempts=300)
+    assert info.value.placed < 40
+    assert time.perf_counter() - t < 3.0
+
+
+def test_waypoint_on_obstacle_names_its_index(env3: World) -> None:
+    wps = boustrophedon(env3)
+    bad = wps.copy()
+    bad[3] = env3.rows[2].start[0] + 5.0, env3.rows[2].start[1]  # on a row's trunk line
+    with pytest.raises(ValueError, match=r"waypoint 3 .* on an obstacle"):
+        place_barrels(env3, 1, bad, np.random.default_rng(0))
+    bad = wps.copy()
+    bad[5] = (-1.0, 3.0)
+    with pytest.raises(ValueError, match=r"waypoint 5 .* outside"):
+        place_barrels(env3, 1, bad, np.random.default_rng(0))
+
+
+def test_disconnected_waypoints_are_rejected() -> None:
+    wall = VineRow((3.0, 0.0), (3.0, 4.0), 0.4)  # splits the box in two
+    world = World((0.0, 0.0, 6.0, 4.0), rows=(wall,))
+    with pytest.raises(ValueError, match="waypoint 1 is not reachable from waypoint 0"):
+        place_barrels(world, 1, np.array([[1.0, 2.0], [5.0, 2.0]]), np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_local_shortcut_never_hides_a_split(seed: int) -> None:
+    """Whenever the local test calls a new blob harmless, no two remaining free cells
+    that were connected become disconnected (checked by global labelling)."""
+    from scipy import ndimage
+
+    from vinescout.grid import GridSpec
+    from vinescout.world.barrels import _locally_harmless
+    from vinescout.world.model import Circle
+    from vinescout.world.raster import circle_cells
+
+    rng = np.random.default_rng(seed)
+    four = ndimage.generate_binary_structure(2, 1)
+    grid = GridSpec((0.0, 0.0), (40, 40), 0.1)
+    circles = [Circle(*rng.uniform(0, 4, 2), float(rng.uniform(0.1, 0.5)), 1.0) for _ in range(10)]
+    occ = rasterize(World((0.0, 0.0, 4.0, 4.0), barrels=tuple(circles)), grid)
+    harmless = 0
+    for _ in range(150):
+        rs, cs, mask = circle_cells(grid, *rng.uniform(0, 4, 2), float(rng.uniform(0.1, 0.6)))
+        new = mask & ~occ[rs, cs]
+        if not new.any() or not _locally_harmless(occ, rs, cs, new):
+            continue
+        harmless += 1
+        after = occ.copy()
+        after[rs, cs] |= new
+        before_l, _ = ndimage.label(~occ, structure=four)
+        after_l, _ = ndimage.label(~after, structure=four)
+        keep = ~after
+        pairs = np.unique(np.stack([before_l[keep], after_l[keep]], axis=1), axis=0)
+        assert len(np.unique(pairs[:, 0])) == len(pairs), "an old component was split"
+    assert harmless > 20
