@@ -4,7 +4,6 @@ import warnings
 import numpy as np
 import pytest
 
-from vinescout.grid import GridSpec
 from vinescout.planning.coverage import (
     CoverageBudgetWarning,
     CoverageSpec,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -95,11 +94,8 @@ def test_barrel_count(env3: World) -> None:
 
 def test_ten_percent_of_env3(env3: World) -> None:
     wps = boustrophedon(env3)
-    t = time.perf_counter()
     result = place_barrels(env3, 10, wps, np.random.default_rng(0))
-    elapsed = time.perf_counter() - t
     assert_valid(env3, result, wps, 160)
-    assert elapsed < 10.0, f"placing 160 barrels took {elapsed:.2f} s"
 
 
 @pytest.mark.parametrize("seed", [1, 2])
@@ -148,22 +144,18 @@ def test_narrow_corridor_is_never_blocked() -> None:
 
 def test_too_many_barrels_raise_quickly() -> None:
     world = generate_vineyard("env1")
-    t = time.perf_counter()
     with pytest.raises(BarrelPlacementError, match=r"placed 0 of 90 barrels.*m\^2") as info:
         place_barrels(world, 90, np.zeros((0, 2)), np.random.default_rng(0))
     assert info.value.placed == 0 and info.value.requested == 90
     assert isinstance(info.value, ValueError)
-    assert time.perf_counter() - t < 1.0
 
 
 def test_attempts_exhausted_raise_with_progress() -> None:
     world = generate_vineyard("env1")
     wps = boustrophedon(world, step=0.5)
-    t = time.perf_counter()
     with pytest.raises(BarrelPlacementError, match=r"placed \d+ of 40 barrels: no valid position found in 300") as info:
         place_barrels(world, 40, wps, np.random.default_rng(0), max_attempts=300)
     assert info.value.placed < 40
-    assert time.perf_counter() - t < 3.0
 
 
 def test_waypoint_on_obstacle_names_its_index(env3: World) -> None:

@@ -82,32 +82,78 @@ def safety_ring(occupied: np.ndarray, cells: int = 2) -> np.ndarray:
     return grown & ~occupied
 
 
-def polyline_cells(grid: GridSpec, xy: np.ndarray, inside_only: bool = True) -> np.ndarray:
-    """Cells (K, 2) a metric polyline passes through, in order, without gaps.
+def _clip_segments(p0: np.ndarray, p1: np.ndarray, hi: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Liang-Barsky clip of segments (m, 2) to the box [0, hi[0]] x [0, hi[1]]; clipped ends + keep."""
+    d = p1 - p0
+    t0 = np.zeros(len(p0))
+    t1 = np.ones(len(p0))
+    keep = np.ones(len(p0), dtype=bool)
+    for ax in range(2):
+        for q, sgn in ((p0[:, ax], -1.0), (hi[ax] - p0[:, ax], 1.0)):  # -d t <= p0 ; d t <= hi - p0
+            pk = sgn * d[:, ax]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = q / pk
+            par = pk == 0
+            keep &= ~(par & (q < 0))
+            t0 = np.where(~par & (pk < 0), np.maximum(t0, r), t0)
+            t1 = np.where(~par & (pk > 0), np.minimum(t1, r), t1)
+    keep &= t0 <= t1
+    return p0 + t0[:, None] * d, p0 + t1[:, None] * d, keep
 
-    Conservative: where the line crosses a cell corner diagonally, both orthogonal
-    neighbours are included, so the cells form a 4-connected chain (no obstacle can be
-    "jumped" between two diagonal cells). Consecutive duplicates are removed.
+
+def polyline_cells(grid: GridSpec, xy: np.ndarray) -> np.ndarray:
+    """Exact supercover of a metric polyline: every cell (K, 2) as (row, col) of ``grid``
+    that a segment passes through, without gaps, clipped to the grid (unordered, unique).
+
+    Vectorised over segments and crossings (no per-cell loop): a mission's global path has
+    thousands of vertices and the local map is rebuilt for every ToF frame. Non-finite
+    points break the polyline. A segment through an exact grid corner steps diagonally.
     """
-    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    if len(xy) == 0:
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if len(pts) == 0:
         return np.zeros((0, 2), dtype=np.int64)
-    pts = [xy[:1]]
-    for a, b in zip(xy[:-1], xy[1:]):
-        n = max(1, int(np.ceil(np.linalg.norm(b - a) / (grid.cell / 8.0))))
-        t = np.linspace(0.0, 1.0, n + 1)[1:, None]
-        pts.append(a + t * (b - a))
-    cells = grid.to_cell(np.concatenate(pts))
-    keep = np.ones(len(cells), dtype=bool)
-    keep[1:] = np.any(cells[1:] != cells[:-1], axis=1)
-    cells = cells[keep]
-    if len(cells) > 1:
-        out = [cells[:1]]
-        for p, q in zip(cells[:-1], cells[1:]):
-            if p[0] != q[0] and p[1] != q[1]:  # diagonal move: add both corner neighbours
-                out.append(np.array([[p[0], q[1]], [q[0], p[1]]]))
-            out.append(q[None])
-        cells = np.concatenate(out)
-    if inside_only:
-        cells = cells[grid.contains(cells)]
-    return cells.astype(np.int64)
+    if len(pts) == 1:
+        pts = np.vstack([pts, pts])
+    pts = (pts - np.asarray(grid.origin)) / grid.cell  # continuous (col, row) units
+    nr, nc = grid.shape
+    ok = np.isfinite(pts).all(axis=1)
+    a, b, keep = _clip_segments(pts[:-1], pts[1:], (nc, nr))
+    keep &= ok[:-1] & ok[1:]
+    a, b = a[keep], b[keep]
+    if not len(a):
+        return np.zeros((0, 2), dtype=np.int64)
+    m = len(a)
+    d = b - a
+    ts = [np.zeros(m), np.ones(m)]
+    segs = [np.arange(m), np.arange(m)]
+    for ax in range(2):  # parameters where each segment crosses a grid line
+        lo = np.minimum(a[:, ax], b[:, ax])
+        hi = np.maximum(a[:, ax], b[:, ax])
+        first = np.floor(lo).astype(np.int64) + 1
+        cnt = np.maximum(np.ceil(hi).astype(np.int64) - first, 0)
+        cnt[d[:, ax] == 0] = 0
+        if cnt.sum() == 0:
+            continue
+        sid = np.repeat(np.arange(m), cnt)
+        k = first[sid] + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+        ts.append((k - a[sid, ax]) / d[sid, ax])
+        segs.append(sid)
+    t = np.concatenate(ts)
+    sid = np.concatenate(segs)
+    order = np.lexsort((t, sid))
+    t, sid = t[order], sid[order]
+    same = sid[1:] == sid[:-1]
+    tm = np.concatenate([(t[1:] + t[:-1])[same] / 2.0, np.zeros(m), np.ones(m)])  # mid-pieces and ends
+    sm = np.concatenate([sid[1:][same], np.arange(m), np.arange(m)])
+    p = a[sm] + tm[:, None] * d[sm]
+    col = np.clip(np.floor(p[:, 0]).astype(np.int64), 0, nc - 1)  # points on the far border stay in
+    row = np.clip(np.floor(p[:, 1]).astype(np.int64), 0, nr - 1)
+    return np.unique(np.stack([row, col], axis=1), axis=0)
+
+
+def polyline_mask(grid: GridSpec, xy: np.ndarray) -> np.ndarray:
+    """``polyline_cells`` as a boolean mask of ``grid.shape``."""
+    mask = np.zeros(grid.shape, dtype=bool)
+    c = polyline_cells(grid, xy)
+    mask[c[:, 0], c[:, 1]] = True
+    return mask

@@ -1,0 +1,220 @@
+"""Back-projection of the ToF's 4th zone row onto the body-frame 4x4 m local map.
+
+The map is a ``GridSpec`` over the body frame with origin (0, -size/2): col = forward
+x / cell, row = (y_left + size/2) / cell, so the drone sits at cell (20, 0), the middle
+of the rear edge, looking into the map (increasing col).
+
+Each of the 8 zones of the row is a horizontal wedge 5.625 deg wide. Classes
+(``CellClass``), in order of precedence:
+
+* obstacle: conservative. A zone that measured range ``r`` marks *every* cell that
+  intersects the annular sector {wedge} x [r - e, r + e], where ``e`` is the sensor's
+  published accuracy bound at ``r`` (+-15 mm / +-11 %, scaled by ``band_scale``). The
+  test is exact (the cell is clipped by the wedge and the distance range of the clipped
+  piece compared with the band), not sampled, so no cell the target could lie in is
+  missed. The near half of the band is what keeps the drone safe from a target that is
+  closer than it read; the far half costs little because it lies in occluded space.
+* safety: within ``safety_cells`` (Chebyshev) of an obstacle cell.
+* global path: cells of the global path polyline (supercover raster), unless obstacle
+  or safety; also where they lie in unknown space (the paper keeps preplanned cells).
+* free: cell centre inside a zone's wedge and nearer than its measured range (for a
+  no-target zone, up to the maximum range).
+* unknown: everything else, including invalid zones' wedges and space behind targets.
+
+All geometry that depends only on the specs (per-zone cell distance intervals, cell
+centre zones) is computed once and cached, so a map costs a handful of array ops.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from vinescout.geometry import Pose, body_to_world, world_to_body
+from vinescout.grid import CellClass, GridSpec, polyline_mask, safety_ring
+from vinescout.planning.costs import METRIC_W, CostScheme, cell_costs
+from vinescout.sensing.tof import ToFFrame, ToFSensor, ToFSpec
+
+
+@dataclass(frozen=True)
+class LocalMapSpec:
+    """Local map geometry: ``size`` metres square, ``cell`` side, safety margin in cells.
+
+    ``row`` is the ToF zone row back-projected (index 3 = the 4th from the top);
+    ``band_scale`` scales the range-accuracy band marked as obstacle (0: arc only).
+    """
+
+    size: float = 4.0
+    cell: float = 0.1
+    safety_cells: int = 2
+    row: int = 3
+    band_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.size <= 0 or self.cell <= 0 or self.safety_cells < 0 or self.band_scale < 0:
+            raise ValueError(f"LocalMapSpec: invalid {self}")
+
+    @property
+    def n(self) -> int:
+        return int(round(self.size / self.cell))
+
+    @property
+    def grid(self) -> GridSpec:
+        return GridSpec((0.0, -self.size / 2.0), (self.n, self.n), self.cell)
+
+    @property
+    def source_cell(self) -> tuple[int, int]:
+        """The drone's cell (row, col): middle of the rear edge."""
+        return (self.n // 2, 0)
+
+
+@dataclass(frozen=True, eq=False)
+class LocalMap:
+    """One local occupancy map (``classes[row, col]`` of ``CellClass``) at ``pose``."""
+
+    classes: np.ndarray
+    grid: GridSpec
+    pose: Pose
+    spec: LocalMapSpec = LocalMapSpec()
+
+    @property
+    def source_cell(self) -> tuple[int, int]:
+        return self.spec.source_cell
+
+    def to_world(self, cells: np.ndarray) -> np.ndarray:
+        """Cells (n, 2) as (row, col) -> world xy (n, 2) of their centres."""
+        return body_to_world(self.pose, self.grid.to_metric(cells))
+
+    def from_world(self, xy: np.ndarray) -> np.ndarray:
+        """World xy (n, 2) -> cells (n, 2) as (row, col); may lie outside the map."""
+        return self.grid.to_cell(world_to_body(self.pose, xy))
+
+    def costs(self, metric: str = "W", scheme: CostScheme = METRIC_W) -> np.ndarray:
+        """Per-cell entry costs for A* (``inf`` on obstacles)."""
+        return cell_costs(self.classes, metric, scheme)
+
+
+# --- cached, spec-only geometry ---------------------------------------------------------
+
+
+def _ray_box(ux: float, uy: float, x0, x1, y0, y1):
+    """Entry/exit parameters of the ray t*(ux, uy), t >= 0, through axis-aligned boxes."""
+
+    def slab(u: float, a: np.ndarray, b: np.ndarray):
+        if abs(u) < 1e-15:
+            inside = (a <= 0) & (b >= 0)
+            return np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf)
+        t1, t2 = a / u, b / u
+        return np.minimum(t1, t2), np.maximum(t1, t2)
+
+    lx, hx = slab(ux, x0, x1)
+    ly, hy = slab(uy, y0, y1)
+    t_in = np.maximum(np.maximum(lx, ly), 0.0)
+    t_out = np.minimum(hx, hy)
+    return t_in, t_out, t_in <= t_out
+
+
+@lru_cache(maxsize=16)
+def _geometry(spec: LocalMapSpec, tof: ToFSpec) -> dict[str, np.ndarray]:
+    """Per-zone exact distance interval of every cell's part inside the zone wedge."""
+    n, cell = spec.n, spec.cell
+    rows, cols = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    rows, cols = rows.ravel(), cols.ravel()
+    # cell boxes relative to the sensor (body (mount_x, 0))
+    x0 = cols * cell - tof.mount_x
+    y0 = rows * cell - spec.size / 2.0
+    x1, y1 = x0 + cell, y0 + cell
+    half = math.radians(tof.zone_width_deg) / 2.0
+    az = tof.zone_azimuths()
+    corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    cx, cy = np.clip(0.0, x0, x1), np.clip(0.0, y0, y1)  # closest point of each cell
+    nz = len(az)
+    dmin = np.full((nz, n * n), np.inf)
+    dmax = np.full((nz, n * n), -np.inf)
+    for j, a in enumerate(az):
+        lo, hi = a - half, a + half
+        ulo, uhi = (math.cos(lo), math.sin(lo)), (math.cos(hi), math.sin(hi))
+
+        def inside(px, py):
+            return (ulo[0] * py - ulo[1] * px >= 0) & (uhi[0] * py - uhi[1] * px <= 0)
+
+        for px, py in corners:
+            d = np.hypot(px, py)
+            m = inside(px, py)
+            dmax[j] = np.where(m, np.maximum(dmax[j], d), dmax[j])
+        for u in (ulo, uhi):
+            t_in, t_out, hit = _ray_box(u[0], u[1], x0, x1, y0, y1)
+            dmin[j] = np.where(hit, np.minimum(dmin[j], t_in), dmin[j])
+            dmax[j] = np.where(hit, np.maximum(dmax[j], t_out), dmax[j])
+        m = inside(cx, cy)
+        dmin[j] = np.where(m, np.hypot(cx, cy), dmin[j])
+    # cell centres: which zone's wedge they are in, and how far
+    px, py = x0 + cell / 2.0, y0 + cell / 2.0
+    ang = np.arctan2(py, px)
+    k = np.floor((math.radians(tof.fov_deg) / 2.0 - ang) / (2 * half)).astype(np.int64)
+    zone = np.where((k >= 0) & (k < nz), k, -1)
+    out = {"dmin": dmin, "dmax": dmax, "zone": zone, "dist": np.hypot(px, py)}
+    for v in out.values():
+        v.setflags(write=False)
+    return out
+
+
+def build_local_map(
+    ranges8: np.ndarray,
+    pose: Pose,
+    global_path_xy: np.ndarray | None = None,
+    *,
+    spec: LocalMapSpec = LocalMapSpec(),
+    tof: ToFSpec = ToFSpec(),
+) -> LocalMap:
+    """The local map of one ToF row.
+
+    ``ranges8``: the row's slant ranges (m), column 0 leftmost; NaN = invalid zone
+    (unknown), ``inf`` = no target within range (free up to the maximum range), as
+    returned by ``ToFSensor.row``. ``global_path_xy``: world polyline (N, 2), or 4-DoF
+    waypoints (N, 4) of which x, y are used, or None.
+    """
+    r = np.asarray(ranges8, dtype=float).reshape(-1)
+    if r.shape != (tof.n_zones,):
+        raise ValueError(f"ranges8 must hold {tof.n_zones} ranges, got shape {np.shape(ranges8)}")
+    g = _geometry(spec, tof)
+    el = float(tof.zone_elevations()[spec.row])
+    ce = math.cos(el)
+    finite = np.isfinite(r)
+    rh = np.where(finite, r * ce, np.nan)  # horizontal distance of the target
+    e = np.where(finite, spec.band_scale * tof.accuracy(np.where(finite, r, 0.0)) * ce, 0.0)
+    with np.errstate(invalid="ignore"):
+        near = (rh - e)[:, None]
+        far = (rh + e)[:, None]
+        obst = ((g["dmin"] <= far) & (g["dmax"] >= near)).any(axis=0)
+    reach = np.where(finite, rh, np.where(np.isposinf(r), tof.max_range * ce, -np.inf))
+    zone = g["zone"]
+    free = (zone >= 0) & (g["dist"] < reach[np.maximum(zone, 0)])
+    n = spec.n
+    obst = obst.reshape(n, n)
+    free = free.reshape(n, n)
+    safety = safety_ring(obst, spec.safety_cells)
+    classes = np.full((n, n), CellClass.UNKNOWN, dtype=np.uint8)
+    classes[free] = CellClass.FREE
+    if global_path_xy is not None and len(global_path_xy):
+        gp = np.asarray(global_path_xy, dtype=float)
+        gp = gp.reshape(-1, gp.shape[-1])[:, :2]  # (N, 2) xy or (N, 4) waypoints
+        classes[polyline_mask(spec.grid, world_to_body(pose, gp))] = CellClass.GLOBAL_PATH
+    classes[safety] = CellClass.SAFETY
+    classes[obst] = CellClass.OBSTACLE
+    classes.setflags(write=False)
+    return LocalMap(classes, spec.grid, pose, spec)
+
+
+def local_map_from_frame(
+    frame: ToFFrame,
+    global_path_xy: np.ndarray | None = None,
+    *,
+    spec: LocalMapSpec = LocalMapSpec(),
+    tof: ToFSpec = ToFSpec(),
+) -> LocalMap:
+    """``build_local_map`` of a frame's row ``spec.row`` at the frame's pose."""
+    return build_local_map(ToFSensor.row(frame, spec.row), frame.pose, global_path_xy, spec=spec, tof=tof)
