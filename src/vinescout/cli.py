@@ -58,7 +58,8 @@ def plan(
     from vinescout.mission.scenario import ScenarioConfig, build_scenario
     from vinescout.planning.coverage import CoverageSpec
     from vinescout.provenance import provenance
-    from vinescout.viz.world import plot_world, save_figure
+    from vinescout.viz.figure import save_figure
+    from vinescout.viz.world import plot_world
     from vinescout.world.barrels import BarrelPlacementError
     from vinescout.world.geojson import GeoJSONError, path_feature, read_geojson, write_geojson
 
@@ -99,6 +100,84 @@ def plan(
     for w in summary["warnings"]:
         typer.secho(f"warning: {w}", fg=typer.colors.YELLOW)
     typer.echo(f"wrote {out / 'world.geojson'}, {out / 'coverage.png'}, {out / 'summary.json'}")
+
+
+@app.command()
+def local(
+    env: str = typer.Option("env3", help="Built-in vineyard preset."),
+    barrels: float = typer.Option(2.0, help="Area covered by random barrels, in %."),
+    seed: int = typer.Option(0, help="Seed of the barrel placement and of the ToF noise."),
+    standoff: float = typer.Option(1.5, help="Distance along the path before the first blocking barrel [m]."),
+    out: Path = typer.Option(Path("out/local"), help="Output folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """One obstacle encounter: the drone a little before the first barrel on its coverage
+    path, one simulated ToF frame, the local map, and the W and S detours (local_map.png).
+    """
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from vinescout.io import atomic_write_json
+    from vinescout.mission.encounter import encounter, encounter_global_cells, first_blocking_barrel
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+    from vinescout.provenance import provenance
+    from vinescout.viz.figure import save_figure
+    from vinescout.viz.localmap import plot_local_map
+    from vinescout.world.barrels import BarrelPlacementError
+
+    try:
+        config = ScenarioConfig(env=env, barrel_percent=barrels, seed=seed)
+        scenario = build_scenario(config)
+    except (BarrelPlacementError, ValueError) as exc:
+        _fail(str(exc))
+        return
+    hit = first_blocking_barrel(scenario.world, scenario.plan)
+    if hit is None:
+        _fail(f"no barrel lies on the coverage path of {env} with {barrels:g} % barrels and seed {seed}; "
+              "try another --seed or more --barrels")
+        return
+    enc = encounter(scenario.world, scenario.plan, hit, standoff=standoff, rng=np.random.default_rng(seed))
+    fig = Figure(figsize=(12.5, 5.2), layout="constrained")
+    gp = encounter_global_cells(enc, scenario.plan)
+    for k, metric in enumerate(("W", "S")):
+        p = enc.plans[metric]
+        ax = fig.add_subplot(1, 2, k + 1)
+        title = f"metric {metric}: " + ("no route" if p is None else f"cost {p.cost:.1f}, {p.expanded} expanded")
+        plot_local_map(enc.local_map, local_path=None if p is None else p.cells, global_path=gp, ax=ax, title=title)
+    fig.suptitle(f"{env}, seed {seed}: drone at ({enc.pose.x:.1f}, {enc.pose.y:.1f}) m, "
+                 f"yaw {np.degrees(enc.pose.yaw):.0f} deg, path blocked: {enc.blocked}")
+    out.mkdir(parents=True, exist_ok=True)
+    save_figure(fig, out / "local_map.png")
+    summary = enc.summary()
+    atomic_write_json(out / "summary.json", {"config": config.to_dict(), "standoff_m": standoff,
+                                              "summary": summary, "provenance": provenance()})
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+        return
+    typer.echo(f"drone at ({enc.pose.x:.2f}, {enc.pose.y:.2f}) m, yaw {np.degrees(enc.pose.yaw):.0f} deg; "
+               f"global path blocked: {enc.blocked}")
+    for metric in ("W", "S"):
+        s = summary[metric]
+        typer.echo(f"  {metric}: " + ("no route in the local map" if s is None else
+                   f"cost {s['cost']:.1f}, {s['cells']} cells, {s['expanded']} nodes expanded, "
+                   f"b* {s['effective_branching_factor']:.3f}"))
+    typer.echo(f"wrote {out / 'local_map.png'}, {out / 'summary.json'}")
+
+
+@app.command("sensor-speed")
+def sensor_speed(
+    out: Path = typer.Option(Path("out/tof_max_speed.png"), help="Where to write the heat map."),
+) -> None:
+    """Heat map of the maximum detectable obstacle speed of the ToF sensor versus distance
+    and object size (paper: 4.5-19.5 m/s up to 0.65 m)."""
+    from vinescout.sensing.speed import PAPER_DISTANCES, PAPER_SIDES, max_detectable_speed
+    from vinescout.viz.speed import save_speed_heatmap
+
+    v = max_detectable_speed(PAPER_DISTANCES[:, None], PAPER_SIDES[None, :])
+    save_speed_heatmap(out)
+    typer.echo(f"max detectable speed {v.min():.2f}-{v.max():.2f} m/s for distances "
+               f"{PAPER_DISTANCES.min():.2f}-{PAPER_DISTANCES.max():.2f} m and object sides "
+               f"{PAPER_SIDES.min():.2f}-{PAPER_SIDES.max():.2f} m; wrote {out}")
 
 
 def main() -> None:  # pragma: no cover - entry point

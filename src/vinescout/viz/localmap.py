@@ -17,7 +17,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from vinescout.grid import CellClass
-from vinescout.io import atomic_write
+from vinescout.viz.figure import save_figure
 from vinescout.sensing.localmap import LocalMap
 
 CLASS_COLORS: dict[CellClass, str] = {
@@ -98,4 +98,4 @@ def plot_local_map(
 def save_local_map(path: str | os.PathLike, local_map: LocalMap, *, dpi: int = 120, **kwargs) -> Path:
     """Plot ``local_map`` (keyword arguments as ``plot_local_map``) and write a PNG atomically."""
     ax = plot_local_map(local_map, **kwargs)
-    return atomic_write(path, lambda p: ax.figure.savefig(p, format="png", dpi=dpi))
+    return save_figure(ax.figure, path, dpi)

@@ -9,7 +9,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from vinescout.io import atomic_write
+from vinescout.viz.figure import save_figure
 from vinescout.sensing.speed import PAPER_DISTANCES, PAPER_SIDES, speed_grid
 from vinescout.sensing.tof import ToFSpec
 
@@ -50,4 +50,4 @@ def plot_speed_heatmap(
 def save_speed_heatmap(path: str | os.PathLike, *, dpi: int = 120, **kwargs) -> Path:
     """Plot the heat map (keyword arguments as ``plot_speed_heatmap``) and write a PNG atomically."""
     ax = plot_speed_heatmap(**kwargs)
-    return atomic_write(path, lambda p: ax.figure.savefig(p, format="png", dpi=dpi))
+    return save_figure(ax.figure, path, dpi)

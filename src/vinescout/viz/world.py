@@ -2,18 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle as CirclePatch
+from matplotlib.patches import Polygon as PolygonPatch
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Circle as CirclePatch  # noqa: E402
-from matplotlib.patches import Polygon as PolygonPatch  # noqa: E402
-
-from vinescout.io import atomic_write  # noqa: E402
-from vinescout.world.model import World  # noqa: E402
+from vinescout.world.model import World
 
 
 def plot_world(world: World, plan=None, ax=None, title: str | None = None, show_waypoints: bool = True):
@@ -22,7 +17,8 @@ def plot_world(world: World, plan=None, ax=None, title: str | None = None, show_
     """
     if ax is None:
         size = 8.0
-        fig, ax = plt.subplots(figsize=(size, size * world.height / world.width + 0.4))
+        fig = Figure(figsize=(size, size * world.height / world.width + 0.4))
+        ax = fig.add_subplot()
     else:
         fig = ax.figure
     xmin, ymin, xmax, ymax = world.bounds
@@ -60,10 +56,3 @@ def plot_world(world: World, plan=None, ax=None, title: str | None = None, show_
     if world.hotspots or plan is not None:
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=3, fontsize=8, frameon=False)
     return fig, ax
-
-
-def save_figure(fig, path: str | Path, dpi: int = 130) -> Path:
-    """Write a figure as PNG atomically and close it."""
-    out = atomic_write(path, lambda p: fig.savefig(p, dpi=dpi, bbox_inches="tight", format="png"))
-    plt.close(fig)
-    return out
