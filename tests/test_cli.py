@@ -1,0 +1,84 @@
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from vinescout.cli import app
+from vinescout.world.geojson import read_geojson
+
+runner = CliRunner()
+
+
+def test_help_lists_the_commands():
+    res = runner.invoke(app, ["--help"])
+    assert res.exit_code == 0
+    for cmd in ("plan", "local", "presets", "sensor-speed", "detect"):
+        assert cmd in res.output
+
+
+def test_plan_writes_world_picture_and_summary(tmp_path):
+    out = tmp_path / "p"
+    res = runner.invoke(app, ["plan", "--env", "env2", "--barrels", "2", "--seed", "4", "--out", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output)
+    assert summary["barrels"] == 8  # 2 % of 400 m^2 in 1 m^2 barrels
+    assert summary["coverage"]["rows_seen"] == summary["rows"]
+    world = read_geojson(out / "world.geojson")
+    assert len(world.barrels) == 8
+    assert (out / "coverage.png").read_bytes()[:4] == b"\x89PNG"
+    saved = json.loads((out / "summary.json").read_text())
+    assert saved["config"]["seed"] == 4 and saved["provenance"]["vinescout"]
+
+
+def test_plan_on_a_written_world_keeps_its_barrels(tmp_path):
+    first = tmp_path / "a"
+    assert runner.invoke(app, ["plan", "--env", "env1", "--barrels", "5", "--out", str(first)]).exit_code == 0
+    again = tmp_path / "b"
+    res = runner.invoke(app, ["plan", "--world", str(first / "world.geojson"), "--out", str(again), "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output)["barrels"] == len(read_geojson(first / "world.geojson").barrels) == 5
+
+
+def test_plan_reports_a_bad_geojson_by_file_and_feature(tmp_path):
+    bad = tmp_path / "bad.geojson"
+    good = tmp_path / "g"
+    runner.invoke(app, ["plan", "--env", "env1", "--barrels", "0", "--out", str(good)])
+    doc = json.loads((good / "world.geojson").read_text())
+    for i, f in enumerate(doc["features"]):
+        if f["properties"]["kind"] == "row":
+            f["properties"]["canopy_width"] = -1
+            break
+    bad.write_text(json.dumps(doc))
+    res = runner.invoke(app, ["plan", "--world", str(bad), "--out", str(tmp_path / "x")])
+    assert res.exit_code == 2
+    assert "bad.geojson" in res.output and f"features[{i}]" in res.output and "canopy_width" in res.output
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["plan", "--env", "env9"], "env9"),
+    (["plan", "--barrels", "150"], "--barrels"),
+    (["plan", "--aisles-per-pass", "0"], "aisles_per_pass"),
+    (["plan", "--env", "env1", "--barrels", "60"], "barrels"),
+])
+def test_plan_bad_options_fail_cleanly(tmp_path, args, needle):
+    res = runner.invoke(app, args + ["--out", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert needle in res.output and "Traceback" not in res.output
+
+
+def test_local_encounter_replans_around_the_barrel(tmp_path):
+    res = runner.invoke(app, ["local", "--seed", "0", "--out", str(tmp_path), "--json"])
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.output)
+    assert s["path_blocked"] is True
+    assert s["W"] is not None and s["S"] is not None
+    assert s["W"]["expanded"] >= s["S"]["expanded"]
+    assert (tmp_path / "local_map.png").stat().st_size > 10_000
+
+
+def test_sensor_speed_plot(tmp_path):
+    res = runner.invoke(app, ["sensor-speed", "--out", str(tmp_path / "s.png")])
+    assert res.exit_code == 0
+    assert "4.43-19.45 m/s" in res.output
+    assert (tmp_path / "s.png").exists()

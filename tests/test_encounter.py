@@ -1,0 +1,42 @@
+import numpy as np
+import pytest
+import shapely
+
+from vinescout.grid import CellClass
+from vinescout.mission.encounter import encounter, first_blocking_barrel
+from vinescout.mission.scenario import ScenarioConfig, build_scenario
+
+UNSEEN = (CellClass.UNKNOWN, CellClass.GLOBAL_PATH)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 5])
+def test_detours_from_a_simulated_tof_frame_clear_the_true_obstacles(seed):
+    sc = build_scenario(ScenarioConfig(env="env3", barrel_percent=2.0, seed=seed))
+    hit = first_blocking_barrel(sc.world, sc.plan)
+    assert hit is not None
+    barrel_union = shapely.union_all([b.footprint for b in sc.world.barrels])
+    assert shapely.contains_xy(barrel_union, *sc.plan.path[hit, :2])
+    enc = encounter(sc.world, sc.plan, hit, standoff=1.5, rng=np.random.default_rng(seed))
+    assert enc.blocked
+    walked = np.linalg.norm(sc.plan.path[hit, :2] - enc.pose.xy)
+    assert 1.3 <= walked <= 1.6
+    obstacles = sc.world.obstacle_union
+    classes = enc.local_map.classes
+    for metric, plan in enc.plans.items():
+        assert plan is not None, metric
+        cls = classes[plan.cells[:, 0], plan.cells[:, 1]]
+        assert not np.any(cls[1:] == CellClass.OBSTACLE)
+        # where the detour runs through cells the sensor saw as free, it clears every real
+        # barrel, row and post; it may only meet an obstacle in space the frame could not
+        # see (unknown, or preplanned path cells in unknown space), which the next frame reveals
+        for k in range(len(plan.cells) - 1):
+            seg = shapely.LineString(plan.waypoints[k : k + 2, :2])
+            if seg.intersects(obstacles):
+                assert cls[k] in UNSEEN or cls[k + 1] in UNSEEN, (metric, k)
+    w, s = enc.plans["W"], enc.plans["S"]
+    assert w.expanded >= s.expanded
+
+
+def test_a_world_without_barrels_has_no_blocking_barrel():
+    sc = build_scenario(ScenarioConfig(env="env1", barrel_percent=0.0))
+    assert first_blocking_barrel(sc.world, sc.plan) is None
