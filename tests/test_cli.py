@@ -82,3 +82,14 @@ def test_sensor_speed_plot(tmp_path):
     assert res.exit_code == 0
     assert "4.43-19.45 m/s" in res.output
     assert (tmp_path / "s.png").exists()
+
+
+def test_fixtures_gallery_reports_w_expanding_more_than_s(tmp_path):
+    res = runner.invoke(app, ["fixtures", "--out", str(tmp_path / "f.png"), "--json"])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.output)
+    assert sorted(rows) == ["A", "B", "C", "D", "E"]
+    for r in rows.values():
+        assert r["W"]["expanded"] > r["S"]["expanded"]
+        assert r["W"]["b*"] > 1.0
+    assert (tmp_path / "f.png").stat().st_size > 20_000

@@ -164,6 +164,49 @@ def local(
     typer.echo(f"wrote {out / 'local_map.png'}, {out / 'summary.json'}")
 
 
+@app.command()
+def fixtures(
+    out: Path = typer.Option(Path("out/fixtures.png"), help="Where to write the figure."),
+    as_json: bool = typer.Option(False, "--json", help="Print the per-fixture numbers as JSON."),
+) -> None:
+    """Local routing on the five irregular, non-convex obstacles (A-E) with metrics W and S,
+    drawn like the paper's local-routing figure."""
+    from matplotlib.figure import Figure
+
+    from vinescout.geometry import Pose
+    from vinescout.planning.astar import astar, effective_branching_factor
+    from vinescout.planning.costs import cell_costs
+    from vinescout.planning.local_fixtures import FIXTURES
+    from vinescout.sensing.localmap import LocalMap, LocalMapSpec
+    from vinescout.viz.figure import save_figure
+    from vinescout.viz.localmap import plot_local_map
+
+    spec = LocalMapSpec()
+    fig = Figure(figsize=(4.2 * len(FIXTURES), 7.6), layout="constrained")
+    rows: dict = {}
+    for j, (name, build) in enumerate(FIXTURES.items()):
+        fx = build()
+        lm = LocalMap(fx.classes, spec.grid, Pose(0.0, 0.0), spec)
+        rows[name] = {"description": fx.description}
+        for i, metric in enumerate(("W", "S")):
+            r = astar(cell_costs(fx.classes, metric), fx.start, fx.goal)
+            rows[name][metric] = {"cost": round(r.cost, 3), "expanded": r.expanded,
+                                  "b*": round(effective_branching_factor(r), 4)}
+            ax = fig.add_subplot(2, len(FIXTURES), i * len(FIXTURES) + j + 1)
+            plot_local_map(lm, local_path=r.path, global_path=[[fx.start[0], 0], [fx.start[0], 39]], ax=ax,
+                           title=f"{name} / {metric}: {r.expanded} expanded")
+            if ax.get_legend() is not None and (i, j) != (0, len(FIXTURES) - 1):
+                ax.get_legend().remove()
+    save_figure(fig, out)
+    if as_json:
+        typer.echo(json.dumps(rows, indent=2))
+        return
+    for name, r in rows.items():
+        typer.echo(f"{name}: {r['description']}; expanded W {r['W']['expanded']} / S {r['S']['expanded']} "
+                   f"(x{r['W']['expanded'] / r['S']['expanded']:.2f}), b* W {r['W']['b*']:.3f} S {r['S']['b*']:.3f}")
+    typer.echo(f"wrote {out}")
+
+
 @app.command("sensor-speed")
 def sensor_speed(
     out: Path = typer.Option(Path("out/tof_max_speed.png"), help="Where to write the heat map."),
