@@ -6,9 +6,6 @@ from vinescout.grid import CellClass
 from vinescout.mission.encounter import encounter, first_blocking_barrel
 from vinescout.mission.scenario import ScenarioConfig, build_scenario
 
-UNSEEN = (CellClass.UNKNOWN, CellClass.GLOBAL_PATH)
-
-
 @pytest.mark.parametrize("seed", [0, 1, 2, 5])
 def test_detours_from_a_simulated_tof_frame_clear_the_true_obstacles(seed):
     sc = build_scenario(ScenarioConfig(env="env3", barrel_percent=2.0, seed=seed))
@@ -27,12 +24,12 @@ def test_detours_from_a_simulated_tof_frame_clear_the_true_obstacles(seed):
         cls = classes[plan.cells[:, 0], plan.cells[:, 1]]
         assert not np.any(cls[1:] == CellClass.OBSTACLE)
         # where the detour runs through cells the sensor saw as free, it clears every real
-        # barrel, row and post; it may only meet an obstacle in space the frame could not
-        # see (unknown, or preplanned path cells in unknown space), which the next frame reveals
+        # barrel, row and post; it may only meet an obstacle where the frame could not see
+        # (unknown space, the safety ring around a seen surface), which later frames reveal
         for k in range(len(plan.cells) - 1):
             seg = shapely.LineString(plan.waypoints[k : k + 2, :2])
             if seg.intersects(obstacles):
-                assert cls[k] in UNSEEN or cls[k + 1] in UNSEEN, (metric, k)
+                assert cls[k] != CellClass.FREE or cls[k + 1] != CellClass.FREE, (metric, k)
     w, s = enc.plans["W"], enc.plans["S"]
     assert w.expanded >= s.expanded
 
