@@ -35,11 +35,13 @@ from typing import Callable
 
 import numpy as np
 
-from vinescout.grid import L_CELL, CellClass
+from vinescout.grid import CellClass, safety_ring
 from vinescout.planning.astar import astar, effective_branching_factor, warmup
 from vinescout.planning.costs import cell_costs
 from vinescout.planning.local_fixtures import FIXTURES
-from vinescout.world.vineyard import VineyardSpec, row_offsets
+from vinescout.world.barrels import place_barrels
+from vinescout.world.raster import rasterize, world_grid
+from vinescout.world.vineyard import generate_vineyard
 
 try:
     import pyastar2d
@@ -118,32 +120,15 @@ def price(cost: np.ndarray, path: np.ndarray | None) -> tuple[float, int]:
 # ------------------------------------------------------------------ the 400x400 field
 
 
-def field_classes(barrel_fraction: float = 0.02, seed: int = 7) -> np.ndarray:
-    """Env 3 (40x40 m) rasterized at 0.1 m, conservatively: canopy rows 0.6 m wide every
-    2.8 m, random 1 m^2 round barrels; safety ring 2 cells; free elsewhere."""
-    spec = VineyardSpec()  # 40x40 m, 2.8 m spacing, 0.6 m canopy, 2 m headlands
-    n = int(round(spec.height / L_CELL))
-    m = int(round(spec.width / L_CELL))
-    y0 = np.arange(n)[:, None] * L_CELL  # cell lower edges
-    x0 = np.arange(m)[None, :] * L_CELL
-    obs = np.zeros((n, m), dtype=bool)
-    for y in row_offsets(spec):
-        hw = spec.canopy_width / 2
-        obs |= (y0 < y + hw) & (y0 + L_CELL > y - hw) & (x0 < spec.width - spec.headland) & (x0 + L_CELL > spec.headland)
-    rng = np.random.default_rng(seed)
-    radius = math.sqrt(1.0 / math.pi)
-    for _ in range(int(round(barrel_fraction * spec.width * spec.height))):
-        bx, by = rng.uniform(0, spec.width), rng.uniform(0, spec.height)
-        nx_ = np.clip(bx, x0, x0 + L_CELL) - bx  # nearest point of each cell to the centre
-        ny_ = np.clip(by, y0, y0 + L_CELL) - by
-        obs |= nx_**2 + ny_**2 < radius**2
-    classes = np.full((n, m), CellClass.FREE, dtype=np.uint8)
-    pad = np.pad(obs, 2)
-    near = np.zeros_like(obs)
-    for dr in range(5):
-        for dc in range(5):
-            near |= pad[dr : dr + n, dc : dc + m]
-    classes[near] = CellClass.SAFETY
+def field_classes(barrel_percent: float = 2.0, seed: int = 7) -> np.ndarray:
+    """Env 3 (40x40 m) rasterized conservatively at 0.1 m with random 1 m^2 barrels:
+    obstacle, the 2-cell safety ring, free elsewhere."""
+    world = generate_vineyard("env3")
+    world = place_barrels(world, barrel_percent, np.zeros((0, 2)), np.random.default_rng(seed))
+    grid = world_grid(world)
+    obs = rasterize(world, grid)
+    classes = np.full(obs.shape, CellClass.FREE, dtype=np.uint8)
+    classes[safety_ring(obs, 2)] = CellClass.SAFETY
     classes[obs] = CellClass.OBSTACLE
     return classes
 
@@ -234,8 +219,8 @@ def main(argv: list[str] | None = None) -> dict:
         for metric in ("W", "S"):
             rows.append(bench_case(f"local {key}", metric, fx.classes, fx.start, fx.goal,
                                    args.repeat, max(3, min(args.repeat, 20))))
-    barrel_fraction, seed = 0.02, 7
-    field = field_classes(barrel_fraction, seed)
+    barrel_percent, seed = 2.0, 7
+    field = field_classes(barrel_percent, seed)
     queries = {
         "field corner->corner": ((5, 5), (394, 394)),
         "field aisle->aisle": ((60, 200), (300, 210)),
@@ -255,7 +240,7 @@ def main(argv: list[str] | None = None) -> dict:
         "numba_cold_compile_s": cold_s,
         "config": {
             "repeat": args.repeat, "global_repeat": args.global_repeat,
-            "field": {"size_cells": list(field.shape), "barrel_fraction": barrel_fraction, "seed": seed,
+            "field": {"size_cells": list(field.shape), "barrel_percent": barrel_percent, "seed": seed,
                       "queries": placed},
         },
         "rows": rows,
