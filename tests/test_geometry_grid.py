@@ -1,0 +1,67 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vinescout.geometry import Pose, body_to_world, lookahead_yaw, wrap_angle, world_to_body
+from vinescout.grid import GridSpec, polyline_cells, safety_ring
+
+finite = st.floats(-100, 100, allow_nan=False)
+
+
+@settings(max_examples=100, deadline=None)
+@given(x=finite, y=finite, yaw=st.floats(-7, 7), px=finite, py=finite)
+def test_world_body_round_trip(x, y, yaw, px, py):
+    pose = Pose(x, y, 1.0, yaw)
+    p = np.array([px, py])
+    np.testing.assert_allclose(body_to_world(pose, world_to_body(pose, p)), p, atol=1e-9)
+
+
+def test_body_forward_is_the_yaw_direction():
+    pose = Pose(1.0, 2.0, 1.0, math.pi / 2)
+    np.testing.assert_allclose(body_to_world(pose, np.array([1.0, 0.0])), [1.0, 3.0], atol=1e-12)
+    np.testing.assert_allclose(body_to_world(pose, np.array([0.0, 1.0])), [0.0, 2.0], atol=1e-12)  # left = west
+
+
+def test_lookahead_yaw_uses_the_point_five_steps_ahead_or_the_last():
+    xy = np.array([[i * 0.1, 0.0] for i in range(5)] + [[0.4, 0.1 * k] for k in range(1, 6)])
+    yaw = lookahead_yaw(xy, 5)
+    assert yaw[0] == pytest.approx(math.atan2(0.1, 0.4))  # point 5 is (0.4, 0.1)
+    assert yaw[6] == pytest.approx(math.pi / 2)  # only the last point is ahead, straight north
+    assert yaw[-1] == pytest.approx(yaw[-2])
+    assert lookahead_yaw(np.zeros((1, 2))).shape == (1,)
+    assert np.all(np.isfinite(lookahead_yaw(np.zeros((3, 2)))))
+
+
+def test_wrap_angle():
+    assert wrap_angle(3 * math.pi) == pytest.approx(-math.pi)
+    assert wrap_angle(0.5) == pytest.approx(0.5)
+
+
+def test_gridspec_conversions_round_trip_and_cover():
+    g = GridSpec.covering(-1.0, 2.0, 3.05, 4.0)
+    assert g.shape == (20, 41)
+    cells = np.array([[0, 0], [19, 40], [7, 13]])
+    np.testing.assert_array_equal(g.to_cell(g.to_metric(cells)), cells)
+    assert g.to_cell((-1.0, 2.0)).tolist() == [0, 0]
+    assert g.to_cell((-0.95, 2.0999)).tolist() == [0, 0]
+    assert list(g.contains(np.array([[0, 0], [20, 0], [-1, 3]]))) == [True, False, False]
+    with pytest.raises(ValueError, match="empty box"):
+        GridSpec.covering(0, 0, 0, 1)
+
+
+def test_polyline_cells_horizontal_and_clipped():
+    g = GridSpec((0.0, 0.0), (10, 10), 0.1)
+    cells = polyline_cells(g, np.array([[-1.0, 0.55], [0.35, 0.55]]))
+    assert sorted(map(tuple, cells)) == [(5, c) for c in range(4)]
+    assert len(polyline_cells(g, np.array([[2.0, 2.0], [3.0, 3.0]]))) == 0
+
+
+def test_safety_ring_is_a_chebyshev_band():
+    occ = np.zeros((9, 9), bool)
+    occ[4, 4] = True
+    ring = safety_ring(occ, 2)
+    assert ring.sum() == 25 - 1 and not ring[4, 4]
+    assert not safety_ring(np.zeros((3, 3), bool), 2).any()
