@@ -7,7 +7,7 @@ list is an indexed binary min-heap (node -> heap slot) whose keys (f, h, node) s
 parallel arrays next to the node ids, so sifting reads contiguous memory; each node is in
 it at most once and a better path found later is a decrease-key, not a duplicate push.
 The heap never grows past the number of cells, and all memory is allocated once per call,
-up front (57 bytes per cell).
+up front (45 bytes per cell).
 
 The heap's sift loops are written out inside ``search`` on purpose: as helper functions
 taking the arrays they cost about twice as much, since every call of a numba function
@@ -68,13 +68,13 @@ def search(
         for c in range(ncols):
             pc[base + c] = cost[src + c]
     g = np.full(npad, np.inf)
-    parent = np.empty(npad, dtype=np.int64)
-    pos = np.full(npad, -1, dtype=np.int64)  # heap slot, -1 = not in the open list
+    parent = np.empty(npad, dtype=np.int32)
+    pos = np.full(npad, -1, dtype=np.int32)  # heap slot, -1 = not in the open list
     closed = np.zeros(npad, dtype=np.uint8)
     cap = nrows * ncols
     hf = np.empty(cap)
     hh = np.empty(cap)
-    hn = np.empty(cap, dtype=np.int64)
+    hn = np.empty(cap, dtype=np.int32)
     off = np.empty(8, dtype=np.int64)
     for k in range(8):
         off[k] = _DR[k] * w + _DC[k]

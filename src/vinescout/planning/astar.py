@@ -86,6 +86,8 @@ def _check_grid(cell_cost: object) -> tuple[np.ndarray, float]:
         raise ValueError(f"astar: cell_cost must be 2-D, got shape {a.shape}")
     if a.size == 0:
         raise ValueError(f"astar: cell_cost is empty (shape {a.shape})")
+    if (a.shape[0] + 2) * (a.shape[1] + 2) >= 2**31:
+        raise ValueError(f"astar: cell_cost of shape {a.shape} is too large (the kernel indexes cells with int32)")
     a = np.ascontiguousarray(a, dtype=np.float64)
     cmin = float(a.min())  # one pass: NaN propagates, -inf and negatives show as < 0
     if math.isnan(cmin):
