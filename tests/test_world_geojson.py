@@ -240,3 +240,12 @@ def test_hand_written_minimal_file_uses_defaults() -> None:
     w, extras = parse_geojson(obj)
     assert w.bounds == (0.0, 0.0, 5.0, 4.0) and extras == []
     assert w.rows[0].height == 1.8 and w.hotspots == (Hotspot(2.0, 3.0),)
+
+
+def test_missing_or_binary_file_is_named(tmp_path) -> None:
+    with pytest.raises(GeoJSONError, match=r"nothere\.geojson: cannot read the file: No such file"):
+        read_geojson(tmp_path / "nothere.geojson")
+    blob = tmp_path / "blob.geojson"
+    blob.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(GeoJSONError, match=r"blob\.geojson: cannot read the file"):
+        read_geojson(blob)

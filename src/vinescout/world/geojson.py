@@ -164,7 +164,11 @@ def read_geojson(path: str | os.PathLike) -> World:
 
 def load_geojson(path: str | os.PathLike) -> tuple[World, list[dict]]:
     """The ``World`` stored at ``path`` and its extra features, in file order."""
-    text = Path(path).read_text(encoding="utf-8")
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
+        raise GeoJSONError(f"{path}: cannot read the file: {reason}") from None
     try:
         obj = json.loads(text)
     except json.JSONDecodeError as e:
