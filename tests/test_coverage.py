@@ -101,3 +101,15 @@ def test_bad_spec_is_rejected_with_the_field_named():
         CoverageSpec(aisles_per_pass=0)
     with pytest.raises(ValueError, match="waypoint_spacing"):
         CoverageSpec(waypoint_spacing=-1)
+
+
+def test_non_parallel_rows_are_refused_with_the_row_named():
+    from dataclasses import replace
+
+    from vinescout.world.model import VineRow
+
+    world = generate_vineyard("env1")
+    rows = list(world.rows)
+    rows[2] = VineRow(rows[2].start, (rows[2].end[0], rows[2].end[1] + 2.0), rows[2].canopy_width)
+    with pytest.raises(ValueError, match=r"rows\[2\] is not parallel"):
+        plan_coverage(replace(world, rows=tuple(rows)))

@@ -137,6 +137,17 @@ def vineyard_aisles(world: World, turn_margin: float = 1.0, boundary_margin: flo
     n = np.array([-u[1], u[0]])
     starts = np.array([r.start for r in world.rows], dtype=float)
     ends = np.array([r.end for r in world.rows], dtype=float)
+    d = ends - starts
+    lengths = np.linalg.norm(d, axis=1)
+    sin_off = np.abs(d[:, 0] * u[1] - d[:, 1] * u[0]) / np.maximum(lengths, 1e-12)
+    skew = np.flatnonzero((sin_off > math.sin(math.radians(2.0))) | (lengths == 0))
+    if len(skew):
+        i = int(skew[0])
+        raise ValueError(
+            f"world {world.name!r}: rows[{i}] is not parallel to rows[0] (off by "
+            f"{math.degrees(math.asin(min(1.0, sin_off[i]))):.1f} deg); the coverage planner "
+            "needs a block of parallel rows: split the field into blocks"
+        )
     flip = (ends - starts) @ u < 0  # make every row point along u
     starts[flip], ends[flip] = ends[flip].copy(), starts[flip].copy()
     order = np.argsort(starts @ n)
