@@ -1,1 +1,10 @@
-"""Pest detector: SSDLite-MobileNetV3 at 320x240, training, COCO evaluation, ONNX export and runtime."""
+"""Pest detector: SSDLite-MobileNetV3 at 320x240, training, COCO evaluation, ONNX export and runtime.
+
+``from vinescout.detection import Detector`` needs only numpy, Pillow, onnx and
+onnxruntime (no torch); training, evaluation and export import torch when called.
+"""
+
+from vinescout.detection.classes import CLASSES, INPUT_WH
+from vinescout.detection.runtime import Detections, Detector, ModelError
+
+__all__ = ["CLASSES", "INPUT_WH", "Detections", "Detector", "ModelError"]

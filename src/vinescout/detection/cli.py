@@ -1,5 +1,334 @@
 """``vinescout detect ...`` commands (heavy imports happen inside the commands)."""
 
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import List, Optional
+
 import typer
 
 app = typer.Typer(help="Pest detector: synthesize data, train, evaluate, export, run.", no_args_is_help=True)
+
+
+def _friendly(fn):
+    """Known input errors (bad model, bad data, bad image) end with one clear line, exit 2."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except (FileNotFoundError, ValueError, KeyError) as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(2) from exc
+
+    return wrapper
+
+
+def _echo_json(obj) -> None:
+    typer.echo(json.dumps(obj, indent=2))
+
+
+@app.command()
+@_friendly
+def synth(
+    n: int = typer.Option(100, "--n", help="number of images"),
+    seed: int = typer.Option(0, "--seed"),
+    out: Path = typer.Option(..., "--out", help="output folder (images/ + annotations.json)"),
+    width: int = typer.Option(320, "--width"),
+    height: int = typer.Option(240, "--height"),
+) -> None:
+    """Synthetic beetles on vine leaves (test/demo data, not field images); COCO JSON."""
+    from vinescout.detection.synth import SynthConfig, generate
+
+    path = generate(n, seed, out, SynthConfig(width=width, height=height), progress=n >= 200)
+    typer.echo(str(path))
+
+
+@app.command()
+@_friendly
+def train(
+    data: Path = typer.Option(..., "--data", help="COCO JSON / folder with annotations.json, YOLO or VOC folder"),
+    out: Path = typer.Option(Path("runs/detector"), "--out"),
+    recipe: str = typer.Option("paper", "--recipe", help="paper (default: fine-tuning recipe) or demo (from scratch)"),
+    epochs: Optional[int] = typer.Option(None, "--epochs"),
+    batch_size: Optional[int] = typer.Option(None, "--batch-size"),
+    lr: Optional[float] = typer.Option(None, "--lr"),
+    seed: Optional[int] = typer.Option(None, "--seed"),
+    device: Optional[str] = typer.Option(None, "--device", help="cpu or cuda"),
+    threads: Optional[int] = typer.Option(None, "--threads"),
+    pretrained: Optional[Path] = typer.Option(None, "--pretrained", help="local torchvision SSDLite COCO checkpoint"),
+    val_every: Optional[int] = typer.Option(None, "--val-every"),
+    max_steps_per_epoch: Optional[int] = typer.Option(None, "--max-steps-per-epoch"),
+    resume: bool = typer.Option(False, "--resume", help="continue from OUT/last.pt"),
+    progress: bool = typer.Option(True, "--progress/--no-progress"),
+) -> None:
+    """Train the detector; checkpoint each epoch, CSV log, --resume after an interruption."""
+    from vinescout.detection.train import recipe as make_recipe
+    from vinescout.detection.train import train as run_train
+
+    cfg = make_recipe(recipe, data=str(data), out=str(out), epochs=epochs, batch_size=batch_size, lr=lr, seed=seed,
+                      device=device, threads=threads, pretrained=str(pretrained) if pretrained else None,
+                      val_every=val_every, max_steps_per_epoch=max_steps_per_epoch)
+    res = run_train(cfg, resume=resume, progress=progress)
+    typer.echo(json.dumps(res["final"]))
+
+
+@app.command()
+@_friendly
+def info(
+    json_out: bool = typer.Option(False, "--json", help="machine-readable output"),
+    width: int = typer.Option(320, "--width"),
+    height: int = typer.Option(240, "--height"),
+) -> None:
+    """Parameters and MACs (backbone + head) at our input, and for torchvision's 91-class
+    COCO configuration at 320x320 (what torchvision and the paper's Table 1 quote)."""
+    from vinescout.detection.model import model_info
+
+    res = model_info((width, height))
+    if json_out:
+        _echo_json(res)
+        return
+    ref = res["coco_reference"]
+    typer.echo(f"ours:  {res['num_classes']} classes + background at {width}x{height}: "
+               f"{res['params'] / 1e6:.3f} M params, {res['macs'] / 1e6:.1f} M MACs")
+    typer.echo(f"COCO:  91 labels at 320x320: {ref['params'] / 1e6:.3f} M params, {ref['macs'] / 1e6:.1f} M MACs "
+               f"(torchvision publishes 3.44 M and 0.58 GFLOPS; the paper's Table 1 uses those)")
+    typer.echo("The class head shrinks with 4 labels instead of 91 and 240 rows instead of 320 cut the MACs.")
+
+
+def _load_predictor(model: str, threads: int):
+    """(predict(samples) -> predictions, classes, description) for an ONNX file, a torch
+    checkpoint or 'demo'."""
+    from vinescout.detection.evaluate import predict_detector, predict_torch
+    from vinescout.detection.runtime import Detector, resolve_model
+
+    path = resolve_model(model)
+    if path.suffix in (".pt", ".pth"):
+        import torch
+
+        from vinescout.detection.train import load_trained
+
+        torch.set_num_threads(threads)
+        m, classes, _ = load_trained(path)
+        return (lambda s: predict_torch(m, s)), classes, {"model": str(path), "backend": "torch_fp32"}
+    det = Detector(path, threads=threads)
+    return (lambda s: predict_detector(det, s)), det.classes, {"model": str(path), "backend": f"ort_{det.precision}"}
+
+
+def _samples(data: Path, split_name: str, seed: int, classes):
+    from vinescout.detection.datasets import read_dataset, split
+
+    ds = read_dataset(data, classes=classes)
+    if split_name == "all":
+        return ds.samples, ds
+    tr, te = split(ds.samples, 0.8, seed)
+    return (tr if split_name == "train" else te), ds
+
+
+@app.command("eval")
+@_friendly
+def eval_cmd(
+    model: str = typer.Option("demo", "--model", help="ONNX file, torch model.pt, or 'demo' (the shipped model)"),
+    data: Path = typer.Option(..., "--data", help="dataset folder or COCO JSON"),
+    split_name: str = typer.Option("all", "--split", help="all | train | test (the deterministic 80/20 split)"),
+    seed: int = typer.Option(0, "--seed", help="split seed"),
+    out: Optional[Path] = typer.Option(None, "--out", help="folder for eval.json, table4.txt, PR and confusion plots"),
+    threads: int = typer.Option(2, "--threads"),
+    json_out: bool = typer.Option(False, "--json"),
+) -> None:
+    """COCO mAP@0.5 overall, per class and per relative box size (paper Table 4 layout)."""
+    from vinescout.detection.classes import CLASSES
+    from vinescout.detection.evaluate import coco_map, confusion_matrix
+    from vinescout.detection.report import table4
+    from vinescout.detection.train import run_metadata
+
+    predict, classes, desc = _load_predictor(model, threads)
+    samples, _ = _samples(data, split_name, seed, classes or CLASSES)
+    preds = predict(samples)
+    res = coco_map(samples, preds, classes)
+    cm = confusion_matrix(samples, preds, len(classes))
+    if out is not None:
+        from vinescout.detection.plots import plot_confusion, plot_pr_curves
+        from vinescout.io import atomic_write_json, atomic_write_text
+
+        meta = run_metadata({"model": desc["model"], "backend": desc["backend"], "data": str(data), "split": split_name,
+                             "seed": seed, "threads": threads})
+        atomic_write_json(out / "eval.json", {**meta, "result": res, "confusion": cm.tolist(), "classes": list(classes)})
+        atomic_write_text(out / "table4.txt", table4(res) + "\n")
+        plot_pr_curves(res, out / "pr_curves.png")
+        plot_confusion(cm, classes, out / "confusion.png")
+    if json_out:
+        _echo_json({"map50": res["map50"], "per_class": res["per_class"], "per_size": res["per_size"],
+                    "per_class_size": res["per_class_size"], "num_images": res["num_images"], **desc})
+    else:
+        typer.echo(f"{desc['backend']} {desc['model']} on {len(samples)} images: mAP@0.5 = {res['map50']:.3f}")
+        typer.echo(table4(res))
+
+
+@app.command()
+@_friendly
+def export(
+    model: Path = typer.Option(..., "--model", help="trained model.pt (or last.pt)"),
+    calib: Path = typer.Option(..., "--calib", help="dataset whose training split calibrates int8"),
+    out: Path = typer.Option(..., "--out", help="folder for detector_{fp32,fp16,int8}.onnx"),
+    calib_n: int = typer.Option(128, "--calib-n", help="number of calibration images"),
+    seed: int = typer.Option(0, "--seed"),
+    per_channel: bool = typer.Option(True, "--per-channel/--per-tensor"),
+    decompose_hardswish: bool = typer.Option(True, "--decompose-hardswish/--keep-hardswish"),
+) -> None:
+    """Export backbone + head to ONNX (float32), then float16 and static int8."""
+    import shutil
+
+    import numpy as np
+
+    from vinescout.detection.datasets import read_dataset, split
+    from vinescout.detection.export import export_all
+    from vinescout.detection.train import load_trained, run_metadata
+    from vinescout.io import atomic_write_json
+
+    m, classes, wh = load_trained(model)
+    train_s, _ = split(read_dataset(calib, classes=classes).samples, 0.8, seed)
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(len(train_s), size=min(calib_n, len(train_s)), replace=False)
+    images = [train_s[i].image for i in sorted(pick)]
+    files = export_all(m, out, images, classes, wh, per_channel=per_channel, decompose_hardswish=decompose_hardswish)
+    if model.resolve() != (out / "model.pt").resolve():
+        shutil.copyfile(model, out / "model.pt")
+    meta = run_metadata({"model": str(model), "calib": str(calib), "calib_n": len(images), "seed": seed,
+                         "per_channel": per_channel, "decompose_hardswish": decompose_hardswish})
+    meta["files"] = {k: {"path": str(v), "bytes": v.stat().st_size} for k, v in files.items()}
+    atomic_write_json(out / "export.json", meta)
+    for k, v in files.items():
+        typer.echo(f"{k}: {v} ({v.stat().st_size / 1e6:.2f} MB)")
+
+
+@app.command()
+@_friendly
+def predict(
+    images: List[Path] = typer.Argument(..., help="image files"),
+    out: Path = typer.Option(..., "--out", help="folder for the drawn images and detections.json"),
+    model: str = typer.Option("demo", "--model"),
+    score: float = typer.Option(0.4, "--score", help="score threshold"),
+    threads: int = typer.Option(2, "--threads"),
+) -> None:
+    """Detect beetles and draw the boxes; also writes detections.json."""
+    from vinescout.detection.plots import draw_detections
+    from vinescout.detection.runtime import Detector, load_image
+    from vinescout.io import atomic_write_json
+
+    det = Detector(model, threads=threads, score_thresh=score)
+    results = {}
+    for p in images:
+        rgb = load_image(p)
+        d = det.detect(rgb)
+        draw_detections(rgb, d, out / f"{p.stem}_det.png")
+        results[str(p)] = d.to_list()
+        typer.echo(f"{p}: " + (", ".join(f"{x['class']} {x['score']:.2f}" for x in d.to_list()) or "nothing"))
+    atomic_write_json(out / "detections.json", {"model": str(det.path), "score_thresh": score, "detections": results})
+
+
+@app.command()
+@_friendly
+def bench(
+    model_dir: Optional[Path] = typer.Option(None, "--model-dir", help="folder from `detect export` (default: random weights)"),
+    threads: int = typer.Option(2, "--threads"),
+    runs: int = typer.Option(50, "--runs"),
+    warmup: int = typer.Option(10, "--warmup"),
+    json_out: bool = typer.Option(False, "--json"),
+) -> None:
+    """Frames per second at 320x240, batch 1: torch eager, ONNX Runtime fp32/fp16/int8."""
+    from vinescout.detection.bench import benchmark
+
+    res = benchmark(model_dir, threads=threads, runs=runs, warmup=warmup)
+    if json_out:
+        _echo_json(res["fps"])
+        return
+    for k, v in res["detail"].items():
+        typer.echo(f"{k:<11} {v['fps']:8.1f} fps  ({v['median_ms']:.2f} ms median)")
+    typer.echo(f"int8 / fp32 (ORT) = {res['int8_over_fp32']:.2f}x  [{threads} threads, backbone + head]")
+
+
+@app.command()
+@_friendly
+def report(
+    model_dir: Path = typer.Option(..., "--model-dir", help="folder from `detect export`"),
+    data: Path = typer.Option(..., "--data", help="test set"),
+    out: Optional[Path] = typer.Option(None, "--out", help="folder for deploy.json and table6.txt"),
+    threads: int = typer.Option(2, "--threads"),
+    runs: int = typer.Option(50, "--runs"),
+    json_out: bool = typer.Option(False, "--json"),
+) -> None:
+    """Deployment table (paper Table 6 layout): weights, peak layer memory, latency, mAP."""
+    from vinescout.detection.bench import _time
+    from vinescout.detection.evaluate import coco_map, predict_detector
+    from vinescout.detection.report import onnx_memory, table6
+    from vinescout.detection.runtime import Detector, preprocess
+    from vinescout.detection.train import run_metadata
+    from vinescout.io import atomic_write_json, atomic_write_text
+
+    rows = []
+    samples = None
+    for p in ("fp32", "fp16", "int8"):
+        f = model_dir / f"detector_{p}.onnx"
+        det = Detector(f, threads=threads)
+        if samples is None:
+            samples, _ = _samples(data, "all", 0, det.classes)
+        x, _ = preprocess(samples[0].image, det.input_wh)
+        lat = _time(lambda det=det, x=x: det.raw(x), runs, 10)
+        res = coco_map(samples, predict_detector(det, samples), det.classes)
+        mem = onnx_memory(f)
+        rows.append({"precision": p, "input": f"{det.input_wh[0]}x{det.input_wh[1]}x3", **mem,
+                     "latency_ms": lat["median_ms"], "fps": lat["fps"], "map50": res["map50"],
+                     "per_class": res["per_class"], "per_size": res["per_size"]})
+    text = table6(rows)
+    if out is not None:
+        meta = run_metadata({"model_dir": str(model_dir), "data": str(data), "threads": threads, "runs": runs})
+        atomic_write_json(out / "deploy.json", {**meta, "rows": rows})
+        atomic_write_text(out / "table6.txt", text + "\n")
+    if json_out:
+        _echo_json(rows)
+    else:
+        typer.echo(text)
+
+
+@app.command()
+@_friendly
+def package(
+    export_dir: Path = typer.Option(..., "--export-dir", help="folder from `detect export`"),
+    report_json: Path = typer.Option(..., "--report", help="deploy.json from `detect report` on the unseen test set"),
+    run_dir: Path = typer.Option(..., "--run", help="training folder (config.json, log.csv)"),
+    out: Path = typer.Option(..., "--out", help="destination, e.g. src/vinescout/data"),
+    note: str = typer.Option("synthetic-data weights: trained only on `vinescout detect synth` images; "
+                             "not validated on real beetles", "--note"),
+) -> None:
+    """Copy the int8 model as the package's demo model with its metadata JSON."""
+    import csv
+
+    from vinescout.detection.runtime import DEMO_METADATA, DEMO_MODEL
+    from vinescout.io import atomic_write_bytes, atomic_write_json
+
+    src = export_dir / "detector_int8.onnx"
+    atomic_write_bytes(out / DEMO_MODEL, src.read_bytes())
+    rep = json.loads(report_json.read_text())
+    train_meta = json.loads((run_dir / "config.json").read_text())
+    log = list(csv.DictReader((run_dir / "log.csv").open()))
+    meta = {
+        "note": note,
+        "file": DEMO_MODEL,
+        "bytes": src.stat().st_size,
+        "classes": train_meta["config"]["classes"],
+        "input_wh": train_meta["config"]["input_wh"],
+        "recipe": train_meta["config"],
+        "seed": train_meta["seed"],
+        "train_time_s": round(sum(float(r["time_s"]) for r in log), 1),
+        "epochs": len(log),
+        "train_log": log,
+        "versions": train_meta["versions"],
+        "train_machine": train_meta["machine"],
+        "evaluation": {"data": rep["config"]["data"], "rows": rep["rows"], "machine": rep["machine"]},
+        "export": json.loads((export_dir / "export.json").read_text())["config"],
+    }
+    atomic_write_json(out / DEMO_METADATA, meta)
+    typer.echo(f"{out / DEMO_MODEL} ({meta['bytes'] / 1e6:.2f} MB), {out / DEMO_METADATA}")

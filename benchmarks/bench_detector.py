@@ -1,0 +1,51 @@
+"""Detector throughput at 320x240, batch 1: torch eager and ONNX Runtime fp32 / fp16 / int8.
+
+    python benchmarks/bench_detector.py [--model-dir DIR] [--threads 2] [--runs 100] [--out results.json]
+
+Without ``--model-dir`` a random-weight model is exported (speed does not depend on the
+weights). The result JSON records the machine, versions and settings next to the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model-dir", default=None)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--runs", type=int, default=100)
+    ap.add_argument("--warmup", type=int, default=20)
+    ap.add_argument("--repeats", type=int, default=3, help="whole-benchmark repeats; the best fps per backend is kept")
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--int8-study", action="store_true", help="also time the int8 variants (needs --model-dir and --calib)")
+    ap.add_argument("--calib", default=None, help="dataset for int8 calibration in the study")
+    a = ap.parse_args()
+
+    from vinescout.detection.bench import BACKENDS, benchmark
+    from vinescout.detection.train import run_metadata
+    from vinescout.io import atomic_write_json
+
+    runs = [benchmark(a.model_dir, threads=a.threads, runs=a.runs, warmup=a.warmup) for _ in range(a.repeats)]
+    best = {k: max(r["fps"][k] for r in runs) for k in BACKENDS}
+    res = {**run_metadata(vars(a)), "fps": best, "int8_over_fp32": best["ort_int8"] / best["ort_fp32"],
+           "runs": [r["detail"] for r in runs]}
+    print(json.dumps({"fps": best, "int8_over_fp32": round(res["int8_over_fp32"], 3)}, indent=2))
+    if a.int8_study:
+        from pathlib import Path
+
+        from vinescout.detection.bench import int8_study
+        from vinescout.detection.datasets import read_dataset, split
+
+        train_s, _ = split(read_dataset(a.calib).samples)
+        res["int8_study"] = int8_study(Path(a.model_dir) / "detector_fp32.onnx", [s.image for s in train_s[:64]], a.threads)
+        for k, v in res["int8_study"].items():
+            print(f"{k:<48} {v['median_ms']:7.3f} ms  x{v['speedup_vs_fp32']:.2f}")
+    if a.out:
+        atomic_write_json(a.out, res)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,252 @@
+"""Training: the paper's recipe by default, a from-scratch demo recipe by name.
+
+Resumable: a checkpoint after every epoch holds model, optimizer, epoch and config; the
+learning rate is a pure function of the global step and the data order/augmentation of an
+epoch depend only on (seed, epoch), so an interrupted-then-resumed run follows the same
+trajectory as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io as _io
+import math
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vinescout.detection.classes import CLASSES, INPUT_WH
+from vinescout.io import atomic_write, atomic_write_json, atomic_write_text
+
+
+@dataclass
+class TrainConfig:
+    """Defaults = the paper's fine-tuning recipe (SGD 2.5e-4, momentum 0.9, wd 5e-4,
+    10 warm-up epochs, cosine to 5e-5, 300 epochs)."""
+
+    data: str = ""
+    out: str = "runs/detector"
+    epochs: int = 300
+    batch_size: int = 8
+    optimizer: str = "sgd"  # sgd | adamw
+    lr: float = 2.5e-4
+    momentum: float = 0.9
+    weight_decay: float = 5e-4
+    warmup_epochs: float = 10.0
+    warmup_start_factor: float = 0.01
+    min_lr: float = 5e-5
+    seed: int = 0
+    device: str = "cpu"
+    threads: int | None = None
+    pretrained: str | None = None
+    input_wh: tuple[int, int] = INPUT_WH
+    train_frac: float = 0.8
+    augment: bool = True
+    val_every: int = 0  # epochs between mAP checks on the held-out split (0 = only at the end)
+    max_steps_per_epoch: int | None = None  # for smoke tests
+    recipe: str = "paper"
+    classes: tuple[str, ...] = field(default_factory=lambda: CLASSES)
+
+
+RECIPES: dict[str, dict] = {
+    "paper": {},
+    # From scratch on synthetic images, ~1 h on 2 CPU cores: no pretrained features to
+    # protect, so a much larger step (AdamW), short warm-up, cosine to ~0.
+    "demo": {"optimizer": "adamw", "lr": 2e-3, "weight_decay": 1e-4, "warmup_epochs": 1.0,
+             "min_lr": 2e-5, "batch_size": 16, "epochs": 13, "recipe": "demo"},
+}
+
+
+def recipe(name: str, **overrides) -> TrainConfig:
+    if name not in RECIPES:
+        raise KeyError(f"unknown recipe {name!r}; known: {', '.join(RECIPES)}")
+    cfg = TrainConfig(**{**RECIPES[name], "recipe": name})
+    for k, v in overrides.items():
+        if v is not None:
+            setattr(cfg, k, v)
+    return cfg
+
+
+def lr_at(step: int, steps_per_epoch: int, cfg: TrainConfig) -> float:
+    """Linear warm-up to ``lr`` then cosine decay to ``min_lr`` at the last step."""
+    total = max(1, cfg.epochs * steps_per_epoch)
+    warm = int(round(cfg.warmup_epochs * steps_per_epoch))
+    if step < warm:
+        f = cfg.warmup_start_factor + (1 - cfg.warmup_start_factor) * step / max(1, warm)
+        return cfg.lr * f
+    t = (step - warm) / max(1, total - warm)
+    return cfg.min_lr + 0.5 * (cfg.lr - cfg.min_lr) * (1 + math.cos(math.pi * min(1.0, t)))
+
+
+def run_metadata(cfg: object) -> dict:
+    """Config, seed and code version recorded beside every result."""
+    import importlib.metadata as md
+
+    def ver(pkg: str) -> str | None:
+        try:
+            return md.version(pkg)
+        except md.PackageNotFoundError:
+            return None
+
+    conf = dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else dict(cfg)  # type: ignore[arg-type]
+    return {"config": conf, "seed": conf.get("seed"),
+            "versions": {p: ver(p) for p in ("vinescout", "torch", "torchvision", "onnxruntime", "onnx")},
+            "machine": {"platform": platform.platform(), "processor": platform.processor(), "python": platform.python_version()},
+            "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def _save_torch(path: Path, obj) -> None:
+    import torch
+
+    buf = _io.BytesIO()
+    torch.save(obj, buf)
+    atomic_write(path, lambda p: p.write_bytes(buf.getvalue()))
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    if not rows:
+        return
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    s = _io.StringIO()
+    w = csv.DictWriter(s, fieldnames=keys)
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(path, s.getvalue())
+
+
+def _read_csv(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
+    """Train; returns a summary. Files in ``cfg.out``: config.json, log.csv, last.pt
+    (full checkpoint), model.pt (weights), result.json."""
+    import torch
+
+    from vinescout.detection.augment import (
+        DetectionDataset,
+        collate,
+        eval_transforms,
+        train_transforms,
+    )
+    from vinescout.detection.datasets import read_dataset, split
+    from vinescout.detection.evaluate import coco_map, predict_torch
+    from vinescout.detection.model import build_model
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    ds = read_dataset(cfg.data, classes=cfg.classes)
+    train_s, val_s = split(ds.samples, cfg.train_frac, cfg.seed)
+    if not train_s:
+        raise ValueError(f"{cfg.data}: no training images after the {cfg.train_frac:.0%} split")
+
+    torch.manual_seed(cfg.seed)
+    model = build_model(len(cfg.classes), tuple(cfg.input_wh), cfg.pretrained).to(cfg.device)
+    params = [p for p in model.parameters() if p.requires_grad]
+    if cfg.optimizer == "sgd":
+        opt = torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+    elif cfg.optimizer == "adamw":
+        opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    else:
+        raise ValueError(f"unknown optimizer {cfg.optimizer!r} (sgd, adamw)")
+
+    train_set = DetectionDataset(train_s, train_transforms(tuple(cfg.input_wh)) if cfg.augment else eval_transforms(tuple(cfg.input_wh)))
+    spe = math.ceil(len(train_set) / cfg.batch_size)
+    if len(train_set) > 1 and len(train_set) % cfg.batch_size == 1:
+        spe -= 1  # a last batch of one image breaks BatchNorm on the 1x1 feature map
+    if cfg.max_steps_per_epoch:
+        spe = min(spe, cfg.max_steps_per_epoch)
+
+    start_epoch, log = 0, []
+    ckpt_path = out / "last.pt"
+    if resume and ckpt_path.exists():
+        ck = torch.load(ckpt_path, map_location=cfg.device, weights_only=False)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        start_epoch = int(ck["epoch"])
+        log = [r for r in _read_csv(out / "log.csv") if int(r["epoch"]) <= start_epoch]
+    meta = run_metadata(cfg)
+    meta.update({"num_train": len(train_s), "num_val": len(val_s), "data_issues": [str(i) for i in ds.issues[:200]]})
+    atomic_write_json(out / "config.json", meta)
+
+    for epoch in range(start_epoch, cfg.epochs):
+        model.train()
+        g = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
+        order = torch.randperm(len(train_set), generator=g).tolist()
+        torch.manual_seed(cfg.seed * 7919 + epoch)  # augmentation RNG for this epoch
+        t0 = time.time()
+        sums = {"loss": 0.0, "bbox_regression": 0.0, "classification": 0.0}
+        bar = range(spe)
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(bar, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="step", leave=False)
+        for k in bar:
+            idx = order[k * cfg.batch_size:(k + 1) * cfg.batch_size]
+            if not idx:
+                break
+            imgs, targets = collate([train_set[i] for i in idx])
+            imgs = [im.to(cfg.device) for im in imgs]
+            targets = [{kk: v.to(cfg.device) for kk, v in t.items()} for t in targets]
+            lr = lr_at(epoch * spe + k, spe, cfg)
+            for pg in opt.param_groups:
+                pg["lr"] = lr
+            losses = model(imgs, targets)
+            loss = sum(losses.values())
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"non-finite loss at epoch {epoch + 1} step {k}: {losses}")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sums["loss"] += float(loss.detach())
+            for kk, v in losses.items():
+                sums[kk] += float(v.detach())
+            if progress:
+                bar.set_postfix(loss=f"{sums['loss'] / (k + 1):.3f}", lr=f"{lr:.2e}")  # type: ignore[union-attr]
+        row = {"epoch": epoch + 1, "steps": spe, "lr": lr, **{k: v / spe for k, v in sums.items()},
+               "time_s": round(time.time() - t0, 2)}
+        last = epoch + 1 == cfg.epochs
+        if val_s and ((cfg.val_every and (epoch + 1) % cfg.val_every == 0) or last):
+            row["val_map50"] = coco_map(val_s, predict_torch(model, val_s, device=cfg.device), cfg.classes)["map50"]
+            model.train()
+        log.append(row)
+        _save_torch(ckpt_path, {"model": model.state_dict(), "optimizer": opt.state_dict(), "epoch": epoch + 1,
+                                "config": dataclasses.asdict(cfg)})
+        _write_csv(out / "log.csv", log)
+        if progress:
+            print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
+    _save_torch(out / "model.pt", {"model": model.state_dict(), "classes": list(cfg.classes),
+                                   "input_wh": list(cfg.input_wh), "recipe": cfg.recipe, "seed": cfg.seed})
+    result = {**meta, "final": log[-1] if log else None, "epochs_done": len(log)}
+    atomic_write_json(out / "result.json", result)
+    return result
+
+
+def load_trained(path: str | Path, device: str = "cpu"):
+    """A torch model from ``model.pt`` or ``last.pt`` (classes/input size from the file)."""
+    import torch
+
+    from vinescout.detection.model import build_model
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model file not found: {path}")
+    try:
+        ck = torch.load(path, map_location=device, weights_only=False)
+    except Exception as exc:
+        raise ValueError(f"{path}: not a torch checkpoint ({exc})") from exc
+    if not isinstance(ck, dict) or "model" not in ck:
+        raise ValueError(f"{path}: not a vinescout checkpoint (no 'model' entry)")
+    cfg = ck.get("config", {})
+    classes = tuple(ck.get("classes") or cfg.get("classes") or CLASSES)
+    wh = tuple(ck.get("input_wh") or cfg.get("input_wh") or INPUT_WH)
+    model = build_model(len(classes), wh)  # type: ignore[arg-type]
+    model.load_state_dict(ck["model"])
+    return model.eval(), classes, wh

@@ -1,0 +1,70 @@
+import csv
+
+import pytest
+import torch
+
+from vinescout.detection.train import TrainConfig, lr_at, recipe, train
+
+
+def _cfg(data, out, epochs):
+    return recipe("demo", data=str(data), out=str(out), epochs=epochs, batch_size=2, max_steps_per_epoch=1,
+                  warmup_epochs=1.0, seed=5, threads=None)
+
+
+def test_resume_equals_uninterrupted_run(synth_dir, tmp_path):
+    train(_cfg(synth_dir, tmp_path / "full", 2), progress=False)
+    train(_cfg(synth_dir, tmp_path / "part", 1), progress=False)  # "interrupted" after epoch 1
+    cfg = _cfg(synth_dir, tmp_path / "part", 2)
+    train(cfg, resume=True, progress=False)
+    a = torch.load(tmp_path / "full" / "last.pt", weights_only=False)
+    b = torch.load(tmp_path / "part" / "last.pt", weights_only=False)
+    assert a["epoch"] == b["epoch"] == 2
+    for k, v in a["model"].items():
+        torch.testing.assert_close(v, b["model"][k], msg=k)
+    rows = list(csv.DictReader((tmp_path / "part" / "log.csv").open()))
+    assert [r["epoch"] for r in rows] == ["1", "2"]
+    assert {"loss", "lr", "bbox_regression", "classification", "val_map50"} <= set(rows[0])
+    for f in ("config.json", "result.json", "model.pt"):
+        assert (tmp_path / "part" / f).exists()
+
+
+def test_paper_recipe_is_the_default():
+    c = TrainConfig()
+    assert (c.optimizer, c.lr, c.momentum, c.weight_decay, c.warmup_epochs, c.min_lr, c.epochs) == \
+        ("sgd", 2.5e-4, 0.9, 5e-4, 10.0, 5e-5, 300)
+
+
+def test_lr_schedule_warmup_then_cosine_to_min():
+    c = TrainConfig(epochs=20, warmup_epochs=10)
+    spe = 4
+    lrs = [lr_at(s, spe, c) for s in range(20 * spe)]
+    assert lrs[0] == pytest.approx(2.5e-6)
+    assert max(lrs) == pytest.approx(2.5e-4)
+    assert lrs.index(max(lrs)) == 40
+    assert lrs[-1] == pytest.approx(5e-5, rel=0.01)
+    assert all(a <= b for a, b in zip(lrs[:40], lrs[1:41]))
+    assert all(a >= b for a, b in zip(lrs[40:], lrs[41:]))
+
+
+def test_unknown_recipe():
+    with pytest.raises(KeyError, match="unknown recipe"):
+        recipe("fast")
+
+
+def test_cli_eval_and_export_of_a_trained_model(synth_dir, tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from vinescout.cli import app
+
+    train(_cfg(synth_dir, tmp_path / "run", 1), progress=False)
+    runner = CliRunner()
+    r = runner.invoke(app, ["detect", "eval", "--model", str(tmp_path / "run" / "model.pt"), "--data", str(synth_dir), "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["backend"] == "torch_fp32"
+    r = runner.invoke(app, ["detect", "export", "--model", str(tmp_path / "run" / "model.pt"), "--calib", str(synth_dir),
+                            "--out", str(tmp_path / "exp"), "--calib-n", "2"])
+    assert r.exit_code == 0, r.output
+    meta = json.loads((tmp_path / "exp" / "export.json").read_text())
+    assert set(meta["files"]) == {"fp32", "fp16", "int8"} and (tmp_path / "exp" / "model.pt").exists()
