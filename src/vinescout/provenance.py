@@ -31,14 +31,31 @@ def git_revision() -> str | None:
     return out.stdout.strip() or None
 
 
-def provenance() -> dict:
-    import numpy
+def package_versions(names: tuple[str, ...]) -> dict[str, str | None]:
+    """Installed versions of the named distributions (None where not installed)."""
+    out: dict[str, str | None] = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
 
+
+def machine_info() -> dict[str, str]:
+    return {"platform": platform.platform(), "processor": platform.processor(), "python": platform.python_version()}
+
+
+def utc_now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def provenance(packages: tuple[str, ...] = ("numpy",)) -> dict:
+    """Code version (package + git revision), key dependency versions, machine, time."""
     return {
         "vinescout": package_version(),
         "git": git_revision(),
-        "python": platform.python_version(),
-        "numpy": numpy.__version__,
-        "machine": f"{platform.system()} {platform.machine()}",
-        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "packages": package_versions(packages),
+        "machine": machine_info(),
+        "created_utc": utc_now(),
     }

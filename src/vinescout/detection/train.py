@@ -12,13 +12,13 @@ import csv
 import dataclasses
 import io as _io
 import math
-import platform
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
 from vinescout.io import atomic_write, atomic_write_json, atomic_write_text
+from vinescout.provenance import git_revision, machine_info, package_versions, utc_now
 
 
 @dataclass
@@ -82,19 +82,10 @@ def lr_at(step: int, steps_per_epoch: int, cfg: TrainConfig) -> float:
 
 def run_metadata(cfg: object) -> dict:
     """Config, seed and code version recorded beside every result."""
-    import importlib.metadata as md
-
-    def ver(pkg: str) -> str | None:
-        try:
-            return md.version(pkg)
-        except md.PackageNotFoundError:
-            return None
-
     conf = dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else dict(cfg)  # type: ignore[arg-type]
-    return {"config": conf, "seed": conf.get("seed"),
-            "versions": {p: ver(p) for p in ("vinescout", "torch", "torchvision", "onnxruntime", "onnx")},
-            "machine": {"platform": platform.platform(), "processor": platform.processor(), "python": platform.python_version()},
-            "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    versions = package_versions(("vinescout", "torch", "torchvision", "onnxruntime", "onnx"))
+    return {"config": conf, "seed": conf.get("seed"), "versions": {**versions, "git": git_revision()},
+            "machine": machine_info(), "time_utc": utc_now()}
 
 
 def _save_torch(path: Path, obj) -> None:
