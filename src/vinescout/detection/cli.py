@@ -82,8 +82,10 @@ def info(
     width: int = typer.Option(320, "--width"),
     height: int = typer.Option(240, "--height"),
 ) -> None:
-    """Parameters and MACs (backbone + head) at our input, and for torchvision's 91-class
-    COCO configuration at 320x320 (what torchvision and the paper's Table 1 quote)."""
+    """Parameters and MACs (backbone + head): ours, and torchvision's COCO configuration.
+
+    The 91-class configuration at 320x320 is what torchvision and the paper's Table 1 quote.
+    """
     from vinescout.detection.model import model_info
 
     res = model_info((width, height))
