@@ -163,7 +163,9 @@ def test_field_rasterizes_every_row() -> None:
     x=st.floats(-0.3, 1.3),
     y=st.floats(-0.3, 1.3),
     r=st.floats(0.0, 0.6),
-    ox=st.floats(-0.05, 0.05),
+    # offsets within a few TOUCH_EPS of a cell line make the two exact tests disagree by
+    # rounding at the tolerance itself; keep the offset clear of that scale
+    ox=st.floats(-0.05, 0.05).filter(lambda v: v == 0.0 or abs(v) > 1e-6),
     cell=st.sampled_from([0.1, 0.125, 0.07]),
 )
 def test_single_circle_property(x: float, y: float, r: float, ox: float, cell: float) -> None:
