@@ -6,7 +6,8 @@ import pytest
 
 from vinescout.geometry import Pose, body_to_world
 from vinescout.grid import CellClass, GridSpec
-from vinescout.planning.local import path_blocked, project_destination, replan, source_cell
+from vinescout.grid import local_source_cell as source_cell
+from vinescout.planning.local import path_blocked, project_destination, replan
 from vinescout.planning.local_fixtures import FIXTURES
 
 

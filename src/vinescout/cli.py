@@ -221,7 +221,3 @@ def sensor_speed(
     typer.echo(f"max detectable speed {v.min():.2f}-{v.max():.2f} m/s for distances "
                f"{PAPER_DISTANCES.min():.2f}-{PAPER_DISTANCES.max():.2f} m and object sides "
                f"{PAPER_SIDES.min():.2f}-{PAPER_SIDES.max():.2f} m; wrote {out}")
-
-
-def main() -> None:  # pragma: no cover - entry point
-    app()

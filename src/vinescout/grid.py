@@ -71,6 +71,12 @@ class GridSpec:
         return (c[..., 0] >= 0) & (c[..., 0] < self.shape[0]) & (c[..., 1] >= 0) & (c[..., 1] < self.shape[1])
 
 
+def local_source_cell(grid: GridSpec) -> tuple[int, int]:
+    """The drone's cell in a body-frame local map: middle of the rear edge, (rows // 2, 0)
+    (the paper's source cell, written there as (floor(L_map / L_cell), 0))."""
+    return (grid.shape[0] // 2, 0)
+
+
 def safety_ring(occupied: np.ndarray, cells: int = 2) -> np.ndarray:
     """Cells within ``cells`` (Chebyshev distance) of an occupied cell, occupied ones excluded."""
     from scipy.ndimage import binary_dilation

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from vinescout.geometry import Pose, body_to_world, lookahead_yaw, world_to_body
-from vinescout.grid import CellClass, GridSpec, polyline_cells
+from vinescout.grid import CellClass, GridSpec, local_source_cell, polyline_cells
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import METRIC_W, CostScheme, cell_costs
 
@@ -40,11 +40,6 @@ class LocalPlan:
     metric: str
     source: tuple[int, int]
     destination: tuple[int, int]
-
-
-def source_cell(grid: GridSpec) -> tuple[int, int]:
-    """The drone's cell: middle of the rear edge (paper: (floor(L_map / L_cell) / 2, 0))."""
-    return (grid.shape[0] // 2, 0)
 
 
 def global_path_cells(local_map: LocalMapLike, global_path_xy: np.ndarray) -> np.ndarray:
@@ -77,7 +72,7 @@ def project_destination(local_map: LocalMapLike, target_xy: np.ndarray | tuple[f
     p = world_to_body(local_map.pose, np.asarray(target_xy, dtype=float)[:2])
     x0, x1, y0, y1 = grid.extent
     eps = 1e-6 * grid.cell
-    src = grid.to_metric(source_cell(grid))
+    src = grid.to_metric(local_source_cell(grid))
     if not (x0 <= p[0] < x1 and y0 <= p[1] < y1):
         d = p - src
         t = 1.0
@@ -114,7 +109,7 @@ def replan(
     caller decides what to do: the paper's blockage case).
     """
     costs = cell_costs(local_map.classes, metric, scheme)
-    src = source_cell(local_map.grid)
+    src = local_source_cell(local_map.grid)
     if not np.isfinite(costs[src]):
         costs = costs.copy()
         costs[src] = scheme.safety if metric.upper() == "W" else 0.0

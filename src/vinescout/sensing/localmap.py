@@ -34,7 +34,7 @@ from functools import lru_cache
 import numpy as np
 
 from vinescout.geometry import Pose, body_to_world, world_to_body
-from vinescout.grid import CellClass, GridSpec, polyline_mask, safety_ring
+from vinescout.grid import CellClass, GridSpec, local_source_cell, polyline_mask, safety_ring
 from vinescout.planning.costs import METRIC_W, CostScheme, cell_costs
 from vinescout.sensing.tof import ToFFrame, ToFSensor, ToFSpec
 
@@ -68,7 +68,7 @@ class LocalMapSpec:
     @property
     def source_cell(self) -> tuple[int, int]:
         """The drone's cell (row, col): middle of the rear edge."""
-        return (self.n // 2, 0)
+        return local_source_cell(self.grid)
 
 
 @dataclass(frozen=True, eq=False)
