@@ -73,10 +73,17 @@ def test_bench_json_contract():
     assert all(v > 0 for v in r.values())
 
 
+def test_bench_throughput_mode_and_bad_mode():
+    r = _json(runner.invoke(app, ["detect", "bench", "--mode", "throughput", "--json", "--runs", "2", "--warmup", "1"]))
+    assert set(r) == {"torch_fp32", "ort_fp32", "ort_fp16", "ort_int8"} and all(v > 0 for v in r.values())
+    bad = runner.invoke(app, ["detect", "bench", "--mode", "fastest"])
+    assert bad.exit_code == 2 and "--mode" in bad.output
+
+
 def test_report_table6(tmp_path, onnx_dir, synth_dir):
     r = _json(runner.invoke(app, ["detect", "report", "--model-dir", str(onnx_dir), "--data", str(synth_dir),
                                   "--runs", "2", "--json", "--out", str(tmp_path)]))
-    assert [row["precision"] for row in r] == ["fp32", "fp16", "int8"]
+    assert [row["precision"] for row in r] == ["fp32", "fp16", "int8", "int8-all"]
     w = {row["precision"]: row["weights_kb"] for row in r}
     assert w["fp16"] < 0.6 * w["fp32"] and w["int8"] < 0.4 * w["fp32"]
     assert all(row["peak_kb"] > 320 * 240 * 3 / 1024 for row in r)

@@ -5,7 +5,8 @@ import onnx
 import pytest
 import torch
 
-from vinescout.detection.export import OUTPUT_NAMES, decompose_hard_activations
+from vinescout.detection.export import OUTPUT_NAMES
+from vinescout.detection.graph_rewrite import decompose_hard_activations
 from vinescout.detection.runtime import Detector, preprocess
 
 

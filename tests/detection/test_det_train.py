@@ -67,4 +67,4 @@ def test_cli_eval_and_export_of_a_trained_model(synth_dir, tmp_path):
                             "--out", str(tmp_path / "exp"), "--calib-n", "2"])
     assert r.exit_code == 0, r.output
     meta = json.loads((tmp_path / "exp" / "export.json").read_text())
-    assert set(meta["files"]) == {"fp32", "fp16", "int8"} and (tmp_path / "exp" / "model.pt").exists()
+    assert set(meta["files"]) == {"fp32", "fp16", "int8", "int8_all"} and (tmp_path / "exp" / "model.pt").exists()

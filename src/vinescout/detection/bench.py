@@ -50,17 +50,55 @@ def calibrated_random_model(seed: int = 0, input_wh: tuple[int, int] = INPUT_WH)
     return model.eval()
 
 
+def _throughput(make: Callable[[], Callable[[], object]], streams: int, runs: int, warmup: int) -> dict:
+    """Frames per second of ``streams`` independent single-threaded runners working at once
+    (ONNX Runtime releases the GIL while it runs, so Python threads run truly in parallel)."""
+    import threading
+
+    fns = [make() for _ in range(streams)]
+    for fn in fns:
+        for _ in range(warmup):
+            fn()
+    barrier = threading.Barrier(streams + 1)
+
+    def work(fn) -> None:
+        barrier.wait()
+        for _ in range(runs):
+            fn()
+
+    pool = [threading.Thread(target=work, args=(fn,)) for fn in fns]
+    for t in pool:
+        t.start()
+    barrier.wait()
+    t0 = time.perf_counter()
+    for t in pool:
+        t.join()
+    wall = time.perf_counter() - t0
+    return {"fps": streams * runs / wall, "median_ms": wall / runs * 1e3, "streams": streams, "runs": runs}
+
+
+MODES = ("latency", "throughput")
+
+
 def benchmark(model_dir: str | Path | None = None, threads: int = 2, runs: int = 50, warmup: int = 10,
-              calib_images: list | None = None) -> dict:
+              calib_images: list | None = None, mode: str = "latency") -> dict:
     """fps per backend. ``model_dir`` holds ``model.pt`` and ``detector_{fp32,fp16,int8}.onnx``
-    (from ``vinescout detect export``); without it a random-weight model is exported to a
-    temporary folder (speed does not depend on the weights' values)."""
+    (from ``vinescout detect export``, optionally ``detector_int8_all.onnx``); without it a
+    random-weight model is exported to a temporary folder (speed does not depend on the
+    weights' values).
+
+    ``mode="latency"``: one frame at a time, ``threads`` intra-op threads per frame.
+    ``mode="throughput"``: ``threads`` frames at a time, one thread each (a camera stream
+    processed by ``threads`` workers); ``median_ms`` is then the wall time per frame and worker.
+    """
     import torch
 
     from vinescout.detection.model import RawSSD
     from vinescout.detection.runtime import Detector
 
-    torch.set_num_threads(threads)
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    torch.set_num_threads(threads if mode == "latency" else 1)
     w, h = INPUT_WH
     with tempfile.TemporaryDirectory() as tmp:
         if model_dir is None:
@@ -77,36 +115,69 @@ def benchmark(model_dir: str | Path | None = None, threads: int = 2, runs: int =
 
             d = Path(model_dir)
             model = load_trained(d / "model.pt")[0]
-            files = {p: d / f"detector_{p}.onnx" for p in ("fp32", "fp16", "int8")}
+            files = {p: d / f"detector_{p}.onnx" for p in ("fp32", "fp16", "int8", "int8_all")}
+            if not files["int8_all"].is_file():
+                del files["int8_all"]
         x = np.random.default_rng(0).random((1, 3, h, w), dtype=np.float32)
-        raw = RawSSD(model).eval()
         xt = torch.from_numpy(x)
 
-        def torch_run() -> None:
-            with torch.inference_mode():
-                raw(xt)
+        def torch_runner() -> Callable[[], None]:
+            raw = RawSSD(model).eval()
 
-        out = {"torch_fp32": _time(torch_run, runs, warmup)}
-        for p in ("fp32", "fp16", "int8"):
-            det = Detector(files[p], threads=threads)
-            out[f"ort_{p}"] = _time(lambda det=det: det.raw(x), runs, warmup)
-    return {"fps": {k: round(v["fps"], 2) for k, v in out.items()}, "detail": out, "threads": threads,
+            def run() -> None:
+                with torch.inference_mode():
+                    raw(xt)
+            return run
+
+        def ort_runner(path: Path, n_threads: int) -> Callable[[], object]:
+            det = Detector(path, threads=n_threads)
+            return lambda: det.raw(x)
+
+        out: dict[str, dict] = {}
+        if mode == "latency":
+            out["torch_fp32"] = _time(torch_runner(), runs, warmup)
+            for p, f in files.items():
+                out[f"ort_{p}"] = _time(ort_runner(f, threads), runs, warmup)
+        else:
+            out["torch_fp32"] = _throughput(torch_runner, threads, runs, warmup)
+            for p, f in files.items():
+                out[f"ort_{p}"] = _throughput(lambda f=f: ort_runner(f, 1), threads, runs, warmup)
+    return {"fps": {k: round(out[k]["fps"], 2) for k in BACKENDS}, "detail": out, "threads": threads, "mode": mode,
             "input_wh": [w, h], "batch": 1, "int8_over_fp32": out["ort_int8"]["fps"] / out["ort_fp32"]["fps"],
             "what": "backbone + head (post-processing excluded) for every backend"}
 
 
 INT8_VARIANTS: dict[str, dict] = {
-    "qdq_per_channel_keep_hardswish": {"decompose_hardswish": False},
-    "qdq_per_channel_decomposed": {"fold_scale": False},
-    "qdq_per_channel_decomposed_folded": {},
-    "qdq_per_tensor_decomposed_folded": {"per_channel": False},
-    "qoperator_per_channel_decomposed_folded": {"quant_format": "qop"},
-    "qdq_float_depthwise": {"float_depthwise": True},
+    "quantize_static as is (HardSwish in float)": {"decompose_hardswish": False, "pad_depthwise": False,
+                                                    "float_stem_blocks": 0},
+    "+ HardSwish as Add/Clip/Mul, /6 folded (int8_all)": {"pad_depthwise": False, "float_stem_blocks": 0},
+    "+ depthwise channels padded to 16": {"float_stem_blocks": 0},
+    "+ stem and first block in float32 (shipped int8)": {},
+    "shipped, per-tensor weights": {"per_channel": False},
+    "shipped, QOperator format": {"quant_format": "qop"},
 }
+KNOCKOUT = "diagnostic: HardSwish replaced by ReLU (another network)"
 
 
-def int8_study(fp32_onnx: str | Path, calib_images: list, threads: int = 2, runs: int = 60, warmup: int = 15) -> dict:
-    """Latency of int8 variants against fp32 on ONNX Runtime: what keeps int8 from being faster."""
+def _hardswish_as_relu(src: Path, dst: Path) -> Path:
+    """Not the same function: shows what HardSwish costs in int8 (ReLU fuses into the conv)."""
+    import onnx
+
+    m = onnx.load(str(src))
+    for n in m.graph.node:
+        if n.op_type == "HardSwish":
+            n.op_type = "Relu"
+    onnx.save(m, str(dst))
+    return dst
+
+
+def int8_study(fp32_onnx: str | Path, calib_images: list, threads: int = 2, runs: int = 60, warmup: int = 15,
+               rounds: int = 3) -> dict:
+    """Latency of int8 variants against fp32 on ONNX Runtime: what keeps int8 from being faster.
+
+    Every variant is timed ``rounds`` times, interleaved with the others, and the best median
+    is kept, so a burst of load on the machine does not favour one variant.
+    """
     import onnxruntime as ort
 
     from vinescout.detection.export import quantize_int8
@@ -120,17 +191,25 @@ def int8_study(fp32_onnx: str | Path, calib_images: list, threads: int = 2, runs
                                        "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED}[level]
         return ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
 
-    out: dict[str, dict] = {}
     with tempfile.TemporaryDirectory() as tmp:
         files = {"fp32": Path(fp32_onnx)}
         for name, kw in INT8_VARIANTS.items():
-            files[name] = quantize_int8(fp32_onnx, Path(tmp) / f"{name}.onnx", calib_images, **kw)
-        for name, f in files.items():
-            s = session(f)
-            out[name] = _time(lambda s=s: s.run(None, {"image": x}), runs, warmup)
+            files[name] = quantize_int8(fp32_onnx, Path(tmp) / f"v{len(files)}.onnx", calib_images, **kw)
+        relu = _hardswish_as_relu(Path(fp32_onnx), Path(tmp) / "relu_fp32.onnx")
+        files[KNOCKOUT + ", fp32"] = relu
+        files[KNOCKOUT + ", int8"] = quantize_int8(relu, Path(tmp) / "relu_int8.onnx", calib_images)
+        shipped = "+ stem and first block in float32 (shipped int8)"
+        sessions = {k: session(f) for k, f in files.items()}
         for lvl, nt in (("extended", threads), ("all", 1)):
-            for name in ("fp32", "qdq_per_channel_decomposed_folded"):
-                s = session(files[name], lvl, nt)
-                out[f"{name}@{lvl},{nt}thr"] = _time(lambda s=s: s.run(None, {"image": x}), runs, warmup)
-    base = out["fp32"]["median_ms"]
-    return {k: {"median_ms": round(v["median_ms"], 3), "speedup_vs_fp32": round(base / v["median_ms"], 3)} for k, v in out.items()}
+            for name in ("fp32", shipped):
+                sessions[f"{name} @ {lvl}, {nt} thread(s)"] = session(files[name], lvl, nt)
+        best: dict[str, dict] = {}
+        for _ in range(rounds):
+            for k, s in sessions.items():
+                r = _time(lambda s=s: s.run(None, {"image": x}), runs, warmup)
+                if k not in best or r["median_ms"] < best[k]["median_ms"]:
+                    best[k] = r
+    base = {k: best["fp32" if "@" not in k else k.replace(shipped, "fp32")]["median_ms"] for k in best}
+    base[KNOCKOUT + ", int8"] = best[KNOCKOUT + ", fp32"]["median_ms"]
+    return {k: {"median_ms": round(v["median_ms"], 3), "speedup_vs_fp32": round(base[k] / v["median_ms"], 3)}
+            for k, v in best.items()}

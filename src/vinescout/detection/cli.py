@@ -179,6 +179,12 @@ def export(
     seed: int = typer.Option(0, "--seed"),
     per_channel: bool = typer.Option(True, "--per-channel/--per-tensor"),
     decompose_hardswish: bool = typer.Option(True, "--decompose-hardswish/--keep-hardswish"),
+    pad_depthwise: bool = typer.Option(True, "--pad-depthwise/--no-pad-depthwise",
+                                       help="zero channels up to a multiple of 16 for the fast int8 depthwise kernel"),
+    float_stem_blocks: int = typer.Option(2, "--float-stem-blocks", min=0,
+                                          help="leading backbone blocks kept float32 in detector_int8.onnx"),
+    int8_all: bool = typer.Option(True, "--int8-all/--no-int8-all",
+                                  help="also write detector_int8_all.onnx (every layer int8, no padding)"),
 ) -> None:
     """Export backbone + head to ONNX (float32), then float16 and static int8."""
     import shutil
@@ -195,11 +201,13 @@ def export(
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(train_s), size=min(calib_n, len(train_s)), replace=False)
     images = [train_s[i].image for i in sorted(pick)]
-    files = export_all(m, out, images, classes, wh, per_channel=per_channel, decompose_hardswish=decompose_hardswish)
+    files = export_all(m, out, images, classes, wh, per_channel=per_channel, decompose_hardswish=decompose_hardswish,
+                       pad_depthwise=pad_depthwise, float_stem_blocks=float_stem_blocks, int8_all=int8_all)
     if model.resolve() != (out / "model.pt").resolve():
         shutil.copyfile(model, out / "model.pt")
     meta = run_metadata({"model": str(model), "calib": str(calib), "calib_n": len(images), "seed": seed,
-                         "per_channel": per_channel, "decompose_hardswish": decompose_hardswish})
+                         "per_channel": per_channel, "decompose_hardswish": decompose_hardswish,
+                         "pad_depthwise": pad_depthwise, "float_stem_blocks": float_stem_blocks, "int8_all": int8_all})
     meta["files"] = {k: {"path": str(v), "bytes": v.stat().st_size} for k, v in files.items()}
     atomic_write_json(out / "export.json", meta)
     for k, v in files.items():
@@ -238,18 +246,22 @@ def bench(
     threads: int = typer.Option(2, "--threads"),
     runs: int = typer.Option(50, "--runs"),
     warmup: int = typer.Option(10, "--warmup"),
+    mode: str = typer.Option("latency", "--mode", help="latency: one frame, THREADS threads; "
+                             "throughput: THREADS frames at once, one thread each"),
     json_out: bool = typer.Option(False, "--json"),
 ) -> None:
     """Frames per second at 320x240, batch 1: torch eager, ONNX Runtime fp32/fp16/int8."""
-    from vinescout.detection.bench import benchmark
+    from vinescout.detection.bench import MODES, benchmark
 
-    res = benchmark(model_dir, threads=threads, runs=runs, warmup=warmup)
+    if mode not in MODES:
+        raise typer.BadParameter(f"--mode must be one of {', '.join(MODES)}, got {mode!r}")
+    res = benchmark(model_dir, threads=threads, runs=runs, warmup=warmup, mode=mode)
     if json_out:
         _echo_json(res["fps"])
         return
     for k, v in res["detail"].items():
-        typer.echo(f"{k:<11} {v['fps']:8.1f} fps  ({v['median_ms']:.2f} ms median)")
-    typer.echo(f"int8 / fp32 (ORT) = {res['int8_over_fp32']:.2f}x  [{threads} threads, backbone + head]")
+        typer.echo(f"{k:<13} {v['fps']:8.1f} fps  ({v['median_ms']:.2f} ms {'median' if mode == 'latency' else 'per frame and worker'})")
+    typer.echo(f"int8 / fp32 (ORT) = {res['int8_over_fp32']:.2f}x  [{mode}, {threads} threads, backbone + head]")
 
 
 @app.command()
@@ -272,8 +284,10 @@ def report(
 
     rows = []
     samples = None
-    for p in ("fp32", "fp16", "int8"):
+    for p in ("fp32", "fp16", "int8", "int8_all"):
         f = model_dir / f"detector_{p}.onnx"
+        if p == "int8_all" and not f.is_file():
+            continue  # optional: written by `detect export` unless --no-int8-all
         det = Detector(f, threads=threads)
         if samples is None:
             samples, _ = _samples(data, "all", 0, det.classes)
@@ -281,7 +295,7 @@ def report(
         lat = _time(lambda det=det, x=x: det.raw(x), runs, 10)
         res = coco_map(samples, predict_detector(det, samples), det.classes)
         mem = onnx_memory(f)
-        rows.append({"precision": p, "input": f"{det.input_wh[0]}x{det.input_wh[1]}x3", **mem,
+        rows.append({**mem, "precision": p.replace("_", "-"), "input": f"{det.input_wh[0]}x{det.input_wh[1]}x3",
                      "latency_ms": lat["median_ms"], "fps": lat["fps"], "map50": res["map50"],
                      "per_class": res["per_class"], "per_size": res["per_size"]})
     text = table6(rows)

@@ -58,6 +58,9 @@ def export_onnx(model, path: str | Path, classes: Sequence[str] = CLASSES, input
         torch.onnx.export(raw, (torch.zeros(1, 3, h, w),), buf, input_names=[INPUT_NAME], output_names=list(OUTPUT_NAMES),
                           opset_version=opset, dynamo=False, do_constant_folding=True)
     m = onnx.load_from_string(buf.getvalue())
+    from vinescout.detection.graph_rewrite import fold_input_scale
+
+    fold_input_scale(m)  # exact: the normalisation's "/ std" lives in the first conv's weights
     _set_metadata(m, classes, input_wh, "fp32")
     return _save_onnx(m, Path(path))
 
@@ -83,16 +86,38 @@ def calibration_batches(images: Iterable[str | Path], input_wh: tuple[int, int] 
     return [preprocess(p, input_wh)[0] for p in images]
 
 
+FLOAT_STEM_BLOCKS = 2  # stem convolution + first inverted-residual block stay float32 in the CPU int8 model
+
+
+def stem_cut_tensor(model, blocks: int) -> str:
+    """The tensor entering backbone block ``blocks`` (node names follow torchvision's modules:
+    ``/backbone/features.0/features.0.<k>/...``); everything it depends on is "the stem"."""
+    key = f"/backbone/features.0/features.0.{blocks}/"
+    for n in model.graph.node:
+        if key in n.name:
+            return n.input[0]
+    raise ValueError(f"no node of backbone block {blocks} ({key!r}) in the graph: not a vinescout SSDLite export")
+
+
 def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str | Path], per_channel: bool = True,
                   quant_format: str = "qdq", decompose_hardswish: bool = True, calibrate_method: str = "minmax",
-                  float_depthwise: bool = False, weight_type: str = "int8", fold_scale: bool = True) -> Path:
+                  weight_type: str = "int8", fold_scale: bool = True, pad_depthwise: bool = True,
+                  float_stem_blocks: int = FLOAT_STEM_BLOCKS) -> Path:
     """Static post-training int8 quantization with ONNX Runtime, calibrated on images.
 
-    ``decompose_hardswish``: ONNX Runtime has no int8 HardSwish/HardSigmoid kernels, so the
-    quantizer leaves them in float with dequantize/quantize pairs around every one (a third of
-    the run time). Rewriting ``HardSwish(x)`` as ``x * Clip(x + 3, 0, 6) / 6`` and
-    ``HardSigmoid(x)`` as ``Clip(x + 3, 0, 6) / 6`` lets Add/Mul/Clip run on int8
-    (QLinearAdd/QLinearMul), the same function on every input.
+    The defaults are the fastest exact configuration on ONNX Runtime's CPU provider (each
+    step measured in docs/detection.md, "What stops int8"):
+
+    * ``decompose_hardswish``: ONNX Runtime has no int8 HardSwish/HardSigmoid kernels, so
+      the quantizer would leave them in float with dequantize/quantize pairs around every
+      one; as Add/Clip/Mul they run on int8 (``fold_scale`` moves their ``/ 6`` into the
+      next convolutions, the SE blocks' ``+ 3`` goes into the fc2 bias).
+    * ``pad_depthwise``: zero channels up to a multiple of 16 route every depthwise
+      convolution to the fast symmetric int8 kernel.
+    * ``float_stem_blocks``: the stem convolution (3 input channels) and the first block
+      (16-channel depthwise) stay float32, where ONNX Runtime's NCHWc kernels with fused
+      HardSwish beat its int8 ones; 0 quantizes every layer (smallest peak memory, the
+      configuration of a microcontroller target).
     """
     import tempfile
 
@@ -106,22 +131,23 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
     )
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
+    from vinescout.detection import graph_rewrite as gr
+
     if not calib_images:
         raise ValueError("int8 calibration needs at least one image")
     m = onnx.load(str(src))
     meta = {p.key: p.value for p in m.metadata_props}
     wh = tuple(json.loads(meta["input_wh"]))
+    gr.fold_input_scale(m)  # no-op for files written by export_onnx, which already folds it
+    if pad_depthwise:
+        gr.pad_depthwise_channels(m)
+    gr.name_nodes(m.graph)
+    cut = stem_cut_tensor(m, float_stem_blocks) if float_stem_blocks > 0 else None
+    stem = gr.ancestors(m.graph, cut) if cut else set()
     if decompose_hardswish:
-        m = decompose_hard_activations(m, fold_scale=fold_scale)
+        m = gr.decompose_hard_activations(m, fold_scale=fold_scale, keep=stem)
+        gr.fold_constant_add_into_bias(m)
     batches = calibration_batches(calib_images, wh)  # type: ignore[arg-type]
-    exclude = []
-    if float_depthwise:  # ORT's int8 depthwise kernel is slower than its fp32 one on x86
-        for n in m.graph.node:
-            if not n.name:
-                n.name = f"{n.op_type}_{len(exclude)}_{id(n)}"
-            groups = [a.i for a in n.attribute if a.name == "group"]
-            if n.op_type == "Conv" and groups and groups[0] > 1:
-                exclude.append(n.name)
 
     class _Reader(CalibrationDataReader):
         def __init__(self) -> None:
@@ -135,6 +161,12 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
         pre = Path(tmp) / "pre.onnx"
         onnx.save(m, str(Path(tmp) / "in.onnx"))
         quant_pre_process(str(Path(tmp) / "in.onnx"), str(pre), skip_symbolic_shape=True)
+        exclude: list[str] = []
+        if cut:  # pre-processing may rename or inline nodes: find the stem again by its output
+            p = onnx.load(str(pre))
+            gr.name_nodes(p.graph)
+            exclude = sorted(gr.ancestors(p.graph, cut))
+            onnx.save(p, str(pre))
         out = Path(tmp) / "q.onnx"
         quantize_static(str(pre), str(out), _Reader(),
                         quant_format=QuantFormat.QDQ if quant_format == "qdq" else QuantFormat.QOperator,
@@ -145,122 +177,30 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
                                           "percentile": CalibrationMethod.Percentile}[calibrate_method])
         q = onnx.load(str(out))
     _set_metadata(q, json.loads(meta["classes"]), wh, "int8")  # type: ignore[arg-type]
+    p = q.metadata_props.add()
+    p.key, p.value = "float_stem_blocks", str(int(float_stem_blocks))
     return _save_onnx(q, Path(dst))
 
 
-def decompose_hard_activations(model, fold_scale: bool = True):
-    """Replace HardSwish / HardSigmoid nodes with Add, Clip, Mul (quantizable) equivalents.
-
-    ``fold_scale``: the ``/ 6`` of each decomposed activation is moved into the weights of
-    the convolutions downstream (every path to them is linear: pooling, ReLU, products
-    with an unscaled tensor), which removes half of the element-wise products.
-    """
-    import onnx
-    from onnx import helper, numpy_helper
-
-    g = model.graph
-    consts = {"vs_three": 3.0, "vs_zero": 0.0, "vs_six": 6.0, "vs_sixth": 1.0 / 6.0}
-    names = {i.name for i in g.initializer}
-    for k, v in consts.items():
-        if k not in names:
-            g.initializer.append(numpy_helper.from_array(np.array(v, dtype=np.float32), k))
-    new_nodes = []
-    for n in g.node:
-        if n.op_type == "HardSigmoid":
-            attrs = {a.name: helper.get_attribute_value(a) for a in n.attribute}
-            if abs(attrs.get("alpha", 0.2) - 1 / 6) > 1e-6 or abs(attrs.get("beta", 0.5) - 0.5) > 1e-6:
-                new_nodes.append(n)  # not the MobileNet variant; keep as is
-                continue
-        if n.op_type in ("HardSwish", "HardSigmoid"):
-            x, y = n.input[0], n.output[0]
-            p = n.name or y
-            new_nodes += [helper.make_node("Add", [x, "vs_three"], [p + "_p3"], name=p + "_add"),
-                          helper.make_node("Clip", [p + "_p3", "vs_zero", "vs_six"], [p + "_r6"], name=p + "_clip")]
-            if n.op_type == "HardSwish":
-                new_nodes += [helper.make_node("Mul", [x, p + "_r6"], [p + "_xr"], name=p + "_mul"),
-                              helper.make_node("Mul", [p + "_xr", "vs_sixth"], [y], name=p + "_div")]
-            else:
-                new_nodes.append(helper.make_node("Mul", [p + "_r6", "vs_sixth"], [y], name=p + "_div"))
-        else:
-            new_nodes.append(n)
-    del g.node[:]
-    g.node.extend(new_nodes)
-    if fold_scale:
-        _fold_sixths(model)
-    onnx.checker.check_model(model)
-    return model
-
-
-_LINEAR_PASS = {"GlobalAveragePool", "AveragePool", "MaxPool", "Relu", "Reshape", "Flatten", "Transpose", "Squeeze",
-                "Unsqueeze", "Identity"}
-
-
-def _downstream_convs(g, tensor: str) -> list | None:
-    """Conv weights that absorb a constant factor on ``tensor``, or None if some path is
-    not linear up to a Conv (then the factor must stay explicit)."""
-    consumers: dict[str, list] = {}
-    for n in g.node:
-        for i, t in enumerate(n.input):
-            consumers.setdefault(t, []).append((n, i))
-    outputs = {o.name for o in g.output}
-    inits = {t.name for t in g.initializer}
-    plan, stack, seen = [], [tensor], set()
-    while stack:
-        t = stack.pop()
-        if t in outputs:
-            return None
-        for n, i in consumers.get(t, []):
-            key = (n.name, i)
-            if key in seen:
-                return None
-            seen.add(key)
-            if n.op_type == "Conv" and i == 0:
-                w = n.input[1]
-                if w not in inits or len(consumers.get(w, [])) != 1:
-                    return None
-                plan.append(w)
-            elif n.op_type in _LINEAR_PASS and i == 0:
-                stack.append(n.output[0])
-            elif n.op_type == "Mul" and n.input[0] != n.input[1]:
-                stack.append(n.output[0])
-            else:
-                return None
-    return plan
-
-
-def _fold_sixths(model) -> int:
-    """Remove ``Mul(t, 1/6)`` nodes whose factor can live in downstream Conv weights."""
-    from onnx import numpy_helper
-
-    g = model.graph
-    folded = 0
-    while True:
-        for n in g.node:
-            if n.op_type == "Mul" and n.input[1] == "vs_sixth":
-                plan = _downstream_convs(g, n.output[0])
-                if plan is not None:
-                    break
-        else:
-            return folded
-        src, dst = n.input[0], n.output[0]
-        inits = {t.name: t for t in g.initializer}
-        for w in plan:
-            arr = numpy_helper.to_array(inits[w]) * np.float32(1.0 / 6.0)
-            inits[w].CopyFrom(numpy_helper.from_array(arr.astype(np.float32), w))
-        g.node.remove(n)
-        for m in g.node:
-            for i, t in enumerate(m.input):
-                if t == dst:
-                    m.input[i] = src
-        folded += 1
-
-
 def export_all(model, out_dir: str | Path, calib_images: Sequence[str | Path], classes: Sequence[str] = CLASSES,
-               input_wh: tuple[int, int] = INPUT_WH, per_channel: bool = True, decompose_hardswish: bool = True) -> dict[str, Path]:
-    """fp32, fp16 and int8 ONNX files in ``out_dir``."""
+               input_wh: tuple[int, int] = INPUT_WH, per_channel: bool = True, decompose_hardswish: bool = True,
+               pad_depthwise: bool = True, float_stem_blocks: int = FLOAT_STEM_BLOCKS,
+               int8_all: bool = True) -> dict[str, Path]:
+    """fp32, fp16 and int8 ONNX files in ``out_dir``.
+
+    ``detector_int8.onnx`` is the CPU model (stem in float32, depthwise channels padded);
+    with ``int8_all`` also ``detector_int8_all.onnx``: every layer int8 and no padding, the
+    configuration whose memory figures compare with a microcontroller deployment.
+    """
     out = Path(out_dir)
     fp32 = export_onnx(model, out / "detector_fp32.onnx", classes, input_wh)
     fp16 = convert_fp16(fp32, out / "detector_fp16.onnx")
-    int8 = quantize_int8(fp32, out / "detector_int8.onnx", calib_images, per_channel=per_channel,
-                         decompose_hardswish=decompose_hardswish)
-    return {"fp32": fp32, "fp16": fp16, "int8": int8}
+    files = {"fp32": fp32, "fp16": fp16}
+    files["int8"] = quantize_int8(fp32, out / "detector_int8.onnx", calib_images, per_channel=per_channel,
+                                  decompose_hardswish=decompose_hardswish, pad_depthwise=pad_depthwise,
+                                  float_stem_blocks=float_stem_blocks)
+    if int8_all:
+        files["int8_all"] = quantize_int8(fp32, out / "detector_int8_all.onnx", calib_images, per_channel=per_channel,
+                                          decompose_hardswish=decompose_hardswish, pad_depthwise=False,
+                                          float_stem_blocks=0)
+    return files

@@ -97,8 +97,20 @@ class RawSSD(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         feats = list(self.backbone((x - self.mean) / self.std).values())
-        out = self.head(feats)
-        return out["bbox_regression"], out["cls_logits"]
+        return (_head_outputs(self.head.regression_head, feats), _head_outputs(self.head.classification_head, feats))
+
+
+def _head_outputs(head: nn.Module, feats: list[torch.Tensor]) -> torch.Tensor:
+    """torchvision's ``SSDScoringHead`` output, (N, sum(H*W*A), K), with one permute and one
+    reshape per level instead of its view/permute/reshape: (N, A*K, H, W) -> (N, H, W, A*K)
+    -> (N, H*W*A, K) orders the elements identically (a test checks), and the exported
+    graph has a third fewer shape nodes."""
+    k = head.num_columns
+    outs = []
+    for module, f in zip(head.module_list, feats):
+        y = module(f)
+        outs.append(y.permute(0, 2, 3, 1).reshape(y.shape[0], -1, k))
+    return torch.cat(outs, dim=1)
 
 
 def count_params(model: nn.Module) -> int:

@@ -32,9 +32,12 @@ def onnx_memory(path: str | Path) -> dict:
     """Weights memory and the paper's peak-layer memory for an ONNX model.
 
     Peak = max over compute nodes (Conv, Gemm, MatMul and their quantized forms) of
-    input + output activations + the node's weights, plus the input image, in the bytes
-    of the model's data type (fp16 = 2, int8 = 1 per element; activations counted at
-    the element size of the model's weights). Q/DQ and shape nodes are not layers.
+    input + output activations + the node's weights, plus the input image. Every tensor
+    counts at the size it is stored in at run time: a QDQ convolution reads the uint8
+    tensor before its DequantizeLinear and writes the uint8 tensor after its
+    QuantizeLinear, its weights are int8 and its bias int32; layers left in float32 (the
+    CPU int8 model's stem) count 4 bytes per element. The input image counts as an 8-bit
+    camera frame for int8 models. Q/DQ and shape nodes are not layers.
     """
     import onnx
     from onnx import numpy_helper, shape_inference
@@ -42,48 +45,55 @@ def onnx_memory(path: str | Path) -> dict:
     m = onnx.load(str(path))
     meta = {p.key: p.value for p in m.metadata_props}
     precision = meta.get("precision", "fp32")
-    act_bytes = {"fp32": 4, "fp16": 2, "int8": 1}.get(precision, 4)
-    inits = {t.name: t for t in m.graph.initializer}
-    weight_bytes = 0
-    for t in m.graph.initializer:
-        a = numpy_helper.to_array(t)
-        weight_bytes += a.nbytes
+    inits = {t.name: numpy_helper.to_array(t) for t in m.graph.initializer}
+    weight_bytes = sum(a.nbytes for a in inits.values())
     mi = shape_inference.infer_shapes(m)
-    shapes: dict[str, int] = {}
+    sizes: dict[str, int] = {}  # tensor -> bytes
     for vi in list(mi.graph.value_info) + list(mi.graph.input) + list(mi.graph.output):
-        dims = [d.dim_value for d in vi.type.tensor_type.shape.dim]
+        tt = vi.type.tensor_type
+        dims = [d.dim_value for d in tt.shape.dim]
         if dims and all(d > 0 for d in dims):
-            shapes[vi.name] = int(np.prod(dims))
-    # trace through DequantizeLinear / Cast to the stored weight tensor
+            itemsize = onnx.helper.tensor_dtype_to_np_dtype(tt.elem_type).itemsize
+            sizes[vi.name] = int(np.prod(dims)) * itemsize
     producers = {o: n for n in m.graph.node for o in n.output}
+    consumers: dict[str, list] = {}
+    for n in m.graph.node:
+        for t in n.input:
+            consumers.setdefault(t, []).append(n)
 
-    def weight_elems(name: str) -> int:
-        seen = 0
-        while name not in inits and name in producers and producers[name].op_type in ("DequantizeLinear", "Cast", "Identity"):
-            name = producers[name].input[0]
-            seen += 1
-            if seen > 4:
+    def stored_input(name: str) -> str:
+        """The tensor behind DequantizeLinear / Cast / Identity chains."""
+        for _ in range(4):
+            p = producers.get(name)
+            if name in inits or p is None or p.op_type not in ("DequantizeLinear", "Cast", "Identity"):
                 break
-        return int(np.prod(numpy_helper.to_array(inits[name]).shape)) if name in inits else 0
+            name = p.input[0]
+        return name
 
-    image_elems = 0
-    for i in m.graph.input:
-        dims = [d.dim_value for d in i.type.tensor_type.shape.dim]
-        image_elems = int(np.prod(dims))
+    def input_bytes(name: str) -> int:
+        name = stored_input(name)
+        return int(inits[name].nbytes) if name in inits else sizes.get(name, 0)
+
+    def output_bytes(name: str) -> int:
+        users = consumers.get(name, [])
+        if users and all(u.op_type == "QuantizeLinear" for u in users):
+            return sizes.get(users[0].output[0], 0)
+        return sizes.get(name, 0)
+
+    image = next(iter(m.graph.input))
+    image_elems = int(np.prod([d.dim_value for d in image.type.tensor_type.shape.dim]))
     layer_ops = {"Conv", "QLinearConv", "ConvInteger", "Gemm", "MatMul", "QLinearMatMul"}
     peak, peak_node = 0, None
     for n in m.graph.node:
         if n.op_type not in layer_ops:
             continue
-        w_el = sum(weight_elems(x) for x in n.input[1:])
-        act_in = shapes.get(n.input[0], 0) if n.input[0] not in inits else 0
-        act_out = sum(shapes.get(o, 0) for o in n.output)
-        total = (act_in + act_out + w_el) * act_bytes
+        total = sum(input_bytes(x) for x in n.input if x) + sum(output_bytes(o) for o in n.output)
         if total > peak:
             peak, peak_node = total, n.name
-    image_bytes = image_elems * (1 if precision == "int8" else act_bytes)  # an 8-bit camera frame for int8
+    image_bytes = image_elems * {"fp32": 4, "fp16": 2, "int8": 1}.get(precision, 4)  # an 8-bit camera frame for int8
     return {"weights_kb": weight_bytes / 1024, "peak_kb": (peak + image_bytes) / 1024, "peak_layer": peak_node,
-            "file_kb": Path(path).stat().st_size / 1024, "precision": precision}
+            "file_kb": Path(path).stat().st_size / 1024, "precision": precision,
+            "float_stem_blocks": int(meta.get("float_stem_blocks", 0))}
 
 
 def table6(rows: Sequence[Mapping]) -> str:
