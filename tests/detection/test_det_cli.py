@@ -104,3 +104,8 @@ def test_demo_model_metadata():
     assert "synthetic" in meta["note"] and meta["classes"] == list(Detector("demo").classes)
     assert {"recipe", "seed", "evaluation", "versions", "input_wh"} <= set(meta)
     assert p.stat().st_size < 5e6
+    # the shipped file is the CPU int8 model, and its recorded evaluation keeps the bounds
+    model_meta = {q.key: q.value for q in __import__("onnx").load(str(p)).metadata_props}
+    assert model_meta["precision"] == "int8" and model_meta["float_stem_blocks"] == "2"
+    maps = {r["precision"]: r["map50"] for r in meta["evaluation"]["rows"]}
+    assert maps["int8"] >= max(0.79, maps["fp32"] - 0.02)

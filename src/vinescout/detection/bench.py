@@ -50,12 +50,13 @@ def calibrated_random_model(seed: int = 0, input_wh: tuple[int, int] = INPUT_WH)
     return model.eval()
 
 
-def _throughput(make: Callable[[], Callable[[], object]], streams: int, runs: int, warmup: int) -> dict:
-    """Frames per second of ``streams`` independent single-threaded runners working at once
-    (ONNX Runtime releases the GIL while it runs, so Python threads run truly in parallel)."""
+def _throughput(fns: list[Callable[[], object]], runs: int, warmup: int) -> dict:
+    """Frames per second of independent single-threaded runners working at once, one per
+    stream (ONNX Runtime and torch release the GIL while they run, so the Python threads
+    run truly in parallel)."""
     import threading
 
-    fns = [make() for _ in range(streams)]
+    streams = len(fns)
     for fn in fns:
         for _ in range(warmup):
             fn()
@@ -77,11 +78,23 @@ def _throughput(make: Callable[[], Callable[[], object]], streams: int, runs: in
     return {"fps": streams * runs / wall, "median_ms": wall / runs * 1e3, "streams": streams, "runs": runs}
 
 
+def best_of_rounds(measures: dict[str, Callable[[], dict]], rounds: int) -> dict[str, dict]:
+    """Run every measurement ``rounds`` times, interleaved, and keep each one's best (highest
+    fps) result: a burst of load on the machine then does not favour one of them."""
+    out: dict[str, dict] = {}
+    for _ in range(rounds):
+        for k, measure in measures.items():
+            r = measure()
+            if k not in out or r["fps"] > out[k]["fps"]:
+                out[k] = r
+    return out
+
+
 MODES = ("latency", "throughput")
 
 
 def benchmark(model_dir: str | Path | None = None, threads: int = 2, runs: int = 50, warmup: int = 10,
-              calib_images: list | None = None, mode: str = "latency") -> dict:
+              calib_images: list | None = None, mode: str = "latency", rounds: int = 3) -> dict:
     """fps per backend. ``model_dir`` holds ``model.pt`` and ``detector_{fp32,fp16,int8}.onnx``
     (from ``vinescout detect export``, optionally ``detector_int8_all.onnx``); without it a
     random-weight model is exported to a temporary folder (speed does not depend on the
@@ -90,6 +103,7 @@ def benchmark(model_dir: str | Path | None = None, threads: int = 2, runs: int =
     ``mode="latency"``: one frame at a time, ``threads`` intra-op threads per frame.
     ``mode="throughput"``: ``threads`` frames at a time, one thread each (a camera stream
     processed by ``threads`` workers); ``median_ms`` is then the wall time per frame and worker.
+    Backends are timed in ``rounds`` interleaved rounds of ``runs`` frames; the best round counts.
     """
     import torch
 
@@ -133,16 +147,16 @@ def benchmark(model_dir: str | Path | None = None, threads: int = 2, runs: int =
             det = Detector(path, threads=n_threads)
             return lambda: det.raw(x)
 
-        out: dict[str, dict] = {}
         if mode == "latency":
-            out["torch_fp32"] = _time(torch_runner(), runs, warmup)
-            for p, f in files.items():
-                out[f"ort_{p}"] = _time(ort_runner(f, threads), runs, warmup)
+            runners = {"torch_fp32": torch_runner()} | {f"ort_{p}": ort_runner(f, threads) for p, f in files.items()}
+            measures = {k: (lambda fn=fn: _time(fn, runs, warmup)) for k, fn in runners.items()}
         else:
-            out["torch_fp32"] = _throughput(torch_runner, threads, runs, warmup)
-            for p, f in files.items():
-                out[f"ort_{p}"] = _throughput(lambda f=f: ort_runner(f, 1), threads, runs, warmup)
+            pools = {"torch_fp32": [torch_runner() for _ in range(threads)]}
+            pools |= {f"ort_{p}": [ort_runner(f, 1) for _ in range(threads)] for p, f in files.items()}
+            measures = {k: (lambda fns=fns: _throughput(fns, runs, warmup)) for k, fns in pools.items()}
+        out = best_of_rounds(measures, rounds)
     return {"fps": {k: round(out[k]["fps"], 2) for k in BACKENDS}, "detail": out, "threads": threads, "mode": mode,
+            "rounds": rounds,
             "input_wh": [w, h], "batch": 1, "int8_over_fp32": out["ort_int8"]["fps"] / out["ort_fp32"]["fps"],
             "what": "backbone + head (post-processing excluded) for every backend"}
 
@@ -155,6 +169,7 @@ INT8_VARIANTS: dict[str, dict] = {
     "+ stem and first block in float32 (shipped int8)": {},
     "shipped, per-tensor weights": {"per_channel": False},
     "shipped, QOperator format": {"quant_format": "qop"},
+    "shipped, uint8 weights": {"weight_type": "uint8"},
 }
 KNOCKOUT = "diagnostic: HardSwish replaced by ReLU (another network)"
 
@@ -203,12 +218,8 @@ def int8_study(fp32_onnx: str | Path, calib_images: list, threads: int = 2, runs
         for lvl, nt in (("extended", threads), ("all", 1)):
             for name in ("fp32", shipped):
                 sessions[f"{name} @ {lvl}, {nt} thread(s)"] = session(files[name], lvl, nt)
-        best: dict[str, dict] = {}
-        for _ in range(rounds):
-            for k, s in sessions.items():
-                r = _time(lambda s=s: s.run(None, {"image": x}), runs, warmup)
-                if k not in best or r["median_ms"] < best[k]["median_ms"]:
-                    best[k] = r
+        best = best_of_rounds({k: (lambda s=s: _time(lambda: s.run(None, {"image": x}), runs, warmup))
+                               for k, s in sessions.items()}, rounds)
     base = {k: best["fp32" if "@" not in k else k.replace(shipped, "fp32")]["median_ms"] for k in best}
     base[KNOCKOUT + ", int8"] = best[KNOCKOUT + ", fp32"]["median_ms"]
     return {k: {"median_ms": round(v["median_ms"], 3), "speedup_vs_fp32": round(base[k] / v["median_ms"], 3)}

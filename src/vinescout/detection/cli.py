@@ -274,30 +274,33 @@ def report(
     runs: int = typer.Option(50, "--runs"),
     json_out: bool = typer.Option(False, "--json"),
 ) -> None:
-    """Deployment table (paper Table 6 layout): weights, peak layer memory, latency, mAP."""
-    from vinescout.detection.bench import _time
+    """Deployment table (paper Table 6 layout): weights, peak layer memory, latency, mAP.
+
+    Latency: best of 3 interleaved rounds of RUNS frames per model, after all evaluations."""
+    from vinescout.detection.bench import _time, best_of_rounds
     from vinescout.detection.evaluate import coco_map, predict_detector
     from vinescout.detection.report import onnx_memory, table6
     from vinescout.detection.runtime import Detector, preprocess
     from vinescout.detection.train import run_metadata
     from vinescout.io import atomic_write_json, atomic_write_text
 
-    rows = []
+    rows, dets = [], {}
     samples = None
     for p in ("fp32", "fp16", "int8", "int8_all"):
         f = model_dir / f"detector_{p}.onnx"
         if p == "int8_all" and not f.is_file():
             continue  # optional: written by `detect export` unless --no-int8-all
-        det = Detector(f, threads=threads)
+        det = dets[p] = Detector(f, threads=threads)
         if samples is None:
             samples, _ = _samples(data, "all", 0, det.classes)
-        x, _ = preprocess(samples[0].image, det.input_wh)
-        lat = _time(lambda det=det, x=x: det.raw(x), runs, 10)
         res = coco_map(samples, predict_detector(det, samples), det.classes)
-        mem = onnx_memory(f)
-        rows.append({**mem, "precision": p.replace("_", "-"), "input": f"{det.input_wh[0]}x{det.input_wh[1]}x3",
-                     "latency_ms": lat["median_ms"], "fps": lat["fps"], "map50": res["map50"],
+        rows.append({**onnx_memory(f), "precision": p.replace("_", "-"),
+                     "input": f"{det.input_wh[0]}x{det.input_wh[1]}x3", "map50": res["map50"],
                      "per_class": res["per_class"], "per_size": res["per_size"]})
+    x, _ = preprocess(samples[0].image, dets["fp32"].input_wh)
+    lat = best_of_rounds({p: (lambda d=d: _time(lambda: d.raw(x), runs, 10)) for p, d in dets.items()}, 3)
+    for row, p in zip(rows, dets):
+        row.update(latency_ms=lat[p]["median_ms"], fps=lat[p]["fps"])
     text = table6(rows)
     if out is not None:
         meta = run_metadata({"model_dir": str(model_dir), "data": str(data), "threads": threads, "runs": runs})
