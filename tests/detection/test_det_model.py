@@ -61,3 +61,14 @@ def test_raw_model_output_shapes():
     with torch.no_grad():
         reg, logits = raw(torch.rand(1, 3, 240, 320))
     assert reg.shape == (1, 2454, 4) and logits.shape == (1, 2454, 4)
+
+
+def test_raw_head_flattening_equals_torchvisions_head(random_model):
+    """RawSSD flattens each level with one permute + reshape; torchvision's head uses
+    view/permute/reshape. The element order must be identical (anchors depend on it)."""
+    raw = RawSSD(random_model).eval()
+    x = torch.rand(2, 3, 240, 320, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        reg, cls = raw(x)
+        ref = random_model.head(list(random_model.backbone((x - raw.mean) / raw.std).values()))
+    assert torch.equal(reg, ref["bbox_regression"]) and torch.equal(cls, ref["cls_logits"])
