@@ -68,3 +68,31 @@ def test_cli_eval_and_export_of_a_trained_model(synth_dir, tmp_path):
     assert r.exit_code == 0, r.output
     meta = json.loads((tmp_path / "exp" / "export.json").read_text())
     assert set(meta["files"]) == {"fp32", "fp16", "int8", "int8_all"} and (tmp_path / "exp" / "model.pt").exists()
+
+
+def test_bad_or_missing_device_is_a_clear_error_before_any_work(synth_dir, tmp_path):
+    from vinescout.detection.train import check_device
+
+    check_device("cpu")
+    with pytest.raises(ValueError, match="'cpu', 'cuda' or 'cuda:N'"):
+        check_device("gpu0")
+    if torch.cuda.is_available():
+        with pytest.raises(ValueError, match="CUDA device"):
+            check_device(f"cuda:{torch.cuda.device_count()}")
+    else:
+        cfg = TrainConfig(data=str(synth_dir), out=str(tmp_path / "run"), epochs=1, device="cuda")
+        with pytest.raises(ValueError, match="no CUDA GPU"):
+            train(cfg, progress=False)
+        assert not (tmp_path / "run").exists()  # nothing written
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_cuda_training_step_and_cpu_reload(synth_dir, tmp_path):
+    from vinescout.detection.train import load_trained
+
+    cfg = TrainConfig(data=str(synth_dir), out=str(tmp_path), epochs=1, batch_size=2, max_steps_per_epoch=2,
+                      device="cuda", augment=False)
+    res = train(cfg, progress=False)
+    assert res["epochs_done"] == 1
+    model = load_trained(tmp_path / "model.pt")[0]  # a CUDA-trained model loads on the CPU
+    assert next(model.parameters()).device.type == "cpu"

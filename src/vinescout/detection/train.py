@@ -114,10 +114,31 @@ def _read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def check_device(device: str) -> None:
+    """``cpu``, ``cuda`` or ``cuda:N`` that this torch build can use, else a clear error
+    before any work (torch would fail deep inside the first ``.to()``)."""
+    import re
+
+    import torch
+
+    m = re.fullmatch(r"cuda(?::(\d+))?", device)
+    if device == "cpu":
+        return
+    if m is None:
+        raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
+    if not torch.cuda.is_available():
+        build = f"CUDA {torch.version.cuda}" if torch.version.cuda else "a CPU-only build"
+        raise ValueError(f"device {device!r}: no CUDA GPU is usable here (torch {torch.__version__}, {build})")
+    if m.group(1) is not None and int(m.group(1)) >= torch.cuda.device_count():
+        raise ValueError(f"device {device!r}: only {torch.cuda.device_count()} CUDA device(s) here")
+
+
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
     """Train; returns a summary. Files in ``cfg.out``: config.json, log.csv, last.pt
     (full checkpoint), model.pt (weights), result.json."""
     import torch
+
+    check_device(cfg.device)
 
     from vinescout.detection.augment import (
         DetectionDataset,
