@@ -131,3 +131,11 @@ def test_peak_memory_counts_the_stored_size_of_each_tensor(onnx_dir):
     # the CPU model's float32 stem is its largest layer
     assert "features.0.1/" in mem["int8"]["peak_layer"] and mem["int8"]["peak_kb"] > mem["int8_all"]["peak_kb"]
     assert json.dumps(mem)  # plain data
+
+
+def test_export_with_an_impossible_stem_writes_nothing(random_model, synth_dir, tmp_path):
+    from vinescout.detection.export import export_all
+
+    with pytest.raises(ValueError, match="blocks 0..13"):
+        export_all(random_model, tmp_path, sorted((synth_dir / "images").glob("*.jpg"))[:2], float_stem_blocks=99)
+    assert list(tmp_path.iterdir()) == []

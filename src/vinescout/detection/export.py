@@ -92,11 +92,17 @@ FLOAT_STEM_BLOCKS = 2  # stem convolution + first inverted-residual block stay f
 def stem_cut_tensor(model, blocks: int) -> str:
     """The tensor entering backbone block ``blocks`` (node names follow torchvision's modules:
     ``/backbone/features.0/features.0.<k>/...``); everything it depends on is "the stem"."""
+    import re
+
     key = f"/backbone/features.0/features.0.{blocks}/"
     for n in model.graph.node:
         if key in n.name:
             return n.input[0]
-    raise ValueError(f"no node of backbone block {blocks} ({key!r}) in the graph: not a vinescout SSDLite export")
+    found = {int(m.group(1)) for n in model.graph.node if (m := re.search(r"/backbone/features\.0/features\.0\.(\d+)/", n.name))}
+    if not found:
+        raise ValueError("the graph has no '/backbone/features.0/features.0.<k>/' nodes: not a vinescout SSDLite export")
+    raise ValueError(f"float_stem_blocks={blocks}: the backbone's first stage has blocks 0..{max(found)}, "
+                     f"so at most {max(found)} can stay float")
 
 
 def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str | Path], per_channel: bool = True,
@@ -192,15 +198,23 @@ def export_all(model, out_dir: str | Path, calib_images: Sequence[str | Path], c
     with ``int8_all`` also ``detector_int8_all.onnx``: every layer int8 and no padding, the
     configuration whose memory figures compare with a microcontroller deployment.
     """
+    import shutil
+    import tempfile
+
     out = Path(out_dir)
-    fp32 = export_onnx(model, out / "detector_fp32.onnx", classes, input_wh)
-    fp16 = convert_fp16(fp32, out / "detector_fp16.onnx")
-    files = {"fp32": fp32, "fp16": fp16}
-    files["int8"] = quantize_int8(fp32, out / "detector_int8.onnx", calib_images, per_channel=per_channel,
-                                  decompose_hardswish=decompose_hardswish, pad_depthwise=pad_depthwise,
-                                  float_stem_blocks=float_stem_blocks)
-    if int8_all:
-        files["int8_all"] = quantize_int8(fp32, out / "detector_int8_all.onnx", calib_images, per_channel=per_channel,
-                                          decompose_hardswish=decompose_hardswish, pad_depthwise=False,
-                                          float_stem_blocks=0)
+    out.mkdir(parents=True, exist_ok=True)
+    # everything is written to a staging folder first: a failure leaves ``out_dir`` as it was
+    with tempfile.TemporaryDirectory(dir=out, prefix=".export-") as tmp:
+        stage = Path(tmp)
+        fp32 = export_onnx(model, stage / "detector_fp32.onnx", classes, input_wh)
+        files = {"fp32": fp32, "fp16": convert_fp16(fp32, stage / "detector_fp16.onnx")}
+        files["int8"] = quantize_int8(fp32, stage / "detector_int8.onnx", calib_images, per_channel=per_channel,
+                                      decompose_hardswish=decompose_hardswish, pad_depthwise=pad_depthwise,
+                                      float_stem_blocks=float_stem_blocks)
+        if int8_all:
+            files["int8_all"] = quantize_int8(fp32, stage / "detector_int8_all.onnx", calib_images,
+                                              per_channel=per_channel, decompose_hardswish=decompose_hardswish,
+                                              pad_depthwise=False, float_stem_blocks=0)
+        for k, f in files.items():
+            files[k] = Path(shutil.move(str(f), str(out / f.name)))
     return files
