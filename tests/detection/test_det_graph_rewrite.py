@@ -116,7 +116,7 @@ def test_stem_cut_of_a_foreign_graph_is_a_clear_error():
     g = helper.make_graph([helper.make_node("Relu", ["x"], ["y"], name="relu")], "g",
                           [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1])],
                           [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1])])
-    with pytest.raises(ValueError, match="backbone block 2"):
+    with pytest.raises(ValueError, match="not a vinescout SSDLite export"):
         stem_cut_tensor(helper.make_model(g), 2)
 
 
