@@ -13,7 +13,6 @@ next to the numbers.
 from __future__ import annotations
 
 import argparse
-import json
 
 
 def main() -> None:
@@ -22,7 +21,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--runs", type=int, default=100)
     ap.add_argument("--warmup", type=int, default=20)
-    ap.add_argument("--repeats", type=int, default=3, help="whole-benchmark repeats; the best fps per backend is kept")
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds per backend; the best round is kept")
     ap.add_argument("--modes", default="latency,throughput")
     ap.add_argument("--out", default=None)
     ap.add_argument("--int8-study", action="store_true", help="also time the int8 variants (needs --model-dir and --calib)")
@@ -40,11 +39,10 @@ def main() -> None:
         ap.error("--int8-study needs --model-dir and --calib")
     res = run_metadata(vars(a))
     for mode in modes:
-        runs = [benchmark(a.model_dir, threads=a.threads, runs=a.runs, warmup=a.warmup, mode=mode)
-                for _ in range(a.repeats)]
-        best = {k: max(r["detail"][k]["fps"] for r in runs) for k in runs[0]["detail"]}
+        r = benchmark(a.model_dir, threads=a.threads, runs=a.runs, warmup=a.warmup, mode=mode, rounds=a.repeats)
+        best = {k: v["fps"] for k, v in r["detail"].items()}
         res[mode] = {"fps": best, "vs_ort_fp32": {k: v / best["ort_fp32"] for k, v in best.items()},
-                     "runs": [r["detail"] for r in runs]}
+                     "detail": r["detail"]}
         print(f"{mode} ({a.threads} threads, best of {a.repeats}):")
         for k, v in best.items():
             print(f"  {k:<13} {v:8.1f} fps   x{v / best['ort_fp32']:.2f} vs ort_fp32")

@@ -22,9 +22,9 @@ INPUT_NAME = "image"
 OUTPUT_NAMES = ("bbox_regression", "cls_logits")
 
 
-def _set_metadata(model, classes: Sequence[str], input_wh: tuple[int, int], precision: str) -> None:
+def _set_metadata(model, classes: Sequence[str], input_wh: tuple[int, int], precision: str, **extra: str) -> None:
     meta = {"format": FORMAT_TAG, "classes": json.dumps(list(classes)), "input_wh": json.dumps(list(input_wh)),
-            "precision": precision}
+            "precision": precision, **extra}
     del model.metadata_props[:]
     for k, v in meta.items():
         p = model.metadata_props.add()
@@ -182,9 +182,8 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
                         calibrate_method={"minmax": CalibrationMethod.MinMax, "entropy": CalibrationMethod.Entropy,
                                           "percentile": CalibrationMethod.Percentile}[calibrate_method])
         q = onnx.load(str(out))
-    _set_metadata(q, json.loads(meta["classes"]), wh, "int8")  # type: ignore[arg-type]
-    p = q.metadata_props.add()
-    p.key, p.value = "float_stem_blocks", str(int(float_stem_blocks))
+    _set_metadata(q, json.loads(meta["classes"]), wh, "int8",  # type: ignore[arg-type]
+                  float_stem_blocks=str(int(float_stem_blocks)))
     return _save_onnx(q, Path(dst))
 
 

@@ -200,9 +200,10 @@ def decompose_hard_activations(model, fold_scale: bool = True, keep: frozenset[s
     return model
 
 
-def _drop_unused_initializers(graph, names: set[str]) -> None:
+def _drop_unused_initializers(graph, names: set[str] | None = None) -> None:
+    """Remove initializers no node reads (only those in ``names`` when given)."""
     used = {t for n in graph.node for t in n.input}
-    for t in [t for t in graph.initializer if t.name in names and t.name not in used]:
+    for t in [t for t in graph.initializer if t.name not in used and (names is None or t.name in names)]:
         graph.initializer.remove(t)
 
 
@@ -368,9 +369,7 @@ def _unshare_conv_params(graph) -> None:
     for n in [n for n in graph.node if n.op_type == "Identity" and n.output[0] not in used
               and n.output[0] not in {o.name for o in graph.output}]:
         graph.node.remove(n)
-    used = {t for n in graph.node for t in n.input}
-    for t in [t for t in graph.initializer if t.name not in used]:
-        graph.initializer.remove(t)
+    _drop_unused_initializers(graph)
 
 
 def pad_depthwise_channels(model, align: int = 16) -> int:
