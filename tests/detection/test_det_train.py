@@ -16,8 +16,8 @@ def test_resume_equals_uninterrupted_run(synth_dir, tmp_path):
     train(_cfg(synth_dir, tmp_path / "part", 1), progress=False)  # "interrupted" after epoch 1
     cfg = _cfg(synth_dir, tmp_path / "part", 2)
     train(cfg, resume=True, progress=False)
-    a = torch.load(tmp_path / "full" / "last.pt", weights_only=False)
-    b = torch.load(tmp_path / "part" / "last.pt", weights_only=False)
+    a = torch.load(tmp_path / "full" / "last.pt", weights_only=True)
+    b = torch.load(tmp_path / "part" / "last.pt", weights_only=True)
     assert a["epoch"] == b["epoch"] == 2
     for k, v in a["model"].items():
         torch.testing.assert_close(v, b["model"][k], msg=k)

@@ -53,15 +53,34 @@ def set_input_size(model: nn.Module, input_wh: tuple[int, int]) -> None:
     model.transform.max_size = max(w, h)
 
 
-def load_checkpoint_state(path: str | Path) -> dict[str, torch.Tensor]:
-    """Read a state dict from a local file (plain, or inside a training checkpoint's "model")."""
+def load_torch_file(path: str | Path, map_location: str = "cpu") -> object:
+    """``torch.load`` that never runs code from the file.
+
+    A ``.pt`` file is a pickle, and an unrestricted unpickler executes whatever callables
+    it names. ``weights_only=True`` restricts it to tensors and plain containers, which is
+    all a vinescout checkpoint holds; anything else is refused with a clear error.
+    """
+    import pickle
+
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint not found: {path}")
     try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        raise ValueError(
+            f"{path}: refused to load: the file holds Python objects other than tensors and plain "
+            f"data, which could run code when unpickled ({first}). Only weights-only checkpoints "
+            "(as `vinescout detect train` writes) are accepted."
+        ) from None
     except Exception as exc:
-        raise ValueError(f"{path}: not a readable torch checkpoint ({exc})") from exc
+        raise ValueError(f"{path}: not a readable torch checkpoint ({type(exc).__name__}: {exc})") from None
+
+
+def load_checkpoint_state(path: str | Path) -> dict[str, torch.Tensor]:
+    """Read a state dict from a local file (plain, or inside a training checkpoint's "model")."""
+    obj = load_torch_file(path)
     if isinstance(obj, dict) and "model" in obj and isinstance(obj["model"], dict):
         obj = obj["model"]
     if not isinstance(obj, dict):

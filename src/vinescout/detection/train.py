@@ -148,7 +148,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     )
     from vinescout.detection.datasets import read_dataset, split
     from vinescout.detection.evaluate import coco_map, predict_torch
-    from vinescout.detection.model import build_model
+    from vinescout.detection.model import build_model, load_torch_file
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -179,8 +179,13 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     start_epoch, log = 0, []
     ckpt_path = out / "last.pt"
     if resume and ckpt_path.exists():
-        ck = torch.load(ckpt_path, map_location=cfg.device, weights_only=False)
-        model.load_state_dict(ck["model"])
+        ck = load_torch_file(ckpt_path, map_location=cfg.device)
+        if not isinstance(ck, dict) or not {"model", "optimizer", "epoch"} <= set(ck):
+            raise ValueError(f"{ckpt_path}: not a vinescout training checkpoint (needs model, optimizer, epoch)")
+        try:
+            model.load_state_dict(ck["model"])
+        except RuntimeError as exc:
+            raise ValueError(f"{ckpt_path}: checkpoint does not fit this model ({str(exc).splitlines()[0]})") from None
         opt.load_state_dict(ck["optimizer"])
         start_epoch = int(ck["epoch"])
         log = [r for r in _read_csv(out / "log.csv") if int(r["epoch"]) <= start_epoch]
@@ -245,20 +250,21 @@ def load_trained(path: str | Path, device: str = "cpu"):
     """A torch model from ``model.pt`` or ``last.pt`` (classes/input size from the file)."""
     import torch
 
-    from vinescout.detection.model import build_model
+    from vinescout.detection.model import build_model, load_torch_file
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"model file not found: {path}")
-    try:
-        ck = torch.load(path, map_location=device, weights_only=False)
-    except Exception as exc:
-        raise ValueError(f"{path}: not a torch checkpoint ({exc})") from exc
+    ck = load_torch_file(path, map_location=device)
     if not isinstance(ck, dict) or "model" not in ck:
         raise ValueError(f"{path}: not a vinescout checkpoint (no 'model' entry)")
     cfg = ck.get("config", {})
     classes = tuple(ck.get("classes") or cfg.get("classes") or CLASSES)
     wh = tuple(ck.get("input_wh") or cfg.get("input_wh") or INPUT_WH)
     model = build_model(len(classes), wh)  # type: ignore[arg-type]
-    model.load_state_dict(ck["model"])
+    try:
+        model.load_state_dict(ck["model"])
+    except RuntimeError as exc:
+        raise ValueError(f"{path}: checkpoint does not fit the detector for {len(classes)} classes "
+                         f"({str(exc).splitlines()[0]})") from None
     return model.eval(), classes, wh
