@@ -41,16 +41,20 @@ def body_to_world(pose: Pose, xy: np.ndarray) -> np.ndarray:
     return np.stack([pose.x + c * p[..., 0] - s * p[..., 1], pose.y + s * p[..., 0] + c * p[..., 1]], axis=-1)
 
 
-def lookahead_yaw(xy: np.ndarray, steps: int = 5) -> np.ndarray:
+def lookahead_yaw(xy: np.ndarray, steps: int = 5, current_yaw: float | None = None) -> np.ndarray:
     """Yaw per point of a path: phi_i = atan2 of the vector to the point ``steps`` ahead
     (or the last point). The last point keeps the previous yaw (its own vector is zero).
+
+    A path with no extent (one point, or all points equal) has no direction of its own:
+    it keeps ``current_yaw`` (the drone's heading), or 0 when that is not given.
     """
     xy = np.asarray(xy, dtype=float)
     n = len(xy)
+    keep = 0.0 if current_yaw is None else float(current_yaw)
     if n == 0:
         return np.zeros(0)
-    if n == 1:
-        return np.zeros(1)
+    if n == 1 or not np.any(xy != xy[0]):
+        return np.full(n, keep)
     ahead = np.minimum(np.arange(n) + steps, n - 1)
     d = xy[ahead] - xy
     yaw = np.arctan2(d[:, 1], d[:, 0])
@@ -59,3 +63,22 @@ def lookahead_yaw(xy: np.ndarray, steps: int = 5) -> np.ndarray:
         if not np.any(d[i]):
             yaw[i] = yaw[i + 1]
     return yaw
+
+
+def arc_lengths(xy: np.ndarray) -> np.ndarray:
+    """Cumulative arc length (N,) of a polyline (N, >=2), starting at 0."""
+    p = np.asarray(xy, dtype=float)[:, :2]
+    if len(p) == 0:
+        return np.zeros(0)
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+
+
+def polyline_window(path: np.ndarray, start: float, length: float) -> np.ndarray:
+    """The vertices of ``path`` (N, k) whose arc length lies in [start, start + length],
+    plus the vertex just before (so the first segment reaches back to ``start``)."""
+    s = arc_lengths(path)
+    if len(s) == 0:
+        return np.asarray(path)[:0]
+    i0 = max(int(np.searchsorted(s, start, side="right")) - 1, 0)
+    i1 = int(np.searchsorted(s, start + length, side="right"))
+    return np.asarray(path)[i0:max(i1, i0 + 1)]

@@ -122,7 +122,7 @@ def replan(
     body = local_map.grid.to_metric(result.path)
     body[0] = (0.0, 0.0)  # start at the drone, not at its cell centre
     xy = body_to_world(local_map.pose, body)
-    yaw = lookahead_yaw(xy, yaw_lookahead)
+    yaw = lookahead_yaw(xy, yaw_lookahead, current_yaw=local_map.pose.yaw)
     waypoints = np.column_stack([xy, np.full(len(xy), altitude), yaw])
     return LocalPlan(
         cells=result.path,

@@ -1,0 +1,178 @@
+"""The closed loop: one drone flies its coverage path in a world it only knows in part.
+
+world + coverage plan + planner + backend + seed -> ``EpisodeResult``. Per control step
+(50 Hz): count the waypoints within reach, apply the end rules, hand a new ToF frame
+(15 Hz) or a finished route to the planner, track the route, step the dynamics, check
+contact with the true geometry. The planner only ever sees the static map, its own
+(optionally noisy) pose estimate and the frames; the barrels are known to the backend
+alone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable
+
+import numpy as np
+
+from vinescout.geometry import Pose
+from vinescout.planning.coverage import CoveragePlan
+from vinescout.sensing.tof import ToFSpec
+from vinescout.sim.backends.base import DroneBackend, make_backend
+from vinescout.sim.planners.base import MissionInfo, Observation, Planner, PlanResult, PlanStatus, make_planner
+from vinescout.sim.tracker import RouteTracker
+from vinescout.sim.types import EndReason, EpisodeConfig, EpisodeResult, Event
+from vinescout.world.model import World
+
+
+def run_episode(
+    world: World,
+    plan: CoveragePlan,
+    planner: Planner | str = "W",
+    *,
+    backend: DroneBackend | str = "kinematic",
+    seed: int = 0,
+    config: EpisodeConfig = EpisodeConfig(),
+    tof: ToFSpec = ToFSpec(),
+    progress: Callable[[float], None] | None = None,
+) -> EpisodeResult:
+    """Fly one episode. ``seed`` drives the ToF noise, the planner's randomness and the
+    pose-estimate noise, each from its own stream. ``progress(t)`` is called about once
+    per simulated second."""
+    pl = make_planner(planner) if isinstance(planner, str) else planner
+    be = make_backend(backend) if isinstance(backend, str) else backend
+    sensor_rng, planner_rng, noise_rng = np.random.default_rng(seed).spawn(3)
+    wps = np.asarray(plan.waypoints, dtype=float)
+    if len(wps) == 0 or len(plan.path) == 0:
+        raise ValueError("run_episode: the coverage plan has no waypoints")
+    mission = MissionInfo(world.with_barrels(()), plan.path, wps, plan.waypoint_index, tof,
+                          float(plan.spec.altitude), config.reach_radius, config.battery_s)
+    x0, y0, z0, yaw0 = (float(v) for v in plan.path[0])
+    state = be.reset(world, Pose(x0, y0, z0, yaw0), config, tof, sensor_rng)
+    dt = config.dt
+    clock = {"sensing": 0.0, "planning": 0.0, "dynamics": 0.0, "collision": 0.0}
+    t_wall = time.perf_counter()
+
+    events: list[Event] = []
+    maps: list = []
+    counts = {"replans": 0, "no_plans": 0, "frames": 0}
+    last_map_t = -math.inf
+
+    def estimate(s) -> Pose:
+        if config.pose_noise_xy == 0 and config.pose_noise_yaw == 0:
+            return s.pose
+        n = noise_rng.standard_normal(3)
+        return Pose(s.x + config.pose_noise_xy * n[0], s.y + config.pose_noise_xy * n[1], s.z,
+                    s.yaw + config.pose_noise_yaw * n[2])
+
+    def apply(res: PlanResult, t: float, s) -> None:
+        nonlocal tracker, last_map_t
+        if res.status is PlanStatus.NEW:
+            tracker = RouteTracker(res.route, config.cruise_speed, config.lookahead)
+            if res.kind not in ("global",):
+                counts["replans"] += 1
+                events.append(Event(t, "replan", s.x, s.y, {"route": res.kind, **res.info}))
+        elif res.status is PlanStatus.NO_PLAN:
+            counts["no_plans"] += 1
+            events.append(Event(t, "no_plan", s.x, s.y, dict(res.info)))
+            tracker = RouteTracker(np.array([[s.x, s.y, s.z, s.yaw]]), config.cruise_speed, config.lookahead)
+        if res.local_map is not None and config.record_maps_every_s is not None \
+                and t - last_map_t >= config.record_maps_every_s - 1e-9:
+            maps.append((t, res.local_map, tracker.route))  # the map and the route flown from then on
+            last_map_t = t
+
+    tracker: RouteTracker | None = None
+    first = pl.reset(mission, planner_rng)
+    if first.status is not PlanStatus.NEW:
+        raise ValueError(f"planner {pl.name!r}: reset() must return a NEW route, got {first.status.value}")
+    apply(first, 0.0, state)
+
+    reached_t = np.full(len(wps), np.nan)
+    wx, wy = wps[:, 0].copy(), wps[:, 1].copy()
+    r2 = config.reach_radius ** 2
+    next_wp = 0
+    last_new_t = 0.0
+    next_frame_t = 0.0
+    period = 1.0 / tof.rate_hz
+    min_call = 1.0 / config.max_replan_hz
+    last_call_t = -math.inf
+    traj: list[tuple[float, ...]] = []
+    end: EndReason | None = None
+    hit: str | None = None
+    next_progress = 1.0
+    n_steps_max = int(math.ceil(config.battery_s / dt)) + 1
+
+    for _ in range(n_steps_max + 1):
+        t = state.t
+        traj.append((t, state.x, state.y, state.z, state.yaw, state.speed))
+        near = ((wx - state.x) ** 2 + (wy - state.y) ** 2) <= r2
+        new = near & np.isnan(reached_t)
+        if new.any():
+            for i in np.flatnonzero(new):
+                reached_t[i] = t
+                events.append(Event(t, "waypoint", float(wx[i]), float(wy[i]), {"index": int(i)}))
+            last_new_t = t
+            while next_wp < len(wps) and not np.isnan(reached_t[next_wp]):
+                next_wp += 1
+        if next_wp >= len(wps):
+            end = EndReason.COMPLETE
+            break
+        if t >= config.battery_s - 1e-9:
+            end = EndReason.BATTERY
+            break
+        if pl.stuck_timeout_s is not None and t - last_new_t >= pl.stuck_timeout_s:
+            end = EndReason.STUCK
+            events.append(Event(t, "stuck", state.x, state.y, {"next_waypoint": next_wp,
+                                                                "since_s": round(t - last_new_t, 3)}))
+            break
+        if progress is not None and t >= next_progress:
+            progress(t)
+            next_progress += 1.0
+
+        frame = None
+        if t >= next_frame_t - 1e-9:
+            c0 = time.perf_counter()
+            frame = be.scan()
+            clock["sensing"] += time.perf_counter() - c0
+            counts["frames"] += 1
+            next_frame_t += period
+        done = tracker.done(state)
+        if frame is not None or (done and t - last_call_t >= min_call - 1e-9):
+            c0 = time.perf_counter()
+            est = estimate(state)
+            if frame is not None:
+                frame = dataclasses.replace(frame, pose=est)
+            obs = Observation(t, est, frame, next_wp, ~np.isnan(reached_t), tracker.route, tracker.progress, done)
+            res = pl.update(obs)
+            last_call_t = t
+            if res.status is PlanStatus.GIVE_UP:
+                end = EndReason.GAVE_UP
+                events.append(Event(t, "give_up", state.x, state.y, dict(res.info)))
+                clock["planning"] += time.perf_counter() - c0
+                break
+            apply(res, t, state)
+            clock["planning"] += time.perf_counter() - c0
+
+        c0 = time.perf_counter()
+        state = be.step(tracker.command(state), dt)
+        c1 = time.perf_counter()
+        hit = be.collision()
+        clock["dynamics"] += c1 - c0
+        clock["collision"] += time.perf_counter() - c1
+        if hit is not None:
+            traj.append((state.t, state.x, state.y, state.z, state.yaw, state.speed))
+            end = EndReason.COLLISION
+            events.append(Event(state.t, "collision", state.x, state.y, {"with": hit}))
+            break
+    if end is None:  # the step budget ran out exactly at the battery limit
+        end = EndReason.BATTERY
+    events.append(Event(traj[-1][0], "end", traj[-1][1], traj[-1][2], {"reason": end.value}))
+    clock["total"] = time.perf_counter() - t_wall
+    return EpisodeResult(
+        planner=pl.name, backend=be.name, seed=seed, trajectory=np.asarray(traj, dtype=float),
+        events=tuple(events), waypoints=wps, reached_t=reached_t, end_reason=end, replans=counts["replans"],
+        no_plans=counts["no_plans"], frames=counts["frames"], config=config, collision_with=hit,
+        maps=tuple(maps), timings_s={k: round(v, 4) for k, v in clock.items()},
+    )

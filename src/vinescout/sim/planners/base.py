@@ -1,0 +1,146 @@
+"""The planner interface of the closed loop, and the registry of planners by name.
+
+A planner sees what a real drone would: its (estimated) pose, the latest ToF frame, the
+mission known before take-off (static map, global path, waypoints) and how far along
+its current route it is. It answers with a ``PlanResult``: keep flying, fly this new
+route, or "no plan". Planners may keep state between calls (memory, recovery).
+
+Adding a planner is one class in one file::
+
+    @register_planner("mine")
+    class Mine:
+        name = "mine"
+        stuck_timeout_s = 20.0
+        def reset(self, mission, rng): ...
+        def update(self, obs): ...
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from vinescout.geometry import Pose
+from vinescout.sensing.tof import ToFFrame, ToFSpec
+from vinescout.world.model import World
+
+
+class PlanStatus(str, Enum):
+    KEEP = "keep"  # go on with the current route
+    NEW = "new"  # fly ``PlanResult.route`` from now on
+    NO_PLAN = "no_plan"  # no route found: hold position (the paper's blockage)
+    GIVE_UP = "give_up"  # the planner cannot go on: the episode ends
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """A planner's answer, planner-neutral.
+
+    ``route`` (N, 4) world-frame x, y, z, yaw to fly through in order (with NEW);
+    ``kind`` labels it for the event log (``global``, ``detour``, ``random``, ...);
+    ``info`` carries planner-specific numbers (A* cost, nodes expanded, ...);
+    ``local_map`` the map the decision was made on, if any (for plots).
+    """
+
+    status: PlanStatus
+    route: np.ndarray | None = None
+    kind: str = ""
+    info: dict = field(default_factory=dict)
+    local_map: object | None = None
+
+    def __post_init__(self) -> None:
+        if self.status is PlanStatus.NEW:
+            r = np.asarray(self.route, dtype=float) if self.route is not None else None
+            if r is None or r.ndim != 2 or r.shape[1] != 4 or len(r) == 0 or not np.isfinite(r).all():
+                raise ValueError(f"PlanResult(NEW) needs a finite (N, 4) route, got "
+                                 f"{None if r is None else r.shape}")
+
+
+KEEP = PlanResult(PlanStatus.KEEP)
+
+
+@dataclass(frozen=True, eq=False)
+class MissionInfo:
+    """What a planner knows before the flight: never the unexpected barrels."""
+
+    static_world: World
+    global_path: np.ndarray  # (N, 4) dense coverage path
+    waypoints: np.ndarray  # (M, 4) inspection waypoints
+    waypoint_index: np.ndarray  # (M,) index of each waypoint in global_path
+    tof: ToFSpec
+    altitude: float
+    reach_radius: float
+    battery_s: float
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """One call's input. ``frame`` is None when the call is not due to a new ToF frame."""
+
+    t: float
+    pose: Pose
+    frame: ToFFrame | None
+    next_waypoint: int  # index of the first waypoint not yet reached (M when all are)
+    reached: np.ndarray  # (M,) bool
+    route: np.ndarray  # (N, 4) the route being flown
+    route_progress: float  # arc length flown along ``route`` (m)
+    route_done: bool  # the end of ``route`` has been reached (and its yaw)
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """The closed loop's planner contract (see the module docstring)."""
+
+    name: str
+    stuck_timeout_s: float | None  # None: never ends as stuck (R wanders until the battery ends)
+
+    def reset(self, mission: MissionInfo, rng: np.random.Generator) -> PlanResult: ...
+
+    def update(self, obs: Observation) -> PlanResult: ...
+
+
+PlannerFactory = Callable[..., Planner]
+PLANNERS: dict[str, PlannerFactory] = {}
+
+
+def register_planner(name: str) -> Callable[[PlannerFactory], PlannerFactory]:
+    """Class decorator: make a planner available by ``name`` (CLI and sweeps)."""
+
+    def deco(cls: PlannerFactory) -> PlannerFactory:
+        if name in PLANNERS and PLANNERS[name] is not cls:
+            raise ValueError(f"planner name {name!r} is already registered by {PLANNERS[name]!r}")
+        PLANNERS[name] = cls
+        return cls
+
+    return deco
+
+
+def planner_names() -> list[str]:
+    _load_builtin()
+    return list(PLANNERS)
+
+
+def make_planner(name: str, **options) -> Planner:
+    """A fresh planner by registered name (options go to its constructor)."""
+    _load_builtin()
+    if name not in PLANNERS:
+        raise ValueError(f"unknown planner {name!r}; known: {', '.join(PLANNERS)}")
+    try:
+        return PLANNERS[name](**options)
+    except TypeError as exc:
+        raise ValueError(f"planner {name!r}: bad options {sorted(options)} ({exc})") from None
+
+
+def _load_builtin() -> None:
+    """Import the built-in planner modules, which register themselves."""
+    import importlib
+
+    for mod in ("blind", "random_walk", "local_astar", "reactive", "memory"):
+        try:
+            importlib.import_module(f"vinescout.sim.planners.{mod}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"vinescout.sim.planners.{mod}":
+                raise

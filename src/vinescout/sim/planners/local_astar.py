@@ -1,0 +1,107 @@
+"""W and S: the paper's local routing in the loop (A* on the 4x4 m body-frame ToF map).
+
+At every ToF frame the 4th zone row is back-projected into a fresh local map (no
+memory, as in the paper) with the global path ahead marked. If an obstacle cell lies on
+the route being flown, A* (metric W or S) plans from the drone to the next waypoint
+projected into the map, and the drone flies that detour; when the detour ends, it
+rejoins the global path at its closest point between the last and the next waypoint.
+"No route" holds the drone in place and retries at the next frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from vinescout.geometry import polyline_window
+from vinescout.planning.costs import METRIC_W, CostScheme
+from vinescout.planning.local import path_blocked, replan
+from vinescout.sensing.localmap import LocalMap, LocalMapSpec, local_map_from_frame
+from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus, register_planner
+
+
+class LocalAStarPlanner:
+    """Local routing with one metric; subclasses fix the name and metric."""
+
+    name = "local"
+    metric = "W"
+    stuck_timeout_s: float | None = 20.0
+
+    def __init__(self, scheme: CostScheme = METRIC_W, map_spec: LocalMapSpec = LocalMapSpec(),
+                 window_m: float = 12.0) -> None:
+        self.scheme = scheme
+        self.map_spec = map_spec
+        self.window_m = window_m
+
+    def reset(self, mission: MissionInfo, rng: np.random.Generator) -> PlanResult:
+        self.mission = mission
+        self.mode = "global"
+        return PlanResult(PlanStatus.NEW, mission.global_path, kind="global")
+
+    # -- pieces a subclass may change -------------------------------------------------------
+
+    def _path_span(self, next_wp: int) -> tuple[int, int]:
+        """Global-path index range from the last reached to a little past the next waypoint."""
+        wi = self.mission.waypoint_index
+        last = len(wi) - 1
+        lo = int(wi[max(min(next_wp, last) - 1, 0)])
+        hi = int(wi[min(next_wp + 1, last)])
+        return lo, hi
+
+    def local_map(self, obs: Observation) -> LocalMap:
+        lo, hi = self._path_span(obs.next_waypoint)
+        frame = dataclasses.replace(obs.frame, pose=obs.pose)  # the planner works on its estimate
+        return local_map_from_frame(frame, self.mission.global_path[lo:hi + 1], spec=self.map_spec,
+                                    tof=self.mission.tof)
+
+    def _rejoin(self, obs: Observation) -> PlanResult:
+        """Back onto the global path at its closest point between last and next waypoint."""
+        lo, hi = self._path_span(obs.next_waypoint)
+        gp = self.mission.global_path
+        seg = gp[lo:hi + 1, :2]
+        j = lo + int(np.argmin(((seg - obs.pose.xy) ** 2).sum(axis=1)))
+        here = np.array([[obs.pose.x, obs.pose.y, gp[j, 2], gp[j, 3]]])
+        self.mode = "global"
+        return PlanResult(PlanStatus.NEW, np.vstack([here, gp[j:]]), kind="rejoin", info={"path_index": j})
+
+    def _detour(self, obs: Observation, lm: LocalMap) -> PlanResult:
+        wp = self.mission.waypoints
+        target = wp[min(obs.next_waypoint, len(wp) - 1), :2]
+        p = replan(lm, target, metric=self.metric, scheme=self.scheme, altitude=self.mission.altitude)
+        if p is None:
+            self.mode = "hold"
+            return PlanResult(PlanStatus.NO_PLAN, kind="no_route", local_map=lm)
+        self.mode = "detour"
+        return PlanResult(PlanStatus.NEW, p.waypoints, kind="detour", local_map=lm,
+                          info={"metric": p.metric, "cost": round(p.cost, 3), "expanded": p.expanded,
+                                "cells": int(len(p.cells))})
+
+    # -- the loop's entry point -------------------------------------------------------------
+
+    def update(self, obs: Observation) -> PlanResult:
+        if obs.frame is None:
+            if obs.route_done and self.mode == "detour":
+                return self._rejoin(obs)
+            return KEEP
+        lm = self.local_map(obs)
+        if self.mode == "hold":
+            return self._detour(obs, lm)
+        if obs.route_done and self.mode == "detour":
+            return self._rejoin(obs)
+        ahead = polyline_window(obs.route, obs.route_progress, self.window_m)
+        if path_blocked(lm, ahead):
+            return self._detour(obs, lm)
+        return PlanResult(PlanStatus.KEEP, local_map=lm)
+
+
+@register_planner("W")
+class WeightedPlanner(LocalAStarPlanner):
+    name = "W"
+    metric = "W"
+
+
+@register_planner("S")
+class ShortestPlanner(LocalAStarPlanner):
+    name = "S"
+    metric = "S"

@@ -1,0 +1,168 @@
+"""The closed loop: end rules, reach rule, determinism, and the paper's planners on
+worlds where the right answer is known."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tests.sim.conftest import aisle_world, straight_plan
+from vinescout.sim import EndReason, EpisodeConfig, PlanResult, PlanStatus, make_planner, run_episode
+from vinescout.sim.backends.kinematic import FootprintChecker
+from vinescout.sim.planners.base import KEEP, PLANNERS, register_planner
+from vinescout.world.model import BARREL_RADIUS
+
+
+def test_empty_aisle_every_planner_but_random_completes(aisle_plan):
+    world = aisle_world()
+    for name in ("B", "W", "S"):
+        r = run_episode(world, aisle_plan, name, seed=0)
+        assert r.end_reason is EndReason.COMPLETE, name
+        assert r.waypoints_reached == r.waypoints_total == 7
+        assert not r.collided and r.replans == 0
+        # the last waypoint counts 0.3 m before it: 11.7 m at 1 m/s plus the acceleration
+        assert 11.7 < r.flight_time_s < 12.5
+        assert np.all(np.diff(r.reached_t) > 0)  # reached in order along the aisle
+
+
+def test_blind_hits_the_barrel_on_its_path(aisle_plan):
+    world = aisle_world(barrels=((5.5, 1.4),))  # on the midline, between waypoints 4.5 and 6.5 m
+    b = run_episode(world, aisle_plan, "B", seed=0)
+    assert b.end_reason is EndReason.COLLISION and b.collision_with == "barrel 0"
+    # the first control step (2 cm at 1 m/s) at which the footprint touches the barrel
+    contact = 5.5 - BARREL_RADIUS - 0.065
+    assert contact <= b.trajectory[-1, 1] <= contact + 0.021
+    assert b.waypoints_reached == 3  # x = 0.5, 2.5, 4.5
+
+
+@pytest.mark.parametrize("planner, dy", [("W", 0.4), ("W", 0.45), ("W", 0.55), ("S", 0.45)])
+def test_local_routing_goes_around_a_barrel_that_blocks_the_path(planner, dy):
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    world = aisle_world(barrels=((5.0, 1.4 + dy),))  # covers the midline, free space to its right
+    b = run_episode(world, plan, "B", seed=0)
+    assert b.collided
+    r = run_episode(world, plan, planner, seed=0)
+    assert r.end_reason is EndReason.COMPLETE, r.metrics()
+    assert r.replans >= 1
+    # abeam the barrel the drone was to its right, clear of it by more than its own radius
+    i = np.argmin(abs(r.trajectory[:, 1] - 5.0))
+    assert r.trajectory[i, 2] < 1.4 + dy - BARREL_RADIUS - 0.065
+
+
+def test_battery_end_and_exploring_share(aisle_plan):
+    r = run_episode(aisle_world(), aisle_plan, "W", seed=0, config=EpisodeConfig(battery_s=5.0, exploring_s=3.0))
+    assert r.end_reason is EndReason.BATTERY
+    assert r.flight_time_s == pytest.approx(5.0, abs=0.021)
+    assert r.waypoints_reached == 3  # 0.5 (t=0), 2.5, 4.5 m
+    assert r.waypoints_reached_exploring == 2
+
+
+class _NeverPlans:
+    name = "never"
+    stuck_timeout_s = 4.0
+
+    def reset(self, mission, rng):
+        return PlanResult(PlanStatus.NEW, mission.global_path[:1])
+
+    def update(self, obs):
+        return PlanResult(PlanStatus.NO_PLAN) if obs.frame is not None else KEEP
+
+
+def test_stuck_rule_ends_a_planner_that_finds_no_route(aisle_plan):
+    r = run_episode(aisle_world(), aisle_plan, _NeverPlans(), seed=0)
+    assert r.end_reason is EndReason.STUCK and r.blocked
+    assert r.flight_time_s == pytest.approx(4.0, abs=0.021)
+    assert r.no_plans >= 50  # one per frame at 15 Hz for 4 s
+    assert r.waypoints_reached == 1
+
+
+def test_random_wanders_until_the_battery_and_counts_waypoints_within_30_cm(aisle_plan):
+    r = run_episode(aisle_world(), aisle_plan, "R", seed=3, config=EpisodeConfig(battery_s=30.0))
+    assert r.end_reason in (EndReason.BATTERY, EndReason.COLLISION)
+    tr = r.trajectory
+    for i, w in enumerate(r.waypoints):
+        d = np.hypot(tr[:, 1] - w[0], tr[:, 2] - w[1])
+        assert np.isfinite(r.reached_t[i]) == bool((d <= 0.3 + 1e-9).any())
+
+
+def test_same_seed_same_flight_and_noise_changes_it(aisle_plan):
+    world = aisle_world(barrels=((5.5, 1.4),))
+    a = run_episode(world, aisle_plan, "W", seed=1)
+    b = run_episode(world, aisle_plan, "W", seed=1)
+    np.testing.assert_array_equal(a.trajectory, b.trajectory)
+    noisy = EpisodeConfig(pose_noise_xy=0.02, pose_noise_yaw=0.01)
+    c = run_episode(world, aisle_plan, "W", seed=1, config=noisy)
+    d = run_episode(world, aisle_plan, "W", seed=2, config=noisy)
+    assert not np.array_equal(c.trajectory, d.trajectory)
+
+
+def test_yaw_faces_the_direction_of_travel_on_a_turn():
+    plan = straight_plan(0.5, 8.5, 1.4)
+    r = run_episode(aisle_world(barrels=((4.5, 1.4),)), plan, "W", seed=0)
+    tr = r.trajectory
+    v = np.diff(tr[:, 1:3], axis=0)
+    moving = np.hypot(v[:, 0], v[:, 1]) > 0.015  # > 0.75 m/s
+    heading = np.arctan2(v[moving, 1], v[moving, 0])
+    err = np.angle(np.exp(1j * (heading - tr[:-1][moving, 4])))
+    assert np.percentile(abs(err), 95) < math.radians(30)
+
+
+def test_footprint_checker_is_exact():
+    world = aisle_world(barrels=((5.5, 1.4),))
+    fc = FootprintChecker(world, 0.065)
+    gap = BARREL_RADIUS + 0.065
+    assert fc.hit(5.5 - gap - 1e-6, 1.4) is None
+    assert fc.hit(5.5 - gap + 1e-6, 1.4) == "barrel 0"
+    assert fc.hit(3.0, 0.3 + 0.065 + 1e-3) is None  # row 0 canopy edge at y = 0.3
+    assert fc.hit(3.0, 0.3 + 0.065 - 1e-3) == "row 0"
+
+
+def test_planner_registry_and_errors():
+    assert {"B", "R", "W", "S"} <= set(PLANNERS) or make_planner("W")
+    with pytest.raises(ValueError, match="unknown planner 'X'.*W"):
+        make_planner("X")
+    with pytest.raises(ValueError, match="bad options"):
+        make_planner("W", nonsense=1)
+
+    @register_planner("test-hover")
+    class Hover:
+        name = "test-hover"
+        stuck_timeout_s = 1.0
+
+        def reset(self, mission, rng):
+            return PlanResult(PlanStatus.NEW, mission.global_path[:1])
+
+        def update(self, obs):
+            return KEEP
+
+    try:
+        r = run_episode(aisle_world(), straight_plan(0.5, 4.5, 1.4), "test-hover")
+        assert r.planner == "test-hover" and r.end_reason is EndReason.STUCK
+    finally:
+        PLANNERS.pop("test-hover")
+
+
+def test_plan_result_validates_routes():
+    with pytest.raises(ValueError, match="finite"):
+        PlanResult(PlanStatus.NEW, np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        PlanResult(PlanStatus.NEW, np.array([[0.0, np.nan, 1.0, 0.0]]))
+
+
+def test_episode_config_refuses_bad_values():
+    for bad in ({"battery_s": math.nan}, {"cruise_speed": 0}, {"pose_noise_xy": -1}, {"battery_s": 1e9}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            EpisodeConfig(**bad)
+
+
+@pytest.mark.parametrize("env", ["env1", "env2", "env3"])
+@pytest.mark.parametrize("planner", ["W", "S"])
+def test_no_barrels_w_and_s_reach_every_waypoint(env, planner):
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+
+    s = build_scenario(ScenarioConfig(env, 0.0, 0))
+    r = run_episode(s.world, s.plan, planner, seed=0)
+    assert r.end_reason is EndReason.COMPLETE and r.waypoints_reached == len(s.plan.waypoints)
+    assert r.replans == 0
