@@ -9,6 +9,7 @@ from typing import Optional
 import typer
 
 from vinescout.detection.cli import app as detect_app
+from vinescout.experiments.cli import app as reproduce_app
 
 app = typer.Typer(
     help="vinescout: nano-drone vineyard scouting, onboard A* obstacle avoidance, "
@@ -18,6 +19,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(detect_app, name="detect")
+app.add_typer(reproduce_app, name="reproduce")
 
 
 def _fail(message: str) -> None:
@@ -221,3 +223,63 @@ def sensor_speed(
     typer.echo(f"max detectable speed {v.min():.2f}-{v.max():.2f} m/s for distances "
                f"{PAPER_DISTANCES.min():.2f}-{PAPER_DISTANCES.max():.2f} m and object sides "
                f"{PAPER_SIDES.min():.2f}-{PAPER_SIDES.max():.2f} m; wrote {out}")
+
+
+@app.command()
+def fly(
+    env: str = typer.Option("env3", help="Built-in vineyard preset (see `vinescout presets`)."),
+    world: Optional[Path] = typer.Option(None, "--world", help="Fly this GeoJSON field instead of a preset."),
+    barrels: Optional[float] = typer.Option(None, help="Area covered by random barrels, in % (default 5 for a "
+                                            "preset, 0 for --world)."),
+    planner: str = typer.Option("W", help="B, R, W, S, reactive, WM (or any registered planner)."),
+    backend: str = typer.Option("kinematic", help="kinematic or mujoco."),
+    seed: int = typer.Option(0, help="Seed of the barrels, the sensor noise and the planner."),
+    battery_s: float = typer.Option(360.0, "--battery-s", help="Flight time before the battery ends [s]."),
+    pose_noise: float = typer.Option(0.0, "--pose-noise", help="Std of the pose estimate's x/y error [m]."),
+    gif: bool = typer.Option(True, "--gif/--no-gif", help="Also write the animation."),
+    out: Path = typer.Option(Path("out/fly"), help="Output folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON."),
+) -> None:
+    """Fly one closed-loop episode: the drone follows its coverage path, senses at 15 Hz
+    and replans with PLANNER. Writes episode.json, episode.png and episode.gif to OUT."""
+    from vinescout.experiments.fly import fly as fly_episode
+    from vinescout.experiments.fly import write_flight
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+    from vinescout.provenance import provenance
+    from vinescout.sim.planners.base import planner_names
+    from vinescout.sim.types import EpisodeConfig
+    from vinescout.world.barrels import BarrelPlacementError
+    from vinescout.world.geojson import GeoJSONError, read_geojson
+
+    try:
+        if planner not in planner_names():
+            raise ValueError(f"--planner: unknown planner {planner!r}; known: {', '.join(planner_names())}")
+        given = read_geojson(world) if world is not None else None
+        pct = barrels if barrels is not None else (0.0 if given is not None else 5.0)
+        if not (0 <= pct < 100):
+            raise ValueError(f"--barrels must be in [0, 100), got {pct}")
+        config = EpisodeConfig(battery_s=battery_s, exploring_s=min(300.0, battery_s), pose_noise_xy=pose_noise,
+                               record_maps_every_s=0.2 if gif else None)
+        scenario = build_scenario(ScenarioConfig(env=env if given is None else str(world), barrel_percent=pct,
+                                                 seed=seed), world=given)
+        result = fly_episode(scenario, planner, backend=backend, seed=seed, config=config)
+    except (GeoJSONError, BarrelPlacementError, ValueError) as exc:
+        _fail(str(exc))
+        return
+    try:
+        paths = write_flight(out, scenario, result, provenance(("numpy", "shapely", "numba")), gif=gif)
+    except OSError as exc:
+        _fail(f"cannot write to {out}: {exc}")
+        return
+    m = result.metrics()
+    if as_json:
+        typer.echo(json.dumps(m, indent=2))
+        return
+    typer.echo(f"{scenario.world.name}: {len(scenario.world.barrels)} barrels, planner {planner}, backend {backend}, "
+               f"seed {seed}")
+    typer.echo(f"reached {m['waypoints_reached']}/{m['waypoints_total']} waypoints "
+               f"({m['waypoints_reached_pct']:.0f} %, {m['waypoints_reached_exploring']} within the "
+               f"{config.exploring_s:g} s exploring share); end: {m['end_reason']}"
+               + (f" ({m['collision_with']})" if m["collision_with"] else "")
+               + f" at {m['flight_time_s']:.1f} s; {m['replans']} replans, {m['no_plans']} without a route")
+    typer.echo("wrote " + ", ".join(str(p) for p in paths))

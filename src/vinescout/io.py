@@ -58,3 +58,33 @@ def _json_default(o: Any) -> Any:
     if isinstance(o, Path):
         return str(o)
     raise TypeError(f"not JSON serializable: {type(o).__name__}")
+
+
+def write_output_set(out_dir: str | os.PathLike, writers: dict[str, Callable[[Path], None]]) -> list[Path]:
+    """Write a command's whole set of output files into ``out_dir``, or none of them.
+
+    Each ``writers[name](tmp_path)`` writes one file under a temporary name in the
+    folder; only when all succeeded are they renamed into place, so a failure (or a kill)
+    while writing leaves the previous set as it was and no stray temporary files. Other
+    files in the folder are left alone.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"output folder {out} exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    staged: list[tuple[Path, Path]] = []
+    try:
+        for name, write in writers.items():
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
+            os.close(fd)
+            tmp_path = Path(tmp)
+            staged.append((tmp_path, out / name))
+            os.chmod(tmp_path, 0o666 & ~_umask())
+            write(tmp_path)
+        for tmp_path, final in staged:
+            os.replace(tmp_path, final)
+    except BaseException:
+        for tmp_path, _ in staged:
+            tmp_path.unlink(missing_ok=True)
+        raise
+    return [final for _, final in staged]

@@ -48,7 +48,8 @@ def run_episode(
     if len(wps) == 0 or len(plan.path) == 0:
         raise ValueError("run_episode: the coverage plan has no waypoints")
     mission = MissionInfo(world.with_barrels(()), plan.path, wps, plan.waypoint_index, tof,
-                          float(plan.spec.altitude), config.reach_radius, config.battery_s)
+                          float(plan.spec.altitude), config.reach_radius, config.battery_s,
+                          config.footprint_radius)
     x0, y0, z0, yaw0 = (float(v) for v in plan.path[0])
     state = be.reset(world, Pose(x0, y0, z0, yaw0), config, tof, sensor_rng)
     dt = config.dt
@@ -89,6 +90,10 @@ def run_episode(
         raise ValueError(f"planner {pl.name!r}: reset() must return a NEW route, got {first.status.value}")
     apply(first, 0.0, state)
 
+    targets = bool(getattr(pl, "targets_waypoints", True))
+    bx0, by0, bx1, by1 = world.bounds
+    m = config.geofence_margin
+    fx0, fy0, fx1, fy1 = bx0 - m, by0 - m, bx1 + m, by1 + m
     reached_t = np.full(len(wps), np.nan)
     wx, wy = wps[:, 0].copy(), wps[:, 1].copy()
     r2 = config.reach_radius ** 2
@@ -114,10 +119,18 @@ def run_episode(
                 reached_t[i] = t
                 events.append(Event(t, "waypoint", float(wx[i]), float(wy[i]), {"index": int(i)}))
             last_new_t = t
-            while next_wp < len(wps) and not np.isnan(reached_t[next_wp]):
-                next_wp += 1
-        if next_wp >= len(wps):
+            # aim past the furthest waypoint reached: one passed at more than the reach
+            # radius stays missed instead of turning the drone back
+            next_wp = max(next_wp, int(np.flatnonzero(~np.isnan(reached_t)).max()) + 1)
+        if not np.isnan(reached_t).any():
             end = EndReason.COMPLETE
+            break
+        if next_wp >= len(wps) and targets:
+            end = EndReason.PATH_END
+            break
+        if not (fx0 <= state.x <= fx1 and fy0 <= state.y <= fy1):
+            end = EndReason.GEOFENCE
+            events.append(Event(t, "geofence", state.x, state.y, {}))
             break
         if t >= config.battery_s - 1e-9:
             end = EndReason.BATTERY

@@ -56,9 +56,11 @@ class EndReason(str, Enum):
     """Why an episode stopped (the end rule)."""
 
     COMPLETE = "complete"  # every waypoint reached
+    PATH_END = "path_end"  # the last waypoint reached, some on the way missed
     COLLISION = "collision"  # the footprint touched a row, post or barrel
     STUCK = "stuck"  # no new waypoint for the planner's stuck timeout (beyond its recovery)
     BATTERY = "battery"  # the whole battery was flown
+    GEOFENCE = "geofence"  # the drone left the field (by more than the geofence margin)
     GAVE_UP = "gave_up"  # the planner declared it cannot go on
     ERROR = "error"  # the planner or backend raised
 
@@ -77,7 +79,7 @@ class Event:
         return {"t": round(self.t, 4), "kind": self.kind, "x": round(self.x, 4), "y": round(self.y, 4), **self.info}
 
 
-EVENT_KINDS = ("waypoint", "replan", "no_plan", "collision", "stuck", "recovery", "global_replan", "end")
+EVENT_KINDS = ("waypoint", "replan", "no_plan", "collision", "stuck", "geofence", "give_up", "end")
 
 
 @dataclass(frozen=True)
@@ -86,8 +88,10 @@ class EpisodeConfig:
 
     Reached: a waypoint counts once the drone's centre comes within ``reach_radius`` of it
     (the paper's 30 cm for R; the same rule for every planner), in any order; navigating
-    planners aim at the first waypoint not yet reached. Stuck: no new waypoint for the
-    planner's stuck timeout. End: all waypoints, a collision, stuck, or ``battery_s``.
+    planners aim at the waypoint after the furthest one reached (a waypoint passed at
+    more than the radius stays missed). Stuck: no new waypoint for the planner's stuck
+    timeout. End: the last waypoint, a collision, stuck, leaving the field by more than
+    ``geofence_margin``, or ``battery_s``.
     """
 
     control_hz: float = 50.0
@@ -103,13 +107,15 @@ class EpisodeConfig:
     pose_noise_xy: float = 0.0
     pose_noise_yaw: float = 0.0
     tof_noise: bool = True
+    geofence_margin: float = 1.0
     path_window_m: float = 12.0
     record_maps_every_s: float | None = None
 
     def __post_init__(self) -> None:
         problems = []
         for name in ("control_hz", "max_replan_hz", "cruise_speed", "max_accel", "max_yaw_rate", "lookahead",
-                     "reach_radius", "battery_s", "exploring_s", "footprint_radius", "path_window_m"):
+                     "reach_radius", "battery_s", "exploring_s", "footprint_radius", "path_window_m",
+                     "geofence_margin"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 problems.append(f"{name} must be a finite number > 0, got {v!r}")

@@ -74,6 +74,7 @@ class MissionInfo:
     altitude: float
     reach_radius: float
     battery_s: float
+    footprint_radius: float = 0.065  # the drone's half-width with propellers
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,7 +84,7 @@ class Observation:
     t: float
     pose: Pose
     frame: ToFFrame | None
-    next_waypoint: int  # index of the first waypoint not yet reached (M when all are)
+    next_waypoint: int  # the waypoint to aim at: the one after the furthest reached (M at the end)
     reached: np.ndarray  # (M,) bool
     route: np.ndarray  # (N, 4) the route being flown
     route_progress: float  # arc length flown along ``route`` (m)
@@ -96,6 +97,8 @@ class Planner(Protocol):
 
     name: str
     stuck_timeout_s: float | None  # None: never ends as stuck (R wanders until the battery ends)
+    # Optional: ``targets_waypoints = False`` for a planner that does not aim at the
+    # waypoints (R); the episode then does not end when the last one is passed.
 
     def reset(self, mission: MissionInfo, rng: np.random.Generator) -> PlanResult: ...
 
@@ -138,7 +141,7 @@ def _load_builtin() -> None:
     """Import the built-in planner modules, which register themselves."""
     import importlib
 
-    for mod in ("blind", "random_walk", "local_astar", "reactive", "memory"):
+    for mod in ("blind", "random_walk", "local_astar", "memory", "reactive"):
         try:
             importlib.import_module(f"vinescout.sim.planners.{mod}")
         except ModuleNotFoundError as exc:

@@ -1,0 +1,474 @@
+"""Paper Table 5: % of waypoints reached, Env 1/2/3 x barrel density x planner x seed.
+
+One task is one closed-loop episode. Results are appended to ``waypoints.csv`` (one row
+per episode, with its configuration hash and code version) by the one process that
+collects them, as each episode ends, so an interrupted sweep resumes where it stopped
+and a worker that dies loses only its own episode. An episode that raises is recorded
+with its error and does not stop the sweep. Episodes run in local processes, or on a
+Dask cluster given its scheduler address: the same sweep scales out with no code change.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import time
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from vinescout.sim.types import EpisodeConfig
+
+PAPER_TABLE5: dict[int, dict[str, tuple[float, ...]]] = {
+    # env -> planner -> % reached at densities 0, 1, 2, 5, 10 % (paper Table 5)
+    1: {"B": (100, 88, 47, 37, 20), "R": (84, 83, 81, 71, 61), "W": (100, 100, 100, 100, 100), "S": (100, 53, 53, 20, 20)},
+    2: {"B": (100, 56, 35, 36, 12), "R": (44, 43, 42, 41, 29), "W": (100, 100, 100, 100, 100), "S": (100, 65, 65, 54, 65)},
+    3: {"B": (100, 30, 21, 20, 5), "R": (13, 10, 9, 9, 8), "W": (100, 100, 80, 77, 50), "S": (100, 32, 32, 32, 10)},
+}
+PAPER_DENSITIES: tuple[float, ...] = (0.0, 1.0, 2.0, 5.0, 10.0)
+DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM")
+
+COLUMNS: tuple[str, ...] = (
+    "env", "density_pct", "planner", "seed", "backend", "barrels", "waypoints_total", "waypoints_reached",
+    "waypoints_reached_pct", "waypoints_reached_exploring", "collided", "collision_with", "blocked", "end_reason",
+    "flight_time_s", "distance_m", "replans", "no_plans", "wall_s", "error", "config_hash", "vinescout", "git",
+)
+"""The results file's header; the first ten are the documented contract."""
+
+MAX_EPISODES = 100_000
+"""A sweep larger than this is refused (each episode is seconds to minutes of CPU)."""
+
+
+class SweepError(ValueError):
+    """A sweep that cannot run as asked (bad option, foreign results file, ...)."""
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What to run. ``seeds`` is a count: seeds 0 .. seeds - 1."""
+
+    envs: tuple[int, ...] = (1, 2, 3)
+    densities: tuple[float, ...] = PAPER_DENSITIES
+    planners: tuple[str, ...] = DEFAULT_PLANNERS
+    seeds: int = 5
+    backend: str = "kinematic"
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+
+    def __post_init__(self) -> None:
+        from vinescout.sim.planners.base import planner_names
+
+        problems = []
+        if not self.envs or any(e not in (1, 2, 3) for e in self.envs):
+            problems.append(f"envs must be among 1, 2, 3 (presets env1-env3), got {list(self.envs)}")
+        if not self.densities or any(not (isinstance(d, (int, float)) and math.isfinite(d) and 0 <= d < 100)
+                                     for d in self.densities):
+            problems.append(f"densities must be barrel percentages in [0, 100), got {list(self.densities)}")
+        known = planner_names()
+        bad = [p for p in self.planners if p not in known]
+        if not self.planners or bad:
+            problems.append(f"unknown planner(s) {bad or '(none given)'}; known: {', '.join(known)}")
+        if not (isinstance(self.seeds, int) and self.seeds >= 1):
+            problems.append(f"seeds must be a count >= 1, got {self.seeds!r}")
+        if self.backend not in ("kinematic", "mujoco"):
+            problems.append(f"backend must be kinematic or mujoco, got {self.backend!r}")
+        n = len(self.envs) * len(self.densities) * len(self.planners) * max(self.seeds, 0)
+        if n > MAX_EPISODES:
+            problems.append(f"{n} episodes asked, more than the limit of {MAX_EPISODES}")
+        if len(set(self.envs)) != len(self.envs) or len(set(self.planners)) != len(self.planners) \
+                or len(set(self.densities)) != len(self.densities):
+            problems.append("envs, densities and planners must not repeat")
+        if problems:
+            raise SweepError("; ".join(problems))
+
+    def tasks(self) -> list[dict]:
+        return [{"env": e, "density_pct": float(d), "planner": p, "seed": s, "backend": self.backend}
+                for e in self.envs for d in self.densities for s in range(self.seeds) for p in self.planners]
+
+    def config_hash(self) -> str:
+        """Hash of everything that changes an episode's outcome except its own key."""
+        blob = json.dumps({"episode": asdict(self.episode)}, sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def task_key(row: dict) -> tuple:
+    return (int(row["env"]), float(row["density_pct"]), str(row["planner"]), int(row["seed"]), str(row["backend"]))
+
+
+@lru_cache(maxsize=8)
+def _scenario(env: int, density_pct: float, seed: int):
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+
+    return build_scenario(ScenarioConfig(env=f"env{env}", barrel_percent=density_pct, seed=seed))
+
+
+def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
+    """One episode as a results row; an exception becomes the row's ``error``.
+
+    A top-level function of plain arguments, so process pools and Dask can ship it.
+    """
+    from vinescout.provenance import git_revision, package_version
+    from vinescout.sim.episode import run_episode
+
+    row = {k: "" for k in COLUMNS}
+    row.update(task)
+    row.update({"config_hash": config_hash, "vinescout": package_version(), "git": git_revision() or ""})
+    t0 = time.perf_counter()
+    try:
+        sc = _scenario(task["env"], task["density_pct"], task["seed"])
+        res = run_episode(sc.world, sc.plan, task["planner"], backend=task["backend"], seed=task["seed"],
+                          config=episode)
+        m = res.metrics()
+        row.update({k: m[k] for k in ("waypoints_total", "waypoints_reached", "waypoints_reached_pct",
+                                      "waypoints_reached_exploring", "collided", "blocked", "end_reason",
+                                      "flight_time_s", "distance_m", "replans", "no_plans")})
+        row["collision_with"] = m["collision_with"] or ""
+        row["barrels"] = len(sc.world.barrels)
+    except Exception as exc:  # recorded, the sweep goes on
+        last = traceback.extract_tb(exc.__traceback__)[-1]
+        row["error"] = f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})"
+        row["end_reason"] = "error"
+    row["wall_s"] = round(time.perf_counter() - t0, 3)
+    return row
+
+
+# -- the results file ---------------------------------------------------------------------
+
+
+def _format(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ValueError(f"non-finite value {v} in a results row")
+        return repr(round(v, 6))
+    return str(v)
+
+
+def read_results(path: Path) -> tuple[list[dict], int]:
+    """Rows of a results file and the number of incomplete trailing lines dropped.
+
+    Refuses, naming the file and line, anything that is not a vinescout waypoints CSV.
+    """
+    if not path.exists():
+        return [], 0
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SweepError(f"{path}: cannot read the results file ({exc})") from None
+    dropped = 0
+    if text and not text.endswith("\n"):  # a write cut short by a kill: the episode is redone
+        text = text[: text.rfind("\n") + 1]
+        dropped = 1
+    if not text.strip():
+        return [], dropped
+    reader = csv.DictReader(io.StringIO(text))
+    if tuple(reader.fieldnames or ()) != COLUMNS:
+        raise SweepError(f"{path}: not a vinescout waypoints results file (header {reader.fieldnames!r} "
+                         f"differs from the expected {list(COLUMNS)}); choose another --out or move it away")
+    rows = []
+    for i, r in enumerate(reader, start=2):
+        if None in r or any(v is None for v in r.values()):
+            raise SweepError(f"{path}:{i}: malformed row (wrong number of fields)")
+        try:
+            task_key(r)
+        except (TypeError, ValueError):
+            raise SweepError(f"{path}:{i}: malformed row (env, density_pct, seed must be numbers)") from None
+        rows.append(r)
+    return rows, dropped
+
+
+class ResultsFile:
+    """Append-only CSV, one flushed and fsynced line per finished episode."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        rows, dropped = read_results(path)
+        self.dropped = dropped
+        if dropped:  # cut the partial line so that appends start on a fresh one
+            keep = path.read_bytes()
+            path.write_bytes(keep[: keep.rfind(b"\n") + 1])
+        self.rows = rows
+        new = not path.exists() or path.stat().st_size == 0
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = path.open("a", encoding="utf-8", newline="")
+        self._w = csv.writer(self._f, lineterminator="\n")
+        if new:
+            self._w.writerow(COLUMNS)
+            self._sync()
+
+    def _sync(self) -> None:
+        self._f.flush()
+        os.fsync(self._f.fileno())
+
+    def append(self, row: dict) -> None:
+        line = io.StringIO()
+        csv.writer(line, lineterminator="\n").writerow([_format(row.get(k, "")) for k in COLUMNS])
+        self._f.write(line.getvalue())  # one write: a kill leaves at most one partial line
+        self._sync()
+        self.rows.append({k: _format(row.get(k, "")) for k in COLUMNS})
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def latest_rows(rows: Iterable[dict]) -> dict[tuple, dict]:
+    """The last row per episode key (a retried episode replaces its failed try)."""
+    out: dict[tuple, dict] = {}
+    for r in rows:
+        out[task_key(r)] = r
+    return out
+
+
+# -- running --------------------------------------------------------------------------------
+
+
+def _executor(scheduler: str | None, workers: int | None):
+    """(submit(fn, *args) -> future, as_completed(futures), close())."""
+    if scheduler:
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise SweepError("--scheduler needs Dask distributed (pip install 'vinescout[sim]')") from None
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f"cannot reach the Dask scheduler at {scheduler!r} ({exc})") from None
+        def submit(fn, *args):
+            return client.submit(fn, *args, pure=False)
+
+        return submit, as_completed, client.close
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    n = workers or os.cpu_count() or 1
+    if n == 1:
+        return _InlineExecutor().submit, _InlineExecutor.as_completed, (lambda: None)
+    pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"))
+    return pool.submit, cf.as_completed, (lambda: pool.shutdown(cancel_futures=True))
+
+
+class _InlineExecutor:
+    """Runs each task at submit time (one worker: no process start, exact tracebacks)."""
+
+    class _Done:
+        def __init__(self, fn, args, kwargs):
+            self._value = fn(*args, **kwargs)
+
+        def result(self):
+            return self._value
+
+    def submit(self, fn, *args, **kwargs):
+        return self._Done(fn, args, kwargs)
+
+    @staticmethod
+    def as_completed(futures):
+        return iter(futures)
+
+
+@dataclass
+class SweepReport:
+    total: int
+    done_before: int
+    ran: int
+    failed: int
+    dropped_lines: int
+    rows: list[dict]
+
+
+def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None, workers: int | None = None,
+              progress: bool = True, on_row: Callable[[dict], None] | None = None) -> SweepReport:
+    """Run every episode of ``spec`` not yet in ``out/waypoints.csv`` (same config hash)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"--out {out} exists and is not a folder")
+    results = ResultsFile(out / "waypoints.csv")
+    try:
+        chash = spec.config_hash()
+        latest = latest_rows(results.rows)
+        foreign = {r["config_hash"] for r in latest.values() if r["config_hash"] != chash}
+        if foreign:
+            raise SweepError(f"{results.path} holds episodes of another episode configuration "
+                             f"(hash {sorted(foreign)} != {chash}); use another --out")
+        tasks = spec.tasks()
+        done = {k for k, r in latest.items() if not r["error"]}
+        todo = [t for t in tasks if task_key(t) not in done]
+        _write_config(out, spec, chash)
+        failed = 0
+        if todo:
+            submit, as_completed, close = _executor(scheduler, workers)
+            bar = None
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(total=len(todo), unit="episode", desc="waypoints", smoothing=0.05)
+            try:
+                futures = [submit(run_task, t, spec.episode, chash) for t in todo]
+                for fut in as_completed(futures):
+                    row = fut.result()
+                    results.append(row)
+                    failed += bool(row["error"])
+                    if on_row is not None:
+                        on_row(row)
+                    if bar is not None:
+                        bar.update(1)
+                        bar.set_postfix(failed=failed)
+            finally:
+                if bar is not None:
+                    bar.close()
+                close()
+        rows = [r for k, r in latest_rows(results.rows).items() if k in {task_key(t) for t in tasks}]
+        return SweepReport(len(tasks), len(tasks) - len(todo), len(todo), failed, results.dropped, rows)
+    finally:
+        results.close()
+
+
+def _write_config(out: Path, spec: SweepSpec, chash: str) -> None:
+    from vinescout.io import atomic_write_json
+    from vinescout.provenance import provenance
+
+    atomic_write_json(out / "waypoints.json", {
+        "spec": {**asdict(spec), "episode": asdict(spec.episode)}, "config_hash": chash,
+        "provenance": provenance(("numpy", "scipy", "shapely", "numba", "mujoco", "navground", "distributed")),
+    })
+
+
+# -- the table ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Cell:
+    n: int
+    mean: float
+    lo: float
+    hi: float
+    collisions: int
+    blocked: int
+    errors: int
+
+
+def summarize(rows: Iterable[dict]) -> dict[tuple[int, float, str], Cell]:
+    """Per (env, density, planner): mean / min / max % reached over seeds, and counts."""
+    groups: dict[tuple[int, float, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((int(r["env"]), float(r["density_pct"]), str(r["planner"])), []).append(r)
+    out = {}
+    for key, rs in groups.items():
+        ok = [r for r in rs if not r["error"]]
+        pct = [float(r["waypoints_reached_pct"]) for r in ok]
+        out[key] = Cell(len(ok), float(np.mean(pct)) if pct else math.nan, min(pct, default=math.nan),
+                        max(pct, default=math.nan), sum(str(r["collided"]) == "true" for r in ok),
+                        sum(str(r["blocked"]) == "true" for r in ok), len(rs) - len(ok))
+    return out
+
+
+def paper_value(env: int, density: float, planner: str) -> float | None:
+    try:
+        return float(PAPER_TABLE5[env][planner][PAPER_DENSITIES.index(float(density))])
+    except (KeyError, ValueError):
+        return None
+
+
+def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
+    """The paper's layout: densities down, env x planner across; ours (paper) per cell,
+    then the collisions and blockages per cell."""
+    s = summarize(rows)
+    lines = [f"# Waypoints reached (paper Table 5), {spec.seeds} seed(s) per cell, backend {spec.backend}", "",
+             "Each cell: mean % of waypoints reached over the seeds [min-max], the paper's value in "
+             "parentheses (one layout per cell there). Reached = within "
+             f"{spec.episode.reach_radius:g} m; end = last waypoint, collision, stuck, or "
+             f"{spec.episode.battery_s:g} s of battery.", ""]
+    head = ["area occupied [%]"] + [f"Env {e} {p}" for e in spec.envs for p in spec.planners]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for d in spec.densities:
+        cells = []
+        for e in spec.envs:
+            for p in spec.planners:
+                c = s.get((e, float(d), p))
+                pv = paper_value(e, d, p)
+                if c is None or c.n == 0:
+                    txt = "–"
+                else:
+                    txt = f"{c.mean:.0f}" + (f" [{c.lo:.0f}-{c.hi:.0f}]" if spec.seeds > 1 else "")
+                if pv is not None:
+                    txt += f" ({pv:.0f})"
+                cells.append(txt)
+        lines.append(f"| **{d:g}** | " + " | ".join(cells) + " |")
+    lines += ["", "Collisions / blockages (stuck) / failed episodes per cell, out of the seeds:", ""]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for d in spec.densities:
+        cells = []
+        for e in spec.envs:
+            for p in spec.planners:
+                c = s.get((e, float(d), p))
+                cells.append("–" if c is None else f"{c.collisions}/{c.blocked}/{c.errors}")
+        lines.append(f"| **{d:g}** | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def table_figure(rows: Sequence[dict], spec: SweepSpec):
+    """% reached against density, one panel per env, a line per planner (seed spread as
+    a band), the paper's values as hollow markers of the same colour."""
+    from matplotlib.figure import Figure
+
+    s = summarize(rows)
+    fig = Figure(figsize=(4.6 * len(spec.envs), 4.0), layout="constrained")
+    colors = {p: f"C{i}" for i, p in enumerate(spec.planners)}
+    for k, e in enumerate(spec.envs):
+        ax = fig.add_subplot(1, len(spec.envs), k + 1)
+        for p in spec.planners:
+            ds = [d for d in spec.densities if (e, float(d), p) in s]
+            if not ds:
+                continue
+            c = [s[(e, float(d), p)] for d in ds]
+            ax.plot(ds, [v.mean for v in c], "-o", color=colors[p], label=p, ms=4)
+            if spec.seeds > 1:
+                ax.fill_between(ds, [v.lo for v in c], [v.hi for v in c], color=colors[p], alpha=0.12, lw=0)
+            pv = [(d, paper_value(e, d, p)) for d in spec.densities]
+            pv = [(d, v) for d, v in pv if v is not None]
+            if pv:
+                ax.plot(*zip(*pv), ls=":", marker="s", mfc="none", color=colors[p], ms=6, lw=0.8)
+        ax.set_title(f"Env {e}")
+        ax.set_xlabel("area occupied by barrels [%]")
+        ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+        if k == 0:
+            ax.set_ylabel("waypoints reached [%]")
+    fig.axes[-1].legend(title="solid: ours, dotted: paper", fontsize=8, loc="lower left")
+    return fig
+
+
+def write_summary(out: Path, rows: Sequence[dict], spec: SweepSpec) -> list[Path]:
+    from vinescout.io import atomic_write_text
+    from vinescout.viz.figure import save_figure
+
+    out = Path(out)
+    return [atomic_write_text(out / "waypoints.md", table_markdown(rows, spec)),
+            save_figure(table_figure(rows, spec), out / "waypoints.png")]
+
+
+def parse_list(text: str, kind: type, option: str) -> tuple:
+    """``"1,2,3"`` -> (1, 2, 3), with an error naming the option."""
+    items = [t.strip() for t in str(text).split(",") if t.strip()]
+    if not items:
+        raise SweepError(f"{option}: empty list")
+    try:
+        vals = tuple(kind(t) for t in items)
+    except ValueError:
+        raise SweepError(f"{option}: expected comma-separated {kind.__name__} values, got {text!r}") from None
+    if kind is float and not all(math.isfinite(v) for v in vals):
+        raise SweepError(f"{option}: values must be finite, got {text!r}")
+    return vals
+
+
+__all__ = [
+    "PAPER_TABLE5", "PAPER_DENSITIES", "DEFAULT_PLANNERS", "COLUMNS", "SweepError", "SweepSpec", "run_task",
+    "run_sweep", "read_results", "summarize", "table_markdown", "table_figure", "write_summary", "parse_list",
+]

@@ -1,0 +1,282 @@
+"""WM: W with a world-frame memory, stuck recovery and a base-station replan (beyond the paper).
+
+The paper's W forgets everything between frames, so an obstacle wider than the 45 deg
+field of view is only ever seen in part: close to a barrel the ToF sees a sliver of it
+and A* routes around the sliver into the barrel's unseen flank, and noisy frames make
+the detour flip sides. The paper names the remedies and leaves them open; WM adds them:
+
+* memory: every frame's obstacle and free cells are accumulated in a world-frame grid
+  (0.1 m cells) and projected into each new local map, together with the static map
+  known before the flight (rows, posts). Global-path cells count as cheap only where
+  they are not unknown, so a detour does not rejoin the path through unseen space.
+* stuck recovery (the paper's proposal): no progress toward the next waypoint for
+  ``stuck_after_s`` -> turn to a random heading and step forward into free space.
+* base-station replan: still stuck after ``recoveries`` tries -> A* on the global map
+  (static map + everything measured so far, never the true barrels) from the drone to
+  the next waypoint; the drone flies that route with the same local checks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from vinescout.geometry import body_to_world, lookahead_yaw, world_to_body
+from vinescout.grid import CellClass, GridSpec, polyline_mask, safety_ring
+from vinescout.planning.astar import astar
+from vinescout.planning.costs import cell_costs
+from vinescout.sensing.localmap import LocalMap, build_local_map, local_map_from_frame
+from vinescout.sensing.tof import ToFSensor
+from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus, register_planner
+from vinescout.sim.planners.local_astar import LocalAStarPlanner
+from vinescout.world.raster import rasterize
+
+
+class WorldMemory:
+    """A world-frame occupancy grid in log-odds, updated from every local map.
+
+    Hits come from the cells a measured range's arc crosses (no accuracy band: the band
+    would be painted again at every distance and grow into a wall as the drone comes
+    closer), misses from the cells seen free in front of a return. A local obstacle cell
+    is written to every world cell under its centre and corners (a rotated 0.1 m cell
+    overlaps up to four), a free cell to the one under its centre. The usual clamped
+    log-odds update lets a cell that a noisy range marked once be cleared by the frames
+    that see through it, and keeps a surface seen many times.
+    """
+
+    def __init__(self, bounds: tuple[float, float, float, float], cell: float = 0.1, margin: float = 4.0,
+                 hit: float = 0.85, miss: float = 0.4, clamp: float = 4.0) -> None:
+        x0, y0, x1, y1 = bounds
+        self.grid = GridSpec.covering(x0 - margin, y0 - margin, x1 + margin, y1 + margin, cell)
+        self.logodds = np.zeros(self.grid.shape, dtype=np.float32)
+        self.seen = np.zeros(self.grid.shape, dtype=bool)
+        self.hit, self.miss, self.clamp = hit, miss, clamp
+        self._offsets: dict = {}
+
+    def _mask(self, xy: np.ndarray) -> np.ndarray:
+        rc = self.grid.to_cell(xy).reshape(-1, 2)
+        rc = rc[self.grid.contains(rc)]
+        m = np.zeros(self.grid.shape, dtype=bool)
+        m[rc[:, 0], rc[:, 1]] = True
+        return m
+
+    def _body_points(self, lm: LocalMap) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame centres (n*n, 2) and centres+corners (n*n, 5, 2) of the map's cells."""
+        key = (lm.grid.origin, lm.grid.shape, lm.grid.cell)
+        if key not in self._offsets:
+            n_r, n_c = lm.grid.shape
+            rr, cc = np.meshgrid(np.arange(n_r), np.arange(n_c), indexing="ij")
+            centres = lm.grid.to_metric(np.stack([rr.ravel(), cc.ravel()], axis=1))
+            h = lm.grid.cell / 2.0
+            corners = centres[:, None, :] + np.array([[0, 0], [-h, -h], [-h, h], [h, -h], [h, h]])[None]
+            self._offsets[key] = (centres, corners)
+        return self._offsets[key]
+
+    def update(self, lm: LocalMap, obstacle: np.ndarray, free: np.ndarray) -> None:
+        centres, corners = self._body_points(lm)
+        hit = self._mask(body_to_world(lm.pose, centres[obstacle.ravel()]))
+        miss = self._mask(body_to_world(lm.pose, centres[free.ravel()])) & ~hit
+        lo = self.logodds
+        lo[hit] = np.minimum(lo[hit] + self.hit, self.clamp)
+        lo[miss] = np.maximum(lo[miss] - self.miss, -self.clamp)
+        self.seen |= hit | miss
+
+    def obstacle_mask(self) -> np.ndarray:
+        return self.logodds > 0
+
+    def free_mask(self) -> np.ndarray:
+        return self.seen & (self.logodds < 0)
+
+    def sample(self, lm: LocalMap, world_mask: np.ndarray) -> np.ndarray:
+        """``world_mask`` (on this memory's grid) at the centres of the local map's cells."""
+        centres, _ = self._body_points(lm)
+        rc = self.grid.to_cell(body_to_world(lm.pose, centres))
+        ok = self.grid.contains(rc)
+        out = np.zeros(len(rc), dtype=bool)
+        out[ok] = world_mask[rc[ok, 0], rc[ok, 1]]
+        return out.reshape(lm.grid.shape)
+
+
+@register_planner("WM")
+class MemoryPlanner(LocalAStarPlanner):
+    name = "WM"
+    metric = "W"
+    stuck_timeout_s: float | None = 90.0
+
+    def __init__(self, *, stuck_after_s: float = 6.0, recoveries: int = 2, step_m: float = 0.8,
+                 global_replans: int = 6, hit_range: float = 2.5, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.stuck_after_s = stuck_after_s
+        self.recoveries = recoveries
+        self.step_m = step_m
+        self.global_replans = global_replans
+        self.hit_range = hit_range
+        self._arc_spec = dataclasses.replace(self.map_spec, band_scale=0.0)
+
+    def reset(self, mission: MissionInfo, rng: np.random.Generator) -> PlanResult:
+        self.rng = rng
+        self.memory = WorldMemory(mission.static_world.bounds, self.map_spec.cell)
+        # the static map known before the flight; outside the field is out of bounds
+        g = self.memory.grid
+        static = rasterize(mission.static_world, g, include_barrels=False)
+        x0, y0, x1, y1 = mission.static_world.bounds
+        cx, cy = g.to_metric(np.stack(np.meshgrid(np.arange(g.shape[0]), np.arange(g.shape[1]), indexing="ij"),
+                                      axis=-1)).transpose(2, 0, 1)
+        self.static = static | (cx < x0) | (cx > x1) | (cy < y0) | (cy > y1)
+        self._reset_progress(0.0, math.inf, -1)
+        self.tries = 0
+        self.global_tries = 0
+        self.recovery_phase: str | None = None
+        return super().reset(mission, rng)
+
+    # -- progress and stuck ---------------------------------------------------------------
+
+    def _reset_progress(self, t: float, dist: float, wp: int) -> None:
+        self.best_dist, self.best_t, self.progress_wp = dist, t, wp
+
+    def _stuck(self, obs: Observation) -> bool:
+        wps = self.mission.waypoints
+        if obs.next_waypoint >= len(wps):
+            return False
+        d = float(np.hypot(*(wps[obs.next_waypoint, :2] - obs.pose.xy)))
+        if obs.next_waypoint != self.progress_wp:
+            self._reset_progress(obs.t, d, obs.next_waypoint)
+            self.tries = self.global_tries = 0
+            return False
+        if d < self.best_dist - 0.25:
+            self._reset_progress(obs.t, d, obs.next_waypoint)
+            return False
+        return obs.t - self.best_t >= self.stuck_after_s
+
+    # -- the local map with memory ----------------------------------------------------------
+
+    def local_map(self, obs: Observation) -> LocalMap:
+        lo, hi = self._path_span(obs.next_waypoint)
+        frame = dataclasses.replace(obs.frame, pose=obs.pose)
+        fresh = local_map_from_frame(frame, None, spec=self.map_spec, tof=self.mission.tof)
+        # hits only from ranges the sensor measures well (sigma 5.5 % of the range: at 4 m a
+        # single reading can be 0.4 m short, and a few such blips would wall the aisle off)
+        row = ToFSensor.row(frame, self.map_spec.row)
+        row = np.where(np.isfinite(row) & (row > self.hit_range), np.nan, row)
+        arcs = build_local_map(row, frame.pose, None, spec=self._arc_spec, tof=self.mission.tof)
+        fc = fresh.classes
+        self.memory.update(fresh, arcs.classes == CellClass.OBSTACLE, fc == CellClass.FREE)
+        obstacle = (fc == CellClass.OBSTACLE) | self.memory.sample(fresh, self.memory.obstacle_mask()) \
+            | self.memory.sample(fresh, self.static)
+        free = self.memory.sample(fresh, self.memory.free_mask()) | (fc == CellClass.FREE)
+        path = polyline_mask(fresh.grid, world_to_body(obs.pose, self.mission.global_path[lo:hi + 1, :2]))
+        classes = np.full(fc.shape, CellClass.UNKNOWN, dtype=np.uint8)
+        classes[free] = CellClass.FREE
+        classes[path & free] = CellClass.GLOBAL_PATH  # cheap only where it has been seen free
+        classes[safety_ring(obstacle, self.map_spec.safety_cells)] = CellClass.SAFETY
+        classes[obstacle] = CellClass.OBSTACLE
+        classes.setflags(write=False)
+        return LocalMap(classes, fresh.grid, obs.pose, self.map_spec)
+
+    def _detour(self, obs: Observation, lm: LocalMap) -> PlanResult:
+        """As W, but aim at the waypoint's own cell unless it is an obstacle: waypoints
+        lie off every barrel, and one next to a barrel sits in its safety ring, which
+        the projection would otherwise leave for a cell that may be out of reach radius."""
+        wps = self.mission.waypoints
+        target = wps[min(obs.next_waypoint, len(wps) - 1), :2]
+        cell = lm.from_world(target[None])[0]
+        if lm.grid.contains(cell) and lm.classes[cell[0], cell[1]] == CellClass.SAFETY:
+            classes = lm.classes.copy()
+            classes[cell[0], cell[1]] = CellClass.FREE
+            lm = dataclasses.replace(lm, classes=classes)
+        return super()._detour(obs, lm)
+
+    # -- recovery and the base station ------------------------------------------------------
+
+    def _recover(self, obs: Observation, lm: LocalMap) -> PlanResult:
+        """The paper's proposal: a random heading, then a forward step into free space."""
+        heading = float(self.rng.uniform(-math.pi, math.pi))
+        self.recovery_phase = "turn"
+        self.mode = "recovery"
+        route = np.array([[obs.pose.x, obs.pose.y, self.mission.altitude, heading]])
+        return PlanResult(PlanStatus.NEW, route, kind="recovery_turn", info={"heading": round(heading, 4)}, local_map=lm)
+
+    def _recovery_step(self, obs: Observation, lm: LocalMap) -> PlanResult:
+        """Forward along the heading, up to the first obstacle or safety cell (minus a margin)."""
+        self.recovery_phase = None
+        g = lm.grid
+        xs = np.arange(0.05, self.step_m + 1e-9, g.cell / 2)
+        cells = g.to_cell(np.stack([xs, np.zeros_like(xs)], axis=1))
+        ok = g.contains(cells)
+        blocked = np.zeros(len(xs), dtype=bool)
+        blocked[ok] = np.isin(lm.classes[cells[ok, 0], cells[ok, 1]], (CellClass.OBSTACLE, CellClass.SAFETY))
+        free_len = xs[np.argmax(blocked)] - 0.1 if blocked.any() else xs[-1]
+        if free_len < 0.1:
+            self.mode = "hold"
+            return PlanResult(PlanStatus.NO_PLAN, kind="recovery_blocked", local_map=lm)
+        end = body_to_world(obs.pose, np.array([free_len, 0.0]))
+        route = np.array([[obs.pose.x, obs.pose.y, self.mission.altitude, obs.pose.yaw],
+                          [end[0], end[1], self.mission.altitude, obs.pose.yaw]])
+        self.mode = "detour"  # rejoin when it ends
+        return PlanResult(PlanStatus.NEW, route, kind="recovery_step", info={"length": round(float(free_len), 3)},
+                          local_map=lm)
+
+    def _global_replan(self, obs: Observation, lm: LocalMap) -> PlanResult:
+        """A* on the world grid: static map + measured obstacles, W costs."""
+        mem = self.memory
+        obstacle = self.static | mem.obstacle_mask()
+        classes = np.full(mem.grid.shape, CellClass.UNKNOWN, dtype=np.uint8)
+        classes[mem.free_mask()] = CellClass.FREE
+        classes[safety_ring(obstacle, self.map_spec.safety_cells)] = CellClass.SAFETY
+        classes[obstacle] = CellClass.OBSTACLE
+        costs = cell_costs(classes, "W", self.scheme)
+        src = tuple(int(v) for v in mem.grid.to_cell(obs.pose.xy))
+        wps = self.mission.waypoints
+        dst = tuple(int(v) for v in mem.grid.to_cell(wps[min(obs.next_waypoint, len(wps) - 1), :2]))
+        costs = costs.copy()
+        for c in (src, dst):  # the drone's and the waypoint's own cells are never refused
+            if not np.isfinite(costs[c]):
+                costs[c] = self.scheme.safety
+        res = astar(costs, src, dst)
+        self.global_tries += 1
+        if res.path is None:
+            self.mode = "hold"
+            return PlanResult(PlanStatus.NO_PLAN, kind="global_no_route", local_map=lm)
+        xy = mem.grid.to_metric(res.path)
+        xy[0] = obs.pose.xy
+        xy[-1] = wps[min(obs.next_waypoint, len(wps) - 1), :2]
+        route = np.column_stack([xy, np.full(len(xy), self.mission.altitude), lookahead_yaw(xy, 5, obs.pose.yaw)])
+        self.mode = "detour"
+        return PlanResult(PlanStatus.NEW, route, kind="global_replan", local_map=lm,
+                          info={"cost": round(float(res.cost), 3), "expanded": int(res.expanded),
+                                "cells": int(len(res.path))})
+
+    # -- the loop's entry point -------------------------------------------------------------
+
+    def update(self, obs: Observation) -> PlanResult:
+        if obs.frame is None:
+            if obs.route_done and self.mode == "detour":
+                return self._rejoin(obs)
+            return KEEP
+        lm = self.local_map(obs)
+        if self.recovery_phase == "turn":
+            return self._recovery_step(obs, lm) if obs.route_done else PlanResult(PlanStatus.KEEP, local_map=lm)
+        if self._stuck(obs):
+            self.best_t = obs.t  # give the remedy its own time
+            if self.tries < self.recoveries:
+                self.tries += 1
+                return self._recover(obs, lm)
+            if self.global_tries < self.global_replans:
+                return self._global_replan(obs, lm)
+            return PlanResult(PlanStatus.GIVE_UP, kind="stuck", info={"next_waypoint": obs.next_waypoint})
+        return self._navigate(obs, lm)
+
+    def _navigate(self, obs: Observation, lm: LocalMap) -> PlanResult:
+        from vinescout.geometry import polyline_window
+        from vinescout.planning.local import path_blocked
+
+        if self.mode == "hold":
+            return self._detour(obs, lm)
+        if obs.route_done and self.mode == "detour":
+            return self._rejoin(obs)
+        ahead = polyline_window(obs.route, obs.route_progress, self.window_m)
+        if path_blocked(lm, ahead):
+            return self._detour(obs, lm)
+        return PlanResult(PlanStatus.KEEP, local_map=lm)
