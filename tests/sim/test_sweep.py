@@ -1,0 +1,151 @@
+"""The Table 5 sweep: contract columns, resume, failures recorded, foreign files refused,
+and the same rows from a Dask cluster as from local execution."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+from typer.testing import CliRunner
+
+from vinescout.cli import app
+from vinescout.experiments.waypoints import (
+    COLUMNS,
+    SweepError,
+    SweepSpec,
+    read_results,
+    run_sweep,
+    summarize,
+    table_markdown,
+)
+from vinescout.sim.planners.base import PLANNERS, register_planner
+
+CONTRACT = ("env", "density_pct", "planner", "seed", "waypoints_total", "waypoints_reached", "collided", "blocked",
+            "flight_time_s", "replans")
+OUTCOME = ("waypoints_total", "waypoints_reached", "collided", "blocked", "end_reason", "flight_time_s", "replans")
+
+
+def _small(**kw) -> SweepSpec:
+    return SweepSpec(**{"envs": (1,), "densities": (0.0, 10.0), "planners": ("B", "W"), "seeds": 1, **kw})
+
+
+def _rows(path):
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_sweep_writes_one_row_per_episode_with_the_contract_columns(tmp_path):
+    rep = run_sweep(_small(), tmp_path, workers=1, progress=False)
+    assert (rep.total, rep.ran, rep.failed) == (4, 4, 0)
+    rows = _rows(tmp_path / "waypoints.csv")
+    assert set(CONTRACT) <= set(rows[0]) and tuple(rows[0]) == COLUMNS
+    assert sorted((r["density_pct"], r["planner"]) for r in rows) == [("0.0", "B"), ("0.0", "W"), ("10.0", "B"),
+                                                                     ("10.0", "W")]
+    by = {(float(r["density_pct"]), r["planner"]): r for r in rows}
+    assert by[(0.0, "W")]["waypoints_reached"] == by[(0.0, "W")]["waypoints_total"] == "8"
+    assert by[(10.0, "B")]["collided"] == "true"  # blind flies into the first barrel on its path
+    assert all(r["env"] == "1" and r["seed"] == "0" and r["collided"] in ("true", "false") for r in rows)
+    md = table_markdown(rep.rows, _small())
+    assert "| **10** |" in md and "(100)" in md and "(20)" in md  # paper's Env 1 W and B values at 10 %
+
+
+def test_an_interrupted_sweep_resumes_without_redoing_finished_episodes(tmp_path):
+    run_sweep(_small(), tmp_path, workers=1, progress=False)
+    path = tmp_path / "waypoints.csv"
+    full = path.read_text()
+    lines = full.splitlines(keepends=True)
+    path.write_text("".join(lines[:-1]) + lines[-1][:15])  # killed while writing the last row
+    again = run_sweep(_small(), tmp_path, workers=1, progress=False)
+    assert (again.done_before, again.ran, again.dropped_lines) == (3, 1, 1)
+    rows = _rows(path)
+    assert len(rows) == 4
+    old = {tuple(r[k] for k in ("density_pct", "planner")): [r[k] for k in OUTCOME]
+           for r in csv.DictReader(full.splitlines())}
+    new = {tuple(r[k] for k in ("density_pct", "planner")): [r[k] for k in OUTCOME] for r in rows}
+    assert old == new  # the redone episode gives the same result
+    third = run_sweep(_small(), tmp_path, workers=1, progress=False)
+    assert third.ran == 0 and len(_rows(path)) == 4
+
+
+def test_a_failing_episode_is_recorded_and_the_sweep_goes_on(tmp_path):
+    @register_planner("test-broken")
+    class Broken:
+        name = "test-broken"
+        stuck_timeout_s = 20.0
+
+        def reset(self, mission, rng):
+            raise RuntimeError("planner exploded")
+
+        def update(self, obs):  # pragma: no cover
+            raise AssertionError
+
+    try:
+        spec = _small(planners=("W", "test-broken"), densities=(0.0,))
+        rep = run_sweep(spec, tmp_path, workers=1, progress=False)
+        assert (rep.ran, rep.failed) == (2, 1)
+        rows = {r["planner"]: r for r in _rows(tmp_path / "waypoints.csv")}
+        assert "RuntimeError: planner exploded" in rows["test-broken"]["error"]
+        assert rows["test-broken"]["end_reason"] == "error" and rows["W"]["error"] == ""
+        s = summarize(rep.rows)
+        assert s[(1, 0.0, "test-broken")].errors == 1 and s[(1, 0.0, "W")].mean == 100.0
+        # a failed episode is tried again by the next run, and replaced when it succeeds
+        again = run_sweep(spec, tmp_path, workers=1, progress=False)
+        assert again.ran == 1
+    finally:
+        PLANNERS.pop("test-broken")
+
+
+def test_foreign_or_other_config_results_are_refused(tmp_path):
+    (tmp_path / "waypoints.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(SweepError, match="not a vinescout waypoints results file"):
+        run_sweep(_small(), tmp_path, workers=1, progress=False)
+    other = tmp_path / "other"
+    run_sweep(_small(densities=(0.0,), planners=("B",)), other, workers=1, progress=False)
+    from vinescout.sim.types import EpisodeConfig
+
+    with pytest.raises(SweepError, match="another episode configuration"):
+        run_sweep(_small(episode=EpisodeConfig(battery_s=100.0)), other, workers=1, progress=False)
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "waypoints.csv").write_text(",".join(COLUMNS) + "\n" + "x," * (len(COLUMNS) - 1) + "x\n")
+    with pytest.raises(SweepError, match="waypoints.csv:2: malformed row"):
+        read_results(bad / "waypoints.csv")
+
+
+def test_bad_specs_name_the_problem():
+    for kw, words in (({"envs": (4,)}, "envs must be among 1, 2, 3"), ({"planners": ("X",)}, "unknown planner"),
+                      ({"densities": (float("nan"),)}, "densities"), ({"seeds": 0}, "seeds must be a count"),
+                      ({"backend": "webots"}, "backend")):
+        with pytest.raises(SweepError, match=words):
+            SweepSpec(**kw)
+
+
+def test_dask_cluster_gives_the_same_rows_as_local_execution(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec = _small(densities=(10.0,))
+    local = run_sweep(spec, tmp_path / "local", workers=1, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  host="127.0.0.1") as cluster:
+        remote = run_sweep(spec, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
+    key = lambda r: (r["planner"], r["seed"])  # noqa: E731
+    assert [[r[k] for k in OUTCOME] for r in sorted(local.rows, key=key)] == \
+        [[r[k] for k in OUTCOME] for r in sorted(remote.rows, key=key)]
+
+
+def test_cli_reproduce_waypoints_and_its_errors(tmp_path):
+    runner = CliRunner()
+    r = runner.invoke(app, ["reproduce", "waypoints", "--envs", "1", "--densities", "0", "--planners", "B,W",
+                            "--seeds", "1", "--workers", "1", "--no-progress", "--out", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    assert "2 episodes: 0 already done, 2 run now, 0 failed" in r.output
+    for f in ("waypoints.csv", "waypoints.md", "waypoints.png", "waypoints.json"):
+        assert (tmp_path / f).stat().st_size > 0
+    for args, words in ((["--envs", "4"], "envs must be among"), (["--planners", "B,Q"], "unknown planner"),
+                        (["--densities", "1,x"], "--densities: expected comma-separated float"),
+                        (["--workers", "0"], "--workers must be >= 1")):
+        r = runner.invoke(app, ["reproduce", "waypoints", "--out", str(tmp_path / "e"), "--no-progress", *args])
+        assert r.exit_code == 2 and words in r.output, (args, r.output)
+    (tmp_path / "f").mkdir()
+    (tmp_path / "f" / "waypoints.csv").write_text("nope\n")
+    r = runner.invoke(app, ["reproduce", "waypoints", "--out", str(tmp_path / "f"), "--no-progress", "--envs", "1"])
+    assert r.exit_code == 2 and "not a vinescout waypoints results file" in r.output
