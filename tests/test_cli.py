@@ -78,18 +78,20 @@ def test_local_encounter_replans_around_the_barrel(tmp_path):
 
 
 def test_sensor_speed_plot(tmp_path):
-    res = runner.invoke(app, ["sensor-speed", "--out", str(tmp_path / "s.png")])
+    res = runner.invoke(app, ["sensor-speed", "--out", str(tmp_path)])
     assert res.exit_code == 0
     assert "4.43-19.45 m/s" in res.output
-    assert (tmp_path / "s.png").exists()
+    assert (tmp_path / "tof_max_speed.png").stat().st_size > 10_000
 
 
 def test_fixtures_gallery_reports_w_expanding_more_than_s(tmp_path):
-    res = runner.invoke(app, ["fixtures", "--out", str(tmp_path / "f.png"), "--json"])
+    res = runner.invoke(app, ["fixtures", "--out", str(tmp_path), "--json"])
     assert res.exit_code == 0, res.output
     rows = json.loads(res.output)
     assert sorted(rows) == ["A", "B", "C", "D", "E"]
     for r in rows.values():
         assert r["W"]["expanded"] > r["S"]["expanded"]
         assert r["W"]["b*"] > 1.0
-    assert (tmp_path / "f.png").stat().st_size > 20_000
+        assert r["reactive"]["reached"] is False  # the paper: the reactive baseline gets stuck
+    assert (tmp_path / "fixtures.png").stat().st_size > 20_000
+    assert json.loads((tmp_path / "fixtures.json").read_text()) == rows

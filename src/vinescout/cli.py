@@ -168,61 +168,61 @@ def local(
 
 @app.command()
 def fixtures(
-    out: Path = typer.Option(Path("out/fixtures.png"), help="Where to write the figure."),
+    out: Path = typer.Option(Path("out/fixtures"), help="Output folder (fixtures.png, fixtures.json)."),
     as_json: bool = typer.Option(False, "--json", help="Print the per-fixture numbers as JSON."),
 ) -> None:
-    """Local routing on the five irregular, non-convex obstacles (A-E) with metrics W and S,
-    drawn like the paper's local-routing figure."""
-    from matplotlib.figure import Figure
+    """Local routing on the five irregular, non-convex obstacles (A-E): A* with metrics W
+    and S and the reactive baseline (navground's HLBehavior), like the paper's figure."""
+    from vinescout.experiments.fixtures import fixtures_figure, run_fixtures
+    from vinescout.io import write_output_set
 
-    from vinescout.geometry import Pose
-    from vinescout.planning.astar import astar, effective_branching_factor
-    from vinescout.planning.costs import cell_costs
-    from vinescout.planning.local_fixtures import FIXTURES
-    from vinescout.sensing.localmap import LocalMap, LocalMapSpec
-    from vinescout.viz.figure import save_figure
-    from vinescout.viz.localmap import plot_local_map
-
-    spec = LocalMapSpec()
-    fig = Figure(figsize=(4.2 * len(FIXTURES), 7.6), layout="constrained")
-    rows: dict = {}
-    for j, (name, build) in enumerate(FIXTURES.items()):
-        fx = build()
-        lm = LocalMap(fx.classes, spec.grid, Pose(0.0, 0.0), spec)
-        rows[name] = {"description": fx.description}
-        for i, metric in enumerate(("W", "S")):
-            r = astar(cell_costs(fx.classes, metric), fx.start, fx.goal)
-            rows[name][metric] = {"cost": round(r.cost, 3), "expanded": r.expanded,
-                                  "b*": round(effective_branching_factor(r), 4)}
-            ax = fig.add_subplot(2, len(FIXTURES), i * len(FIXTURES) + j + 1)
-            plot_local_map(lm, local_path=r.path, global_path=[[fx.start[0], 0], [fx.start[0], 39]], ax=ax,
-                           title=f"{name} / {metric}: {r.expanded} expanded")
-            if ax.get_legend() is not None and (i, j) != (0, len(FIXTURES) - 1):
-                ax.get_legend().remove()
-    save_figure(fig, out)
+    try:
+        res = run_fixtures()
+    except ImportError as exc:
+        _fail(str(exc))
+        return
+    rows = {k: fr.to_dict() for k, fr in res.items()}
+    fig = fixtures_figure(res)
+    blob = json.dumps(rows, indent=2, allow_nan=False)
+    try:
+        paths = write_output_set(out, {
+            "fixtures.png": lambda p: fig.savefig(p, format="png", dpi=120, bbox_inches="tight"),
+            "fixtures.json": lambda p: p.write_text(blob + "\n", encoding="utf-8")})
+    except OSError as exc:
+        _fail(f"cannot write to {out}: {exc}")
+        return
     if as_json:
-        typer.echo(json.dumps(rows, indent=2))
+        typer.echo(blob)
         return
     for name, r in rows.items():
-        typer.echo(f"{name}: {r['description']}; expanded W {r['W']['expanded']} / S {r['S']['expanded']} "
-                   f"(x{r['W']['expanded'] / r['S']['expanded']:.2f}), b* W {r['W']['b*']:.3f} S {r['S']['b*']:.3f}")
-    typer.echo(f"wrote {out}")
+        w, s, h = r["W"], r["S"], r["reactive"]
+        typer.echo(f"{name}: {r['description']}; expanded W {w['expanded']} / S {s['expanded']} "
+                   f"(x{w['expanded'] / s['expanded']:.2f}), b* W {w['b*']:.3f} S {s['b*']:.3f}; "
+                   f"reactive {'reached the goal' if h['reached'] else h['end']} after {h['length_m']:.2f} m")
+    typer.echo("wrote " + ", ".join(str(p) for p in paths))
 
 
 @app.command("sensor-speed")
 def sensor_speed(
-    out: Path = typer.Option(Path("out/tof_max_speed.png"), help="Where to write the heat map."),
+    out: Path = typer.Option(Path("out/sensor-speed"), help="Output folder (tof_max_speed.png)."),
 ) -> None:
     """Heat map of the maximum detectable obstacle speed of the ToF sensor versus distance
     and object size (paper: 4.5-19.5 m/s up to 0.65 m)."""
     from vinescout.sensing.speed import PAPER_DISTANCES, PAPER_SIDES, max_detectable_speed
     from vinescout.viz.speed import save_speed_heatmap
 
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out} exists and is not a folder")
+        return
     v = max_detectable_speed(PAPER_DISTANCES[:, None], PAPER_SIDES[None, :])
-    save_speed_heatmap(out)
+    try:
+        path = save_speed_heatmap(out / "tof_max_speed.png")
+    except OSError as exc:
+        _fail(f"cannot write to {out}: {exc}")
+        return
     typer.echo(f"max detectable speed {v.min():.2f}-{v.max():.2f} m/s for distances "
                f"{PAPER_DISTANCES.min():.2f}-{PAPER_DISTANCES.max():.2f} m and object sides "
-               f"{PAPER_SIDES.min():.2f}-{PAPER_SIDES.max():.2f} m; wrote {out}")
+               f"{PAPER_SIDES.min():.2f}-{PAPER_SIDES.max():.2f} m; wrote {path}")
 
 
 @app.command()

@@ -53,6 +53,7 @@ class WorldMemory:
         self.logodds = np.zeros(self.grid.shape, dtype=np.float32)
         self.seen = np.zeros(self.grid.shape, dtype=bool)
         self.hit, self.miss, self.clamp = hit, miss, clamp
+        self.ignore = np.zeros(self.grid.shape, dtype=bool)  # cells where hits are not kept
         self._offsets: dict = {}
 
     def _mask(self, xy: np.ndarray) -> np.ndarray:
@@ -76,7 +77,7 @@ class WorldMemory:
 
     def update(self, lm: LocalMap, obstacle: np.ndarray, free: np.ndarray) -> None:
         centres, corners = self._body_points(lm)
-        hit = self._mask(body_to_world(lm.pose, centres[obstacle.ravel()]))
+        hit = self._mask(body_to_world(lm.pose, centres[obstacle.ravel()])) & ~self.ignore
         miss = self._mask(body_to_world(lm.pose, centres[free.ravel()])) & ~hit
         lo = self.logodds
         lo[hit] = np.minimum(lo[hit] + self.hit, self.clamp)
@@ -106,13 +107,15 @@ class MemoryPlanner(LocalAStarPlanner):
     stuck_timeout_s: float | None = 90.0
 
     def __init__(self, *, stuck_after_s: float = 6.0, recoveries: int = 2, step_m: float = 0.8,
-                 global_replans: int = 6, hit_range: float = 2.5, **kwargs) -> None:
+                 global_replans: int = 6, hit_range: float = 2.5, static_shadow: float = 0.4,
+                 **kwargs) -> None:
         super().__init__(**kwargs)
         self.stuck_after_s = stuck_after_s
         self.recoveries = recoveries
         self.step_m = step_m
         self.global_replans = global_replans
         self.hit_range = hit_range
+        self.static_shadow = static_shadow
         self._arc_spec = dataclasses.replace(self.map_spec, band_scale=0.0)
 
     def reset(self, mission: MissionInfo, rng: np.random.Generator) -> PlanResult:
@@ -125,6 +128,11 @@ class MemoryPlanner(LocalAStarPlanner):
         cx, cy = g.to_metric(np.stack(np.meshgrid(np.arange(g.shape[0]), np.arange(g.shape[1]), indexing="ij"),
                                       axis=-1)).transpose(2, 0, 1)
         self.static = static | (cx < x0) | (cx > x1) | (cy < y0) | (cy > y1)
+        # A zone reports the closest target anywhere in its 5.6 deg cone, so a wall seen
+        # at a grazing angle puts the whole arc at that range in front of it. The static
+        # map already holds the rows and posts: hits near them are not remembered.
+        near = int(round(self.static_shadow / g.cell))
+        self.memory.ignore = static | safety_ring(static, near)
         self._reset_progress(0.0, math.inf, -1)
         self.tries = 0
         self.global_tries = 0
