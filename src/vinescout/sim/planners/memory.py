@@ -288,3 +288,4 @@ class MemoryPlanner(LocalAStarPlanner):
         if path_blocked(lm, ahead):
             return self._detour(obs, lm)
         return PlanResult(PlanStatus.KEEP, local_map=lm)
+

@@ -1,0 +1,105 @@
+"""WM: it passes where the paper's memoryless W, whose field of view sees a barrel only in
+part, does not; its memory keeps surfaces and forgets blips; recovery and the
+base-station replan happen in that order; the base station never knows a barrel the
+drone has not measured."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.sim.conftest import aisle_world, straight_plan
+from vinescout.geometry import Pose
+from vinescout.grid import CellClass
+from vinescout.sensing.localmap import LocalMap, LocalMapSpec
+from vinescout.sim import EndReason, make_planner, run_episode
+from vinescout.sim.planners.base import MissionInfo, Observation
+from vinescout.sim.planners.memory import WorldMemory
+from vinescout.sensing.tof import ToFSensor, ToFSpec
+from vinescout.world.model import BARREL_RADIUS
+
+
+@pytest.mark.parametrize("bx", [5.0, 5.5])
+def test_wm_passes_a_barrel_in_the_middle_of_the_aisle_where_w_does_not(bx):
+    """A barrel on the midline leaves 0.54 m on each side; close to it the 45 deg view sees
+    a sliver, and the memoryless W routes into its unseen flank."""
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    world = aisle_world(barrels=((bx, 1.4),))
+    w = run_episode(world, plan, "W", seed=0)
+    assert w.end_reason in (EndReason.COLLISION, EndReason.STUCK)
+    wm = run_episode(world, plan, "WM", seed=0)
+    assert wm.end_reason is EndReason.COMPLETE, wm.metrics()
+    i = np.argmin(abs(wm.trajectory[:, 1] - bx))
+    assert abs(wm.trajectory[i, 2] - 1.4) > BARREL_RADIUS + 0.065
+
+
+def test_memory_keeps_a_surface_and_forgets_a_blip():
+    lm_spec = LocalMapSpec()
+    mem = WorldMemory((0.0, 0.0, 10.0, 10.0))
+    grid = lm_spec.grid
+    lm = LocalMap(np.zeros((40, 40), np.uint8), grid, Pose(1.0, 5.0, 1.0, 0.0), lm_spec)
+    wall = np.zeros((40, 40), bool)
+    wall[15:25, 20] = True  # 2 m ahead
+    blip = np.zeros((40, 40), bool)
+    blip[20, 10] = True  # 1 m ahead, once
+    free = np.zeros((40, 40), bool)
+    free[15:25, :20] = True
+    mem.update(lm, wall | blip, np.zeros_like(free))
+    for _ in range(5):  # later frames see through the blip, and the wall again
+        mem.update(lm, wall, free)
+    got = mem.sample(lm, mem.obstacle_mask())
+    assert got[wall].all() and not got[blip].any()
+    assert mem.sample(lm, mem.free_mask())[20, 10]
+
+
+def _mission(world, plan):
+    return MissionInfo(world.with_barrels(()), plan.path, plan.waypoints, plan.waypoint_index, ToFSpec(), 1.0,
+                       0.3, 360.0)
+
+
+def test_the_base_station_knows_only_what_was_measured():
+    world = aisle_world(barrels=((5.5, 1.4),))
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    wm = make_planner("WM")
+    wm.reset(_mission(world, plan), np.random.default_rng(0))
+    assert not wm.memory.obstacle_mask().any()
+    obs = Observation(0.0, Pose(3.5, 1.4, 1.0, 0.0), None, 2, np.zeros(5, bool), plan.path, 0.0, False)
+    res = wm._global_replan(obs, None)
+    xy = res.route[:, :2]
+    d = np.hypot(xy[:, 0] - 5.5, xy[:, 1] - 1.4)
+    assert d.min() < BARREL_RADIUS  # straight through the barrel it has never seen
+    # once it has seen the barrel, the base station routes around it
+    sensor = ToFSensor(ToFSpec(), None)
+    for x in (2.0, 2.5, 3.0, 3.5):
+        frame = sensor.scan(world, Pose(x, 1.4, 1.0, 0.0))
+        wm.local_map(Observation(0.0, frame.pose, frame, 2, np.zeros(5, bool), plan.path, 0.0, False))
+    face = wm.memory.grid.to_cell(np.array([5.5 - BARREL_RADIUS + 0.03, 1.4]))
+    assert wm.memory.obstacle_mask()[face[0], face[1]]  # the barrel's face is remembered
+    res = wm._global_replan(obs, None)
+    xy = res.route[:, :2]
+    assert np.hypot(xy[:, 0] - 5.5, xy[:, 1] - 1.4).min() > BARREL_RADIUS
+
+
+def test_static_rows_are_in_the_local_map_before_they_are_seen():
+    world = aisle_world()
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    wm = make_planner("WM")
+    wm.reset(_mission(world, plan), np.random.default_rng(0))
+    frame = ToFSensor(ToFSpec(), None).scan(world, Pose(3.0, 1.4, 1.0, 0.0))
+    lm = wm.local_map(Observation(0.0, frame.pose, frame, 1, np.zeros(5, bool), plan.path, 0.0, False))
+    # the canopy edges at y = 0.3 and 2.5 (1.1 m to each side), right beside the drone,
+    # outside the 45 deg view
+    assert lm.classes[20 - 12, 2] == CellClass.OBSTACLE and lm.classes[20 + 12, 2] == CellClass.OBSTACLE
+    assert lm.classes[20, 2] != CellClass.OBSTACLE
+
+
+def test_a_closed_aisle_goes_stuck_then_recovery_then_base_station():
+    # two barrels close the aisle at x = 6: the next waypoint is behind them
+    world = aisle_world(barrels=((6.0, 0.85), (6.0, 1.95)))
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    r = run_episode(world, plan, "WM", seed=0)
+    kinds = [e.info.get("route") for e in r.events if e.kind == "replan"]
+    assert "recovery_turn" in kinds and "global_replan" in kinds
+    assert kinds.index("recovery_turn") < kinds.index("global_replan")
+    assert not r.collided
+    assert r.end_reason in (EndReason.COMPLETE, EndReason.GAVE_UP, EndReason.PATH_END, EndReason.STUCK)
