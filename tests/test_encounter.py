@@ -13,7 +13,7 @@ def test_detours_from_a_simulated_tof_frame_clear_the_true_obstacles(seed):
     assert hit is not None
     barrel_union = shapely.union_all([b.footprint for b in sc.world.barrels])
     assert shapely.contains_xy(barrel_union, *sc.plan.path[hit, :2])
-    enc = encounter(sc.world, sc.plan, hit, standoff=1.5, rng=np.random.default_rng(seed))
+    enc = encounter(sc.world, sc.plan, hit, standoff=1.5, seed=seed)
     assert enc.blocked
     walked = np.linalg.norm(sc.plan.path[hit, :2] - enc.pose.xy)
     assert 1.3 <= walked <= 1.6
@@ -37,3 +37,11 @@ def test_detours_from_a_simulated_tof_frame_clear_the_true_obstacles(seed):
 def test_a_world_without_barrels_has_no_blocking_barrel():
     sc = build_scenario(ScenarioConfig(env="env1", barrel_percent=0.0))
     assert first_blocking_barrel(sc.world, sc.plan) is None
+
+
+@pytest.mark.parametrize("standoff", [-5.0, 0.0, float("nan"), float("inf"), 1e6])
+def test_impossible_standoffs_are_refused(standoff):
+    sc = build_scenario(ScenarioConfig(env="env3", barrel_percent=2.0, seed=0))
+    hit = first_blocking_barrel(sc.world, sc.plan)
+    with pytest.raises(ValueError, match="standoff"):
+        encounter(sc.world, sc.plan, hit, standoff=standoff)

@@ -138,7 +138,11 @@ def local(
         _fail(f"no barrel lies on the coverage path of {env} with {barrels:g} % barrels and seed {seed}; "
               "try another --seed or more --barrels")
         return
-    enc = encounter(scenario.world, scenario.plan, hit, standoff=standoff, rng=np.random.default_rng(seed))
+    try:
+        enc = encounter(scenario.world, scenario.plan, hit, standoff=standoff, seed=seed)
+    except ValueError as exc:
+        _fail(f"--standoff: {exc}")
+        return
     fig = Figure(figsize=(12.5, 5.2), layout="constrained")
     gp = encounter_global_cells(enc, scenario.plan)
     for k, metric in enumerate(("W", "S")):
