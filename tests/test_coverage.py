@@ -113,3 +113,17 @@ def test_non_parallel_rows_are_refused_with_the_row_named():
     rows[2] = VineRow(rows[2].start, (rows[2].end[0], rows[2].end[1] + 2.0), rows[2].canopy_width)
     with pytest.raises(ValueError, match=r"rows\[2\] is not parallel"):
         plan_coverage(replace(world, rows=tuple(rows)))
+
+
+def test_known_barrels_plan_goes_around_them_and_the_default_plan_does_not():
+    import shapely
+
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+
+    sc = build_scenario(ScenarioConfig("env2", 5.0, 0))
+    barrels = shapely.union_all([b.footprint for b in sc.world.barrels])
+    assert shapely.contains_xy(barrels, sc.plan.path[:, 0], sc.plan.path[:, 1]).any()
+    known = plan_coverage(sc.world, sc.plan.spec, known_barrels=True)
+    assert not shapely.contains_xy(barrels, known.path[:, 0], known.path[:, 1]).any()
+    assert known.length > sc.plan.length
+    np.testing.assert_allclose(known.waypoints[:, :2], sc.plan.waypoints[:, :2])

@@ -39,7 +39,8 @@ DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM")
 COLUMNS: tuple[str, ...] = (
     "env", "density_pct", "planner", "seed", "backend", "barrels", "waypoints_total", "waypoints_reached",
     "waypoints_reached_pct", "waypoints_reached_exploring", "collided", "collision_with", "blocked", "end_reason",
-    "flight_time_s", "distance_m", "replans", "no_plans", "wall_s", "error", "config_hash", "vinescout", "git",
+    "flight_time_s", "distance_m", "replans", "no_plans", "known_route_m", "wall_s", "error", "config_hash",
+    "vinescout", "git",
 )
 """The results file's header; the first ten are the documented contract."""
 
@@ -109,6 +110,20 @@ def _scenario(env: int, density_pct: float, seed: int):
     return build_scenario(ScenarioConfig(env=f"env{env}", barrel_percent=density_pct, seed=seed))
 
 
+@lru_cache(maxsize=8)
+def known_route_m(env: int, density_pct: float, seed: int) -> float:
+    """Length of the coverage flight planned with the barrels on the map: what a drone
+    that knew them would fly at least (the battery covers ``battery_s`` x 1 m/s)."""
+    import warnings
+
+    from vinescout.planning.coverage import CoverageBudgetWarning, plan_coverage
+
+    sc = _scenario(env, density_pct, seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CoverageBudgetWarning)
+        return round(plan_coverage(sc.world, sc.plan.spec, known_barrels=True).length, 2)
+
+
 def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
     """One episode as a results row; an exception becomes the row's ``error``.
 
@@ -131,6 +146,7 @@ def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
                                       "flight_time_s", "distance_m", "replans", "no_plans")})
         row["collision_with"] = m["collision_with"] or ""
         row["barrels"] = len(sc.world.barrels)
+        row["known_route_m"] = known_route_m(task["env"], task["density_pct"], task["seed"])
     except Exception as exc:  # recorded, the sweep goes on
         last = traceback.extract_tb(exc.__traceback__)[-1]
         row["error"] = f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})"
@@ -401,6 +417,16 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
                     txt += f" ({pv:.0f})"
                 cells.append(txt)
         lines.append(f"| **{d:g}** | " + " | ".join(cells) + " |")
+    lines += ["", "Coverage flight a drone that knew the barrels would need (mean over the seeds; 1 m/s, "
+              f"battery {spec.episode.battery_s:g} s):", "", "| area occupied [%] | " +
+              " | ".join(f"Env {e}" for e in spec.envs) + " |", "|" + "---|" * (len(spec.envs) + 1)]
+    for d in spec.densities:
+        vals = []
+        for e in spec.envs:
+            ks = [float(r["known_route_m"]) for r in rows if int(r["env"]) == e and float(r["density_pct"]) == float(d)
+                  and not r["error"] and r["known_route_m"] not in ("", None)]
+            vals.append(f"{np.mean(ks):.0f} m" if ks else "–")
+        lines.append(f"| **{d:g}** | " + " | ".join(vals) + " |")
     lines += ["", "Collisions / blockages (stuck) / failed episodes per cell, out of the seeds:", ""]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for d in spec.densities:

@@ -194,9 +194,12 @@ def _aisle_waypoints(a: np.ndarray, b: np.ndarray, spacing: float) -> np.ndarray
     return a + t * (b - a)
 
 
-def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), start_xy: tuple[float, float] | None = None) -> CoveragePlan:
+def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), start_xy: tuple[float, float] | None = None,
+                  *, known_barrels: bool = False) -> CoveragePlan:
     """Plan the coverage flight of ``world``'s static layout (barrels are not known a priori).
 
+    ``known_barrels=True`` plans as if the barrels were on the map too: the flight a
+    drone with perfect knowledge would need (a bound for the closed-loop experiments).
     Warns with ``CoverageBudgetWarning`` when the flight exceeds ``spec.exploring_budget``.
     """
     aisles = vineyard_aisles(world, spec.turn_margin, spec.boundary_margin)
@@ -219,7 +222,7 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), start_xy: t
     waypoints_xy = np.concatenate(wps)
 
     grid = world_grid(world)
-    occupied = rasterize(world, grid, include_barrels=False)
+    occupied = rasterize(world, grid, include_barrels=known_barrels)
     classes = np.full(occupied.shape, CellClass.FREE, dtype=np.uint8)
     classes[safety_ring(occupied, spec.safety_cells)] = CellClass.SAFETY
     classes[occupied] = CellClass.OBSTACLE
