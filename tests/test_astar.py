@@ -414,3 +414,12 @@ def test_fixture_w_versus_s(fx) -> None:
     assert (cw == CellClass.SAFETY).sum() < (cs == CellClass.SAFETY).sum()
     # the paper's observation: W expands more nodes than S
     assert rw.expanded > rs.expanded
+
+
+def test_costs_that_could_overflow_are_refused_not_reported_unreachable() -> None:
+    huge = np.full((5, 5), 1e308)  # a 4-step path sums past 1.8e308
+    with pytest.raises(ValueError, match="sum past the floating-point range"):
+        astar(huge, (0, 0), (4, 4))
+    ok = np.full((5, 5), 1e290)
+    r = astar(ok, (0, 0), (4, 4))
+    assert r.found and np.isfinite(r.cost) and r.cost == pytest.approx(4 * (1e290 + math.sqrt(2)))

@@ -63,6 +63,10 @@ class AStarResult:
         return None if self.path is None else len(self.path) - 1
 
 
+_SUM_LIMIT = 1e300
+"""Largest worst-case path cost accepted (float64 overflows at 1.8e308)."""
+
+
 def _check_cell(name: str, p: object, shape: tuple[int, int], cost: np.ndarray) -> tuple[int, int]:
     try:
         r, c = p  # type: ignore[misc]
@@ -94,6 +98,13 @@ def _check_grid(cell_cost: object) -> tuple[np.ndarray, float]:
         raise ValueError("astar: cell_cost contains NaN")
     if cmin < 0:
         raise ValueError(f"astar: cell_cost must be >= 0 (or inf), found {cmin}")
+    # a path enters at most every cell once, paying its cost plus a step of <= sqrt 2:
+    # refuse grids whose costs could sum past the float range (the sum would read as
+    # inf, i.e. "unreachable", for a goal that is reachable)
+    fmax = float(np.max(a, where=np.isfinite(a), initial=0.0))
+    if (fmax + math.sqrt(2.0)) * a.size > _SUM_LIMIT:
+        raise ValueError(f"astar: cell costs up to {fmax:.3g} over {a.size} cells can sum past the floating-point "
+                         f"range (limit {_SUM_LIMIT:.0e}); scale the costs down")
     return a, cmin
 
 
