@@ -166,3 +166,19 @@ def test_no_barrels_w_and_s_reach_every_waypoint(env, planner):
     r = run_episode(s.world, s.plan, planner, seed=0)
     assert r.end_reason is EndReason.COMPLETE and r.waypoints_reached == len(s.plan.waypoints)
     assert r.replans == 0
+
+
+def test_a_closed_tour_does_not_end_at_its_start():
+    from vinescout.geometry import lookahead_yaw
+    from vinescout.planning.coverage import CoveragePlan, CoverageSpec
+    from vinescout.world.model import World
+
+    corners = np.array([[1.0, 1.0], [5.0, 1.0], [5.0, 5.0], [1.0, 5.0], [1.0, 1.0]])
+    xy = np.concatenate([np.linspace(a, b, 41)[:-1] for a, b in zip(corners[:-1], corners[1:])] + [corners[-1:]])
+    path = np.column_stack([xy, np.ones(len(xy)), lookahead_yaw(xy)])
+    idx = np.arange(0, len(xy), 20)
+    plan = CoveragePlan(path[idx].copy(), path, idx, (), 0, 0, 0, CoverageSpec())
+    r = run_episode(World((0.0, 0.0, 6.0, 6.0)), plan, "B", seed=0)
+    assert r.end_reason is EndReason.COMPLETE and r.waypoints_reached == len(idx) == 9
+    assert r.flight_time_s > 15.0  # the 16 m square, not t = 0
+    assert r.reached_t[-1] == r.flight_time_s

@@ -114,6 +114,8 @@ def run_episode(
         traj.append((t, state.x, state.y, state.z, state.yaw, state.speed))
         near = ((wx - state.x) ** 2 + (wy - state.y) ** 2) <= r2
         new = near & np.isnan(reached_t)
+        if targets:  # in order: the target or the two after it (one may be missed), never
+            new[next_wp + 3:] = False  # a later one a closed tour passes at its start
         if new.any():
             for i in np.flatnonzero(new):
                 reached_t[i] = t

@@ -87,9 +87,10 @@ class EpisodeConfig:
     """The rules of one closed-loop flight (defaults: the paper's setting, see README).
 
     Reached: a waypoint counts once the drone's centre comes within ``reach_radius`` of it
-    (the paper's 30 cm for R; the same rule for every planner), in any order; navigating
-    planners aim at the waypoint after the furthest one reached (a waypoint passed at
-    more than the radius stays missed). Stuck: no new waypoint for the planner's stuck
+    (the paper's 30 cm for R; the same rule for every planner). Navigating planners aim at
+    the waypoint after the furthest one reached, and a waypoint counts for them if it is
+    that target or one of the two after it (a waypoint passed at more than the radius
+    stays missed; a closed tour does not end at its start); for R, in any order. Stuck: no new waypoint for the planner's stuck
     timeout. End: the last waypoint, a collision, stuck, leaving the field by more than
     ``geofence_margin``, or ``battery_s``.
     """
