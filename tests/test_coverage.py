@@ -127,3 +127,21 @@ def test_known_barrels_plan_goes_around_them_and_the_default_plan_does_not():
     assert not shapely.contains_xy(barrels, known.path[:, 0], known.path[:, 1]).any()
     assert known.length > sc.plan.length
     np.testing.assert_allclose(known.waypoints[:, :2], sc.plan.waypoints[:, :2])
+
+
+def test_canopies_that_leave_no_aisle_are_refused_and_unseen_rows_are_said():
+    from vinescout.world.model import VineRow, World
+
+    rows = tuple(VineRow((0.0, y), (10.0, y), 2.7) for y in (1.0, 3.8, 6.6))  # 0.1 m between canopies
+    with pytest.raises(ValueError, match=r"leave 0\.10 m between their canopies.*2 of 2 row pairs"):
+        plan_coverage(World((-2.0, -1.0, 12.0, 8.0), rows=rows))
+    p = plan_coverage(generate_vineyard("env3"), CoverageSpec(aisles_per_pass=1000))
+    assert p.rows_seen_once < p.rows_total
+    assert any(f"{p.rows_total - p.rows_seen_once} of 14 rows are not seen" in n for n in p.notes)
+
+
+@pytest.mark.parametrize("field, value", [("waypoint_spacing", 1e-6), ("exploring_budget", math.inf),
+                                          ("speed", math.nan), ("turn_margin", math.inf)])
+def test_non_finite_or_runaway_options_are_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        CoverageSpec(**{field: value})

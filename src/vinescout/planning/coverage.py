@@ -25,6 +25,16 @@ from vinescout.world.model import World
 from vinescout.world.raster import rasterize, world_grid
 
 
+MIN_WAYPOINT_SPACING = 0.1
+"""Metres: waypoints closer than one 0.1 m cell say nothing more, and their number grows
+without bound (``--spacing 1e-6`` asked for billions)."""
+
+
+MIN_AISLE_WIDTH = 0.5
+"""Metres of free width between two canopies below which there is no aisle to fly (the
+drone is 0.13 m across and the local planner keeps 0.2 m off each side)."""
+
+
 class CoverageBudgetWarning(UserWarning):
     """The planned coverage flight does not fit the exploration battery budget."""
 
@@ -49,11 +59,16 @@ class CoverageSpec:
         if self.aisles_per_pass < 1:
             problems.append(f"aisles_per_pass must be >= 1, got {self.aisles_per_pass}")
         for name in ("waypoint_spacing", "speed", "exploring_budget"):
-            if not getattr(self, name) > 0:
-                problems.append(f"{name} must be > 0, got {getattr(self, name)}")
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                problems.append(f"{name} must be a finite number > 0, got {v}")
         for name in ("altitude", "turn_margin", "boundary_margin", "safety_cost"):
-            if not getattr(self, name) >= 0:
-                problems.append(f"{name} must be >= 0, got {getattr(self, name)}")
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                problems.append(f"{name} must be a finite number >= 0, got {v}")
+        if self.waypoint_spacing < MIN_WAYPOINT_SPACING:
+            problems.append(f"waypoint_spacing must be at least {MIN_WAYPOINT_SPACING} m (one grid cell), "
+                            f"got {self.waypoint_spacing}")
         if problems:
             raise ValueError("CoverageSpec: " + "; ".join(problems))
 
@@ -152,6 +167,16 @@ def vineyard_aisles(world: World, turn_margin: float = 1.0, boundary_margin: flo
     starts[flip], ends[flip] = ends[flip].copy(), starts[flip].copy()
     order = np.argsort(starts @ n)
     starts, ends = starts[order], ends[order]
+    widths = np.array([world.rows[i].canopy_width for i in order], dtype=float)
+    gaps = np.diff(starts @ n) - (widths[:-1] + widths[1:]) / 2.0
+    tight = np.flatnonzero(gaps < MIN_AISLE_WIDTH)
+    if len(tight):
+        i = int(tight[0])
+        raise ValueError(
+            f"world {world.name!r}: rows[{int(order[i])}] and rows[{int(order[i + 1])}] leave "
+            f"{max(gaps[i], 0.0):.2f} m between their canopies (less than {MIN_AISLE_WIDTH} m): no aisle to "
+            f"fly; {len(tight)} of {len(gaps)} row pairs are that close"
+        )
     if len(order) == 1:
         shift = n * world.row_spacing / 2.0
         mids = [(starts[0] + shift, ends[0] + shift, (0,))]
@@ -244,6 +269,10 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), start_xy: t
 
     seen = [r for a in ordered for r in a.rows]
     counts = np.bincount(np.array(seen, dtype=int), minlength=len(world.rows)) if seen else np.zeros(len(world.rows), int)
+    unseen = int((counts == 0).sum())
+    if unseen:
+        notes.append(f"{unseen} of {len(world.rows)} rows are not seen from any flown aisle "
+                     f"(aisles_per_pass {spec.aisles_per_pass} over {len(aisles)} aisles)")
     plan = CoveragePlan(
         waypoints=waypoints,
         path=path,
