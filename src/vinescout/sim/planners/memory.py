@@ -6,9 +6,12 @@ and A* routes around the sliver into the barrel's unseen flank, and noisy frames
 the detour flip sides. The paper names the remedies and leaves them open; WM adds them:
 
 * memory: every frame's obstacle and free cells are accumulated in a world-frame grid
-  (0.1 m cells) and projected into each new local map, together with the static map
-  known before the flight (rows, posts). Global-path cells count as cheap only where
-  they are not unknown, so a detour does not rejoin the path through unseen space.
+  (0.1 m cells, clamped log-odds) and projected into each new local map, together with
+  the static map known before the flight (rows, posts). A zone that reads what the static
+  map predicts adds no obstacle (a row seen at a grazing angle would otherwise paint its
+  whole cone's arc in front of the canopy); only near ranges (<= 1.5 m) add obstacles.
+  Global-path cells count as cheap only where they have been seen free, so a detour does
+  not rejoin the path through unseen space.
 * stuck recovery (the paper's proposal): no progress toward the next waypoint for
   ``stuck_after_s`` -> turn to a random heading and step forward into free space.
 * base-station replan: still stuck after ``recoveries`` tries -> A* on the global map
@@ -28,7 +31,7 @@ from vinescout.grid import CellClass, GridSpec, polyline_mask, safety_ring
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import cell_costs
 from vinescout.sensing.localmap import LocalMap, build_local_map, local_map_from_frame
-from vinescout.sensing.tof import ToFSensor
+from vinescout.sensing.tof import RayScene, ToFSensor
 from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus, register_planner
 from vinescout.sim.planners.local_astar import LocalAStarPlanner
 from vinescout.world.raster import rasterize
@@ -53,7 +56,6 @@ class WorldMemory:
         self.logodds = np.zeros(self.grid.shape, dtype=np.float32)
         self.seen = np.zeros(self.grid.shape, dtype=bool)
         self.hit, self.miss, self.clamp = hit, miss, clamp
-        self.ignore = np.zeros(self.grid.shape, dtype=bool)  # cells where hits are not kept
         self._offsets: dict = {}
 
     def _mask(self, xy: np.ndarray) -> np.ndarray:
@@ -77,7 +79,7 @@ class WorldMemory:
 
     def update(self, lm: LocalMap, obstacle: np.ndarray, free: np.ndarray) -> None:
         centres, corners = self._body_points(lm)
-        hit = self._mask(body_to_world(lm.pose, centres[obstacle.ravel()])) & ~self.ignore
+        hit = self._mask(body_to_world(lm.pose, centres[obstacle.ravel()]))
         miss = self._mask(body_to_world(lm.pose, centres[free.ravel()])) & ~hit
         lo = self.logodds
         lo[hit] = np.minimum(lo[hit] + self.hit, self.clamp)
@@ -107,7 +109,7 @@ class MemoryPlanner(LocalAStarPlanner):
     stuck_timeout_s: float | None = 90.0
 
     def __init__(self, *, stuck_after_s: float = 6.0, recoveries: int = 2, step_m: float = 0.8,
-                 global_replans: int = 6, hit_range: float = 2.5, static_shadow: float = 0.4,
+                 global_replans: int = 6, hit_range: float = 1.5,
                  **kwargs) -> None:
         super().__init__(**kwargs)
         self.stuck_after_s = stuck_after_s
@@ -115,7 +117,6 @@ class MemoryPlanner(LocalAStarPlanner):
         self.step_m = step_m
         self.global_replans = global_replans
         self.hit_range = hit_range
-        self.static_shadow = static_shadow
         self._arc_spec = dataclasses.replace(self.map_spec, band_scale=0.0)
 
     def reset(self, mission: MissionInfo, rng: np.random.Generator) -> PlanResult:
@@ -128,11 +129,9 @@ class MemoryPlanner(LocalAStarPlanner):
         cx, cy = g.to_metric(np.stack(np.meshgrid(np.arange(g.shape[0]), np.arange(g.shape[1]), indexing="ij"),
                                       axis=-1)).transpose(2, 0, 1)
         self.static = static | (cx < x0) | (cx > x1) | (cy < y0) | (cy > y1)
-        # A zone reports the closest target anywhere in its 5.6 deg cone, so a wall seen
-        # at a grazing angle puts the whole arc at that range in front of it. The static
-        # map already holds the rows and posts: hits near them are not remembered.
-        near = int(round(self.static_shadow / g.cell))
-        self.memory.ignore = static | safety_ring(static, near)
+        # what the ToF would read of the static map alone, to tell its returns from new ones
+        self._static_scene = RayScene.from_world(mission.static_world)
+        self._static_sensor = ToFSensor(mission.tof, None)
         self._reset_progress(0.0, math.inf, -1)
         self.tries = 0
         self.global_tries = 0
@@ -164,10 +163,19 @@ class MemoryPlanner(LocalAStarPlanner):
         lo, hi = self._path_span(obs.next_waypoint)
         frame = dataclasses.replace(obs.frame, pose=obs.pose)
         fresh = local_map_from_frame(frame, None, spec=self.map_spec, tof=self.mission.tof)
-        # hits only from ranges the sensor measures well (sigma 5.5 % of the range: at 4 m a
-        # single reading can be 0.4 m short, and a few such blips would wall the aisle off)
+        # hits only from ranges the sensor measures well and whose 5.6 deg cone is narrow
+        # (at 1.5 m: sigma 8 cm, cone 15 cm); a far reading can be 0.4 m short and its arc
+        # spans 0.4 m, and a few such blips would wall an aisle off
         row = ToFSensor.row(frame, self.map_spec.row)
-        row = np.where(np.isfinite(row) & (row > self.hit_range), np.nan, row)
+        # A zone reports the closest target anywhere in its 5.6 deg cone, so a row seen at
+        # a grazing angle puts the whole arc at that range in front of the canopy. The
+        # static map already holds rows and posts: a zone that reads what the static map
+        # predicts (within its accuracy) adds nothing; one that reads nearer saw something new.
+        tof = self.mission.tof
+        expect = self._static_sensor.true_ranges(self._static_scene, obs.pose)[self.map_spec.row]
+        static_return = np.isfinite(row) & (row >= expect - 2.0 * tof.accuracy(np.minimum(expect, tof.max_range))
+                                            - self.map_spec.cell)
+        row = np.where(np.isfinite(row) & ((row > self.hit_range) | static_return), np.nan, row)
         arcs = build_local_map(row, frame.pose, None, spec=self._arc_spec, tof=self.mission.tof)
         fc = fresh.classes
         self.memory.update(fresh, arcs.classes == CellClass.OBSTACLE, fc == CellClass.FREE)
