@@ -77,84 +77,51 @@ def local_source_cell(grid: GridSpec) -> tuple[int, int]:
     return (grid.shape[0] // 2, 0)
 
 
-def safety_ring(occupied: np.ndarray, cells: int = 2) -> np.ndarray:
-    """Cells within ``cells`` (Chebyshev distance) of an occupied cell, occupied ones excluded."""
-    from scipy.ndimage import binary_dilation
+def _kernels():
+    """The compiled kernels (``vinescout._kernels``), imported on first use: this module is
+    imported everywhere, numba only where a raster is drawn."""
+    global _KERNELS
+    if _KERNELS is None:
+        from vinescout import _kernels
 
+        _KERNELS = _kernels
+    return _KERNELS
+
+
+_KERNELS = None
+
+
+def safety_ring(occupied: np.ndarray, cells: int = 2) -> np.ndarray:
+    """Cells within ``cells`` (Chebyshev distance) of an occupied cell, occupied ones excluded.
+
+    A binary dilation by a (2 cells + 1)^2 square, outside the grid counting as free
+    (``scipy.ndimage.binary_dilation``'s default), computed as two passes of spans.
+    """
     occupied = np.asarray(occupied, dtype=bool)
     if cells <= 0 or not occupied.any():
         return np.zeros_like(occupied)
-    grown = binary_dilation(occupied, structure=np.ones((2 * cells + 1, 2 * cells + 1), dtype=bool))
-    return grown & ~occupied
-
-
-def _clip_segments(p0: np.ndarray, p1: np.ndarray, hi: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Liang-Barsky clip of segments (m, 2) to the box [0, hi[0]] x [0, hi[1]]; clipped ends + keep."""
-    d = p1 - p0
-    t0 = np.zeros(len(p0))
-    t1 = np.ones(len(p0))
-    keep = np.ones(len(p0), dtype=bool)
-    for ax in range(2):
-        for q, sgn in ((p0[:, ax], -1.0), (hi[ax] - p0[:, ax], 1.0)):  # -d t <= p0 ; d t <= hi - p0
-            pk = sgn * d[:, ax]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                r = q / pk
-            par = pk == 0
-            keep &= ~(par & (q < 0))
-            t0 = np.where(~par & (pk < 0), np.maximum(t0, r), t0)
-            t1 = np.where(~par & (pk > 0), np.minimum(t1, r), t1)
-    keep &= t0 <= t1
-    return p0 + t0[:, None] * d, p0 + t1[:, None] * d, keep
+    if occupied.ndim != 2:
+        raise ValueError(f"safety_ring: need a 2-D grid, got shape {occupied.shape}")
+    return _kernels().chebyshev_ring(np.ascontiguousarray(occupied), int(cells))
 
 
 def polyline_cells(grid: GridSpec, xy: np.ndarray) -> np.ndarray:
     """Exact supercover of a metric polyline: every cell (K, 2) as (row, col) of ``grid``
-    that a segment passes through, without gaps, clipped to the grid (unordered, unique).
+    that a segment passes through, without gaps, clipped to the grid (unique, sorted by
+    row then column).
 
-    Vectorised over segments and crossings (no per-cell loop): a mission's global path has
-    thousands of vertices and the local map is rebuilt for every ToF frame. Non-finite
-    points break the polyline. A segment through an exact grid corner steps diagonally.
+    Per segment: Liang-Barsky clip to the grid, the parameters of its grid-line crossings,
+    and the cells of its ends and of the midpoints between consecutive crossings (a
+    compiled kernel: a mission's global path has thousands of vertices and the local map
+    is rebuilt for every ToF frame). Non-finite points break the polyline. A segment
+    through an exact grid corner steps diagonally.
     """
-    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
-    if len(pts) == 0:
+    pts = np.ascontiguousarray(np.asarray(xy, dtype=float).reshape(-1, 2))
+    nr, nc = (int(v) for v in grid.shape)
+    if len(pts) == 0 or nr <= 0 or nc <= 0:
         return np.zeros((0, 2), dtype=np.int64)
-    if len(pts) == 1:
-        pts = np.vstack([pts, pts])
-    pts = (pts - np.asarray(grid.origin)) / grid.cell  # continuous (col, row) units
-    nr, nc = grid.shape
-    ok = np.isfinite(pts).all(axis=1)
-    a, b, keep = _clip_segments(pts[:-1], pts[1:], (nc, nr))
-    keep &= ok[:-1] & ok[1:]
-    a, b = a[keep], b[keep]
-    if not len(a):
-        return np.zeros((0, 2), dtype=np.int64)
-    m = len(a)
-    d = b - a
-    ts = [np.zeros(m), np.ones(m)]
-    segs = [np.arange(m), np.arange(m)]
-    for ax in range(2):  # parameters where each segment crosses a grid line
-        lo = np.minimum(a[:, ax], b[:, ax])
-        hi = np.maximum(a[:, ax], b[:, ax])
-        first = np.floor(lo).astype(np.int64) + 1
-        cnt = np.maximum(np.ceil(hi).astype(np.int64) - first, 0)
-        cnt[d[:, ax] == 0] = 0
-        if cnt.sum() == 0:
-            continue
-        sid = np.repeat(np.arange(m), cnt)
-        k = first[sid] + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
-        ts.append((k - a[sid, ax]) / d[sid, ax])
-        segs.append(sid)
-    t = np.concatenate(ts)
-    sid = np.concatenate(segs)
-    order = np.lexsort((t, sid))
-    t, sid = t[order], sid[order]
-    same = sid[1:] == sid[:-1]
-    tm = np.concatenate([(t[1:] + t[:-1])[same] / 2.0, np.zeros(m), np.ones(m)])  # mid-pieces and ends
-    sm = np.concatenate([sid[1:][same], np.arange(m), np.arange(m)])
-    p = a[sm] + tm[:, None] * d[sm]
-    col = np.clip(np.floor(p[:, 0]).astype(np.int64), 0, nc - 1)  # points on the far border stay in
-    row = np.clip(np.floor(p[:, 1]).astype(np.int64), 0, nr - 1)
-    return np.unique(np.stack([row, col], axis=1), axis=0)
+    ox, oy = (float(v) for v in grid.origin)
+    return _kernels().supercover(pts, False, 0.0, 0.0, 1.0, 0.0, ox, oy, float(grid.cell), nr, nc)
 
 
 def polyline_mask(grid: GridSpec, xy: np.ndarray) -> np.ndarray:

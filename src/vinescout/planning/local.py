@@ -9,6 +9,7 @@ recorded or live sensor data.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -16,7 +17,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from vinescout.geometry import Pose, body_to_world, lookahead_yaw, world_to_body
-from vinescout.grid import CellClass, GridSpec, local_source_cell, polyline_cells
+from vinescout.grid import CellClass, GridSpec, _kernels, local_source_cell
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import METRIC_W, CostScheme, cell_costs
 
@@ -42,18 +43,42 @@ class LocalPlan:
     destination: tuple[int, int]
 
 
+def _body_path(local_map: LocalMapLike, global_path_xy: np.ndarray) -> tuple:
+    """Arguments of the compiled raster for a world polyline seen from the map's pose:
+    the points (N, >=2), C-contiguous, and the body transform of ``world_to_body``."""
+    xy = np.asarray(global_path_xy, dtype=float)
+    if xy.ndim != 2 or xy.shape[1] < 2:
+        raise ValueError(f"global path must be (N, 2) or (N, 4), got shape {xy.shape}")
+    pose = local_map.pose
+    return (np.ascontiguousarray(xy), True, float(pose.x), float(pose.y), math.cos(pose.yaw), math.sin(pose.yaw))
+
+
 def global_path_cells(local_map: LocalMapLike, global_path_xy: np.ndarray) -> np.ndarray:
-    """Cells of the local map that the world-frame global path runs through, in order."""
-    body = world_to_body(local_map.pose, np.asarray(global_path_xy, dtype=float)[:, :2])
-    return polyline_cells(local_map.grid, body)
+    """Cells of the local map that the world-frame global path runs through (unique,
+    sorted): ``polyline_cells`` of the path in the body frame."""
+    grid = local_map.grid
+    nr, nc = (int(v) for v in grid.shape)
+    args = _body_path(local_map, global_path_xy)
+    if len(args[0]) == 0 or nr <= 0 or nc <= 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    return _kernels().supercover(*args, float(grid.origin[0]), float(grid.origin[1]), float(grid.cell), nr, nc)
 
 
 def path_blocked(local_map: LocalMapLike, global_path_xy: np.ndarray, include_safety: bool = False) -> bool:
     """Whether an obstacle (or, optionally, its safety ring) lies on the global path ahead."""
+    classes = local_map.classes
+    grid = local_map.grid
+    if (not include_safety and isinstance(classes, np.ndarray) and classes.ndim == 2
+            and classes.shape == tuple(grid.shape) and classes.dtype == np.uint8):
+        args = _body_path(local_map, global_path_xy)  # the common case, in one compiled pass
+        if len(args[0]) == 0:
+            return False
+        return bool(_kernels().classes_at_any(classes, *args, float(grid.origin[0]), float(grid.origin[1]),
+                                              float(grid.cell), int(CellClass.OBSTACLE)))
     cells = global_path_cells(local_map, global_path_xy)
     if len(cells) == 0:
         return False
-    cls = local_map.classes[cells[:, 0], cells[:, 1]]
+    cls = classes[cells[:, 0], cells[:, 1]]
     bad = cls == CellClass.OBSTACLE
     if include_safety:
         bad |= cls == CellClass.SAFETY

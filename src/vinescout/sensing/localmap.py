@@ -22,7 +22,9 @@ Each of the 8 zones of the row is a horizontal wedge 5.625 deg wide. Classes
 * unknown: everything else, including invalid zones' wedges and space behind targets.
 
 All geometry that depends only on the specs (per-zone cell distance intervals, cell
-centre zones) is computed once and cached, so a map costs a handful of array ops.
+centre zones) is computed once and cached; a map is then one pass of a compiled kernel
+over the cells (``vinescout._kernels.local_map_classes``, the same arithmetic as the
+array expressions written out in ``build_local_map``).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from functools import lru_cache
 import numpy as np
 
 from vinescout.geometry import Pose, body_to_world, world_to_body
-from vinescout.grid import CellClass, GridSpec, local_source_cell, polyline_mask, safety_ring
+from vinescout.grid import CellClass, GridSpec, _kernels, local_source_cell
 from vinescout.planning.costs import METRIC_W, CostScheme, cell_costs
 from vinescout.sensing.tof import ToFFrame, ToFSensor, ToFSpec
 
@@ -97,6 +99,10 @@ class LocalMap:
         return cell_costs(self.classes, metric, scheme)
 
 
+_NO_PATH = np.zeros((0, 2))
+_CLASS_CODES = tuple(int(c) for c in (CellClass.GLOBAL_PATH, CellClass.FREE, CellClass.UNKNOWN,
+                                      CellClass.SAFETY, CellClass.OBSTACLE))
+
 # --- cached, spec-only geometry ---------------------------------------------------------
 
 
@@ -156,9 +162,26 @@ def _geometry(spec: LocalMapSpec, tof: ToFSpec) -> dict[str, np.ndarray]:
     ang = np.arctan2(py, px)
     k = np.floor((math.radians(tof.fov_deg) / 2.0 - ang) / (2 * half)).astype(np.int64)
     zone = np.where((k >= 0) & (k < nz), k, -1)
-    out = {"dmin": dmin, "dmax": dmax, "zone": zone, "dist": np.hypot(px, py)}
+    dist = np.hypot(px, py)
+    out = {"dmin": dmin, "dmax": dmax, "zone": zone, "dist": dist}
+    # The same, per zone, as lists for the kernel: the cells the wedge touches by dmin
+    # (a cell it misses has dmin = inf and can never be an obstacle of that zone), and
+    # the cells whose centre lies in the zone by centre distance (free up to the range).
+    touched = [np.flatnonzero(np.isfinite(dmin[j])) for j in range(nz)]
+    touched = [q[np.argsort(dmin[j, q], kind="stable")] for j, q in enumerate(touched)]
+    centred = [np.flatnonzero(zone == j) for j in range(nz)]
+    centred = [q[np.argsort(out["dist"][q], kind="stable")] for q in centred]
+    for name, lists in (("obst", touched), ("free", centred)):
+        out[f"{name}_ptr"] = np.concatenate([[0], np.cumsum([len(q) for q in lists])]).astype(np.int64)
+        out[f"{name}_cell"] = np.concatenate(lists).astype(np.int64)
+    j_of = np.repeat(np.arange(nz), np.diff(out["obst_ptr"]))
+    out["obst_dmin"] = dmin[j_of, out["obst_cell"]]
+    out["obst_dmax"] = dmax[j_of, out["obst_cell"]]
+    out["free_dist"] = dist[out["free_cell"]]
     for v in out.values():
         v.setflags(write=False)
+    el = float(tof.zone_elevations()[spec.row])
+    out["cos_el"] = math.cos(el)  # the back-projected row's elevation: slant -> horizontal
     return out
 
 
@@ -181,30 +204,27 @@ def build_local_map(
     if r.shape != (tof.n_zones,):
         raise ValueError(f"ranges8 must hold {tof.n_zones} ranges, got shape {np.shape(ranges8)}")
     g = _geometry(spec, tof)
-    el = float(tof.zone_elevations()[spec.row])
-    ce = math.cos(el)
-    finite = np.isfinite(r)
-    rh = np.where(finite, r * ce, np.nan)  # horizontal distance of the target
-    e = np.where(finite, spec.band_scale * tof.accuracy(np.where(finite, r, 0.0)) * ce, 0.0)
-    with np.errstate(invalid="ignore"):
-        near = (rh - e)[:, None]
-        far = (rh + e)[:, None]
-        obst = ((g["dmin"] <= far) & (g["dmax"] >= near)).any(axis=0)
-    reach = np.where(finite, rh, np.where(np.isposinf(r), tof.max_range * ce, -np.inf))
-    zone = g["zone"]
-    free = (zone >= 0) & (g["dist"] < reach[np.maximum(zone, 0)])
-    n = spec.n
-    obst = obst.reshape(n, n)
-    free = free.reshape(n, n)
-    safety = safety_ring(obst, spec.safety_cells)
-    classes = np.full((n, n), CellClass.UNKNOWN, dtype=np.uint8)
-    classes[free] = CellClass.FREE
+    ce = g["cos_el"]
+    gp = _NO_PATH
     if global_path_xy is not None and len(global_path_xy):
         gp = np.asarray(global_path_xy, dtype=float)
-        gp = gp.reshape(-1, gp.shape[-1])[:, :2]  # (N, 2) xy or (N, 4) waypoints
-        classes[polyline_mask(spec.grid, world_to_body(pose, gp))] = CellClass.GLOBAL_PATH
-    classes[safety] = CellClass.SAFETY
-    classes[obst] = CellClass.OBSTACLE
+        gp = np.ascontiguousarray(gp.reshape(-1, gp.shape[-1]))  # (N, 2) xy or (N, 4) waypoints
+        if gp.shape[1] < 2:
+            raise ValueError(f"global_path_xy must hold (x, y) points, got shape {np.shape(global_path_xy)}")
+    # One compiled pass (``vinescout._kernels.local_map_classes``), equal to the numpy:
+    #   rh = r cos(el) where r is finite; e = band_scale * accuracy(r) * cos(el)
+    #   obstacle = any zone with dmin <= rh + e and dmax >= rh - e
+    #   free = cell centre in zone z and nearer than rh (max range if z saw nothing)
+    #   then the path cells, the safety ring and the obstacles painted in that order.
+    classes = _kernels().local_map_classes(
+        np.ascontiguousarray(r), np.asarray(tof.accuracy(r), dtype=float), ce, float(spec.band_scale),
+        tof.max_range * ce,
+        g["obst_ptr"], g["obst_cell"], g["obst_dmin"], g["obst_dmax"], g["free_ptr"], g["free_cell"], g["free_dist"],
+        spec.n, int(spec.safety_cells),
+        gp, float(pose.x), float(pose.y), math.cos(pose.yaw), math.sin(pose.yaw),
+        0.0, -spec.size / 2.0, float(spec.cell),
+        *_CLASS_CODES,
+    )
     classes.setflags(write=False)
     return LocalMap(classes, spec.grid, pose, spec)
 

@@ -25,6 +25,7 @@ casts only the zone centres.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from enum import IntEnum
@@ -34,7 +35,7 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
-from vinescout.geometry import Pose, body_to_world
+from vinescout.geometry import Pose
 from vinescout.world.model import World
 
 _EPS = 1e-12
@@ -181,6 +182,13 @@ class RayScene:
         circles = [(c.x, c.y, c.radius, c.height) for c in (*world.posts, *world.barrels)]
         return cls.from_parts([r.footprint for r in world.rows], [r.height for r in world.rows], circles)
 
+    @functools.cached_property
+    def _kernel_arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays in ``fan_ranges``' order, float64 and C-contiguous (made once)."""
+        return tuple(np.ascontiguousarray(a, dtype=float) for a in (
+            self.circle_xy.reshape(-1, 2), self.circle_r, self.circle_h, self.poly_normals, self.poly_offsets,
+            self.poly_h, self.poly_lo.reshape(-1, 2), self.poly_hi.reshape(-1, 2)))
+
     def cull(self, lo: np.ndarray, hi: np.ndarray, reach: float) -> "RayScene":
         """Only the obstacles that may lie within ``reach`` of the box [lo, hi] of origins."""
         def gap(blo: np.ndarray, bhi: np.ndarray) -> np.ndarray:  # box-to-box distance
@@ -321,13 +329,34 @@ def cast_fan(
     o = np.asarray(origin, dtype=float).reshape(1, 2)
     yaws = np.asarray(yaws, dtype=float).reshape(-1)
     s = np.tan(np.asarray(pitches, dtype=float).reshape(-1))
-    sc = scene.cull(o[0], o[0], max_range)
-    t_in, t_out, h = _footprint_intervals(sc, o, yaws)  # (A, Q)
-    a, b = _height_window(np.float64(z), s[:, None], h[None, :])  # (E, Q)
-    hit = _first_hit(t_in[None], t_out[None], a[:, None], b[:, None])  # (E, A)
-    best = np.minimum(hit, _ground(np.float64(z), s)[:, None])
-    d = best * np.sqrt(1.0 + s * s)[:, None]
-    return np.where(d <= max_range, d, np.inf)
+    return _fan(scene, float(o[0, 0]), float(o[0, 1]), yaws, s, max_range, z, 1)
+
+
+def _fan(scene: RayScene, ox: float, oy: float, yaws: np.ndarray, s: np.ndarray, max_range: float, z: float,
+         sub: int) -> np.ndarray:
+    """``cast_fan`` from (ox, oy) with pitch slopes ``s`` = tan(pitch), min-reduced over
+    ``sub`` x ``sub`` blocks of rays, in one compiled pass (``vinescout._kernels.fan_ranges``):
+    the array expressions of ``_footprint_intervals``, ``_height_window``, ``_first_hit``
+    and ``_ground`` on the scene culled by ``RayScene.cull``, evaluated ray by ray."""
+    if len(yaws) % sub or len(s) % sub:
+        raise ValueError(f"_fan: {len(s)} pitches x {len(yaws)} yaws do not split into {sub} x {sub} blocks")
+    if len(yaws) == 0 or len(s) == 0:
+        return np.full((len(s) // sub, len(yaws) // sub), np.inf)
+    return _kernels().fan_ranges(*scene._kernel_arrays, ox, oy, np.cos(yaws), np.sin(yaws), np.ascontiguousarray(s),
+                               float(z), float(max_range), int(sub), _EPS)
+
+
+def _kernels():
+    """``vinescout._kernels``, imported on first use (keeps numba out of import time)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from vinescout import _kernels
+
+        _KERNELS = _kernels
+    return _KERNELS
+
+
+_KERNELS = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -349,27 +378,34 @@ class ToFSensor:
         off = ((np.arange(k) + 0.5) / k - 0.5) * math.radians(spec.zone_width_deg)
         self._az = (spec.zone_azimuths()[:, None] + off[None, :]).reshape(-1)  # (n*k,) by column
         self._el = (spec.zone_elevations()[:, None] + off[None, :]).reshape(-1)  # (n*k,) by row
+        self._slope = np.tan(self._el)  # what cast_fan computes from the pitches on every call
 
     def true_ranges(self, scene: RayScene | World, pose: Pose) -> np.ndarray:
         """Noise-free (n, n) closest-target range per zone; ``inf`` for nothing in range."""
         spec = self.spec
-        origin = body_to_world(pose, np.array([spec.mount_x, 0.0]))
-        d = cast_fan(scene, origin, pose.yaw + self._az, self._el, spec.max_range, z=pose.z + spec.mount_z)
-        n, k = spec.n_zones, spec.subrays
-        return d.reshape(n, k, n, k).min(axis=(1, 3))
+        # body_to_world(pose, (mount_x, 0)) written out, the same operations in the same order
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        ox = pose.x + c * spec.mount_x - s * 0.0
+        oy = pose.y + s * spec.mount_x + c * 0.0
+        # cast_fan(...).reshape(n, k, n, k).min(axis=(1, 3)), the block minimum fused in
+        return _fan(_as_scene(scene), float(ox), float(oy), pose.yaw + self._az, self._slope, spec.max_range,
+                    pose.z + spec.mount_z, spec.subrays)
 
     def scan(self, scene: RayScene | World, pose: Pose) -> ToFFrame:
-        """Measure one frame at ``pose`` (pass a ``RayScene`` to avoid re-extracting the world)."""
+        """Measure one frame at ``pose`` (pass a ``RayScene`` to avoid re-extracting the world).
+
+        Status: VALID, NO_TARGET where nothing is within range, INVALID below the minimum
+        range. Measured range where VALID: the true range plus Gaussian noise of
+        ``spec.sigma`` (one standard normal draw per zone, every zone, every frame),
+        clipped to [min_range, max_range]; NaN elsewhere.
+        """
         spec = self.spec
-        true = self.true_ranges(scene, pose)
-        status = np.full(true.shape, ZoneStatus.VALID, dtype=np.uint8)
-        status[~np.isfinite(true)] = ZoneStatus.NO_TARGET
-        status[true < spec.min_range] = ZoneStatus.INVALID
-        valid = status == ZoneStatus.VALID
-        meas = np.where(valid, true, np.nan)
-        if self.rng is not None:
-            noise = self.rng.standard_normal(true.shape) * spec.sigma(np.where(valid, true, 0.0))
-            meas = np.where(valid, np.clip(true + noise, spec.min_range, spec.max_range), np.nan)
+        true = np.ascontiguousarray(self.true_ranges(scene, pose), dtype=float)
+        noisy = self.rng is not None
+        z = self.rng.standard_normal(true.shape) if noisy else true
+        sigma = np.asarray(spec.sigma(true), dtype=float) if noisy else true  # read where valid only
+        meas, status = _kernels().frame_from_ranges(true, z, sigma, noisy, float(spec.min_range),
+                                                    float(spec.max_range), _VALID, _NO_TARGET, _INVALID)
         return ToFFrame(meas, status, pose)
 
     @staticmethod
@@ -378,7 +414,12 @@ class ToFSensor:
         NaN for invalid zones, ``no_target`` (default ``inf``: free line of sight) for
         zones that saw nothing within range.
         """
+        st = frame.status[index]
         d = frame.distances[index].copy()
-        d[frame.status[index] == ZoneStatus.NO_TARGET] = no_target
-        d[frame.status[index] == ZoneStatus.INVALID] = np.nan
+        d[st == _NO_TARGET] = no_target
+        d[st == _INVALID] = np.nan
         return d
+
+
+# the statuses as plain ints: comparing an array with an IntEnum member costs microseconds
+_VALID, _NO_TARGET, _INVALID = int(ZoneStatus.VALID), int(ZoneStatus.NO_TARGET), int(ZoneStatus.INVALID)

@@ -5,6 +5,13 @@ in a short window ahead so a route that passes near itself does not jump), aims 
 carrot ``lookahead`` metres further, and commands the cruise speed toward it, slowing
 down for the route's end and while the yaw is far from the direction of travel (the
 ToF looks forward, so the drone turns before it moves sideways).
+
+It runs at the control rate on a window of a few segments, where numpy's per-call
+overhead would cost more than the arithmetic itself: the closest point of the window and
+the carrot are compiled loops (``vinescout._kernels.project_window`` and ``point_at``),
+the rest plain float arithmetic. The operations are those of the array version
+(``(x - a) . d / |d|^2`` clipped to [0, 1], the first closest segment, the insertion
+point of ``searchsorted``, ...), so the commands are the same to the last bit.
 """
 
 from __future__ import annotations
@@ -13,15 +20,24 @@ import math
 
 import numpy as np
 
-from vinescout.geometry import wrap_angle
+from vinescout.grid import _kernels
 from vinescout.sim.types import DroneState, VelocityCommand
+
+_PI = math.pi
+_TWO_PI = 2 * math.pi
+
+
+def _wrap(a: float) -> float:
+    """``geometry.wrap_angle`` for one float: to [-pi, pi) (Python's float % rounds as numpy's)."""
+    return (a + _PI) % _TWO_PI - _PI
 
 
 class RouteTracker:
     def __init__(self, route: np.ndarray, cruise_speed: float, lookahead: float, gain: float = 2.0) -> None:
         r = np.asarray(route, dtype=float)
         self.route = r
-        seg = np.linalg.norm(np.diff(r[:, :2], axis=0), axis=1) if len(r) > 1 else np.zeros(0)
+        d = np.diff(r[:, :2], axis=0) if len(r) > 1 else np.zeros((0, 2))
+        seg = np.linalg.norm(d, axis=1) if len(r) > 1 else np.zeros(0)
         self.cum = np.concatenate([[0.0], np.cumsum(seg)])
         self.length = float(self.cum[-1])
         self.progress = 0.0
@@ -29,49 +45,42 @@ class RouteTracker:
         self.cruise = cruise_speed
         self.lookahead = lookahead
         self.gain = gain
+        # for the compiled per-step work: the route, and per segment its start,
+        # direction and squared length
+        self._n = len(r)
+        self._r = np.ascontiguousarray(r)
+        self._seg = np.empty((len(d), 5))
+        self._seg[:, :2] = r[:-1, :2]
+        self._seg[:, 2:4] = d
+        self._seg[:, 4] = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+        self._end = (float(r[-1, 0]), float(r[-1, 1]), float(r[-1, 3])) if len(r) else None
 
     def _point(self, s: float) -> tuple[float, float, float]:
         """(x, y, yaw) at arc length ``s`` (clamped to the route)."""
-        r, cum = self.route, self.cum
-        if s >= self.length or len(r) == 1:
-            return float(r[-1, 0]), float(r[-1, 1]), float(r[-1, 3])
-        k = max(0, min(int(np.searchsorted(cum, s, side="right")) - 1, len(r) - 2))
-        L = cum[k + 1] - cum[k]
-        u = 0.0 if L <= 0 else (s - cum[k]) / L
-        return (float(r[k, 0] + u * (r[k + 1, 0] - r[k, 0])), float(r[k, 1] + u * (r[k + 1, 1] - r[k, 1])),
-                float(r[k, 3]))
+        if s >= self.length or self._n == 1:
+            return self._end
+        return _kernels().point_at(self._r, self.cum, s)
 
     def _project(self, x: float, y: float, window: float = 1.0) -> None:
         """Advance ``progress`` to the closest route point within ``window`` ahead."""
-        r, cum = self.route, self.cum
-        if len(r) < 2:
+        if self._n < 2:
             return
-        k0 = self._k
-        k1 = int(np.searchsorted(cum, self.progress + window, side="right"))
-        k1 = max(k0 + 1, min(k1, len(r) - 1))
-        a = r[k0:k1, :2]
-        d = r[k0 + 1:k1 + 1, :2] - a
-        L2 = np.einsum("ij,ij->i", d, d)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            u = np.where(L2 > 0, ((x - a[:, 0]) * d[:, 0] + (y - a[:, 1]) * d[:, 1]) / L2, 0.0)
-        u = np.clip(u, 0.0, 1.0)
-        px, py = a[:, 0] + u * d[:, 0], a[:, 1] + u * d[:, 1]
-        j = int(np.argmin((px - x) ** 2 + (py - y) ** 2))
-        s = float(cum[k0 + j] + u[j] * math.sqrt(L2[j]))
+        s, j = _kernels().project_window(self._seg, self.cum, self._k, self.progress, window, x, y)
         if s > self.progress:
             self.progress = s
-            self._k = k0 + j
+            self._k = j
 
     def done(self, state: DroneState, pos_tol: float = 0.08, yaw_tol: float = 0.15) -> bool:
         """At the route's end, at its final yaw."""
-        ex, ey, eyaw = self._point(self.length)
+        ex, ey, eyaw = self._end
         return (self.length - self.progress <= pos_tol and math.hypot(state.x - ex, state.y - ey) <= pos_tol
-                and abs(float(wrap_angle(eyaw - state.yaw))) <= yaw_tol)
+                and abs(_wrap(eyaw - state.yaw)) <= yaw_tol)
 
     def command(self, state: DroneState) -> VelocityCommand:
-        self._project(state.x, state.y)
+        x, y = state.x, state.y
+        self._project(x, y)
         cx, cy, cyaw = self._point(self.progress + self.lookahead)
-        dx, dy = cx - state.x, cy - state.y
+        dx, dy = cx - x, cy - y
         dist = math.hypot(dx, dy)
         # cruise, then a proportional approach to the end of the route
         speed = min(self.cruise, self.gain * (self.length - self.progress + dist))
@@ -81,13 +90,13 @@ class RouteTracker:
             # The route's yaw looks a few steps ahead; where it points far from the way
             # the drone must go now, turn to the direction of travel instead, so the
             # forward-looking ToF sees where the drone moves (and no turn deadlocks).
-            if abs(float(wrap_angle(travel - cyaw))) > math.pi / 4:
+            if abs(_wrap(travel - cyaw)) > math.pi / 4:
                 yaw = travel
             # move at the speed the current heading allows: sideways slowly, backwards not
-            yaw_err = abs(float(wrap_angle(travel - state.yaw)))
+            yaw_err = abs(_wrap(travel - state.yaw))
             speed *= max(0.0, math.cos(min(yaw_err, math.pi / 2)))
             vx, vy = speed * dx / dist, speed * dy / dist
         else:
             vx = vy = 0.0
-        z = float(self.route[min(self._k + 1, len(self.route) - 1), 2])
+        z = float(self.route[min(self._k + 1, self._n - 1), 2])
         return VelocityCommand(vx, vy, z, yaw)
