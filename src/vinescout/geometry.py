@@ -73,10 +73,13 @@ def arc_lengths(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
 
 
-def polyline_window(path: np.ndarray, start: float, length: float) -> np.ndarray:
+def polyline_window(path: np.ndarray, start: float, length: float, along: np.ndarray | None = None) -> np.ndarray:
     """The vertices of ``path`` (N, k) whose arc length lies in [start, start + length],
-    plus the vertex just before (so the first segment reaches back to ``start``)."""
-    s = arc_lengths(path)
+    plus the vertex just before (so the first segment reaches back to ``start``).
+
+    ``along``: the path's ``arc_lengths``, when the caller has them (a route is windowed at
+    every frame; its lengths do not change)."""
+    s = arc_lengths(path) if along is None else along
     if len(s) == 0:
         return np.asarray(path)[:0]
     i0 = max(int(np.searchsorted(s, start, side="right")) - 1, 0)

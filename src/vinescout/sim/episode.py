@@ -159,7 +159,8 @@ def run_episode(
             est = estimate(state)
             if frame is not None:
                 frame = dataclasses.replace(frame, pose=est)
-            obs = Observation(t, est, frame, next_wp, ~np.isnan(reached_t), tracker.route, tracker.progress, done)
+            obs = Observation(t, est, frame, next_wp, ~np.isnan(reached_t), tracker.route, tracker.progress, done,
+                              tracker.cum)
             res = pl.update(obs)
             last_call_t = t
             if res.status is PlanStatus.GIVE_UP:

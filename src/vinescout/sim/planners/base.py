@@ -89,6 +89,7 @@ class Observation:
     route: np.ndarray  # (N, 4) the route being flown
     route_progress: float  # arc length flown along ``route`` (m)
     route_done: bool  # the end of ``route`` has been reached (and its yaw)
+    route_along: np.ndarray | None = None  # arc length of each ``route`` vertex (m), if known
 
 
 @runtime_checkable

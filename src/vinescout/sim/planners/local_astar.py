@@ -89,7 +89,7 @@ class LocalAStarPlanner:
             return self._detour(obs, lm)
         if obs.route_done and self.mode == "detour":
             return self._rejoin(obs)
-        ahead = polyline_window(obs.route, obs.route_progress, self.window_m)
+        ahead = polyline_window(obs.route, obs.route_progress, self.window_m, obs.route_along)
         if path_blocked(lm, ahead):
             return self._detour(obs, lm)
         return PlanResult(PlanStatus.KEEP, local_map=lm)
