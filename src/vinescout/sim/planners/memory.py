@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from vinescout.geometry import body_to_world, lookahead_yaw, world_to_body
+from vinescout.geometry import arc_lengths, body_to_world, lookahead_yaw, world_to_body
 from vinescout.grid import CellClass, GridSpec, polyline_mask, safety_ring
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import cell_costs
@@ -106,10 +106,10 @@ class WorldMemory:
 class MemoryPlanner(LocalAStarPlanner):
     name = "WM"
     metric = "W"
-    stuck_timeout_s: float | None = 90.0
+    stuck_timeout_s: float | None = None  # its own recovery decides: GIVE_UP when beyond it
 
     def __init__(self, *, stuck_after_s: float = 6.0, recoveries: int = 2, step_m: float = 0.8,
-                 global_replans: int = 6, hit_range: float = 1.5,
+                 global_replans: int = 6, hit_range: float = 1.5, subgoal_m: float = 3.0,
                  **kwargs) -> None:
         super().__init__(**kwargs)
         self.stuck_after_s = stuck_after_s
@@ -117,6 +117,7 @@ class MemoryPlanner(LocalAStarPlanner):
         self.step_m = step_m
         self.global_replans = global_replans
         self.hit_range = hit_range
+        self.subgoal_m = subgoal_m
         self._arc_spec = dataclasses.replace(self.map_spec, band_scale=0.0)
 
     def reset(self, mission: MissionInfo, rng: np.random.Generator) -> PlanResult:
@@ -136,6 +137,8 @@ class MemoryPlanner(LocalAStarPlanner):
         self.tries = 0
         self.global_tries = 0
         self.recovery_phase: str | None = None
+        self.base_route: np.ndarray | None = None
+        self.base_along = np.zeros(0)
         return super().reset(mission, rng)
 
     # -- progress and stuck ---------------------------------------------------------------
@@ -151,11 +154,23 @@ class MemoryPlanner(LocalAStarPlanner):
         if obs.next_waypoint != self.progress_wp:
             self._reset_progress(obs.t, d, obs.next_waypoint)
             self.tries = self.global_tries = 0
+            self.base_route = None
             return False
+        if self.base_route is not None:  # a long way round moves away from the waypoint
+            d = self._to_go(obs.pose.xy)
         if d < self.best_dist - 0.25:
             self._reset_progress(obs.t, d, obs.next_waypoint)
             return False
         return obs.t - self.best_t >= self.stuck_after_s
+
+    def _nearest_on_base(self, xy: np.ndarray) -> int:
+        r = self.base_route
+        return int(np.argmin(((r[:, :2] - xy) ** 2).sum(axis=1)))
+
+    def _to_go(self, xy: np.ndarray) -> float:
+        """Arc length left on the base-station route from its point nearest the drone."""
+        j = self._nearest_on_base(xy)
+        return float(self.base_along[-1] - self.base_along[j])
 
     # -- the local map with memory ----------------------------------------------------------
 
@@ -197,12 +212,38 @@ class MemoryPlanner(LocalAStarPlanner):
         the projection would otherwise leave for a cell that may be out of reach radius."""
         wps = self.mission.waypoints
         target = wps[min(obs.next_waypoint, len(wps) - 1), :2]
+        if self.base_route is not None:  # a sub-goal a few metres along the way round
+            j = self._nearest_on_base(obs.pose.xy)
+            k = min(int(np.searchsorted(self.base_along, self.base_along[j] + self.subgoal_m)), len(self.base_route) - 1)
+            target = self.base_route[k, :2]
+            return self._plan_to(obs, lm, target)
         cell = lm.from_world(target[None])[0]
         if lm.grid.contains(cell) and lm.classes[cell[0], cell[1]] == CellClass.SAFETY:
             classes = lm.classes.copy()
             classes[cell[0], cell[1]] = CellClass.FREE
             lm = dataclasses.replace(lm, classes=classes)
         return super()._detour(obs, lm)
+
+    def _plan_to(self, obs: Observation, lm: LocalMap, target: np.ndarray) -> PlanResult:
+        from vinescout.planning.local import replan
+
+        p = replan(lm, target, metric=self.metric, scheme=self.scheme, altitude=self.mission.altitude)
+        if p is None:
+            self.mode = "hold"
+            return PlanResult(PlanStatus.NO_PLAN, kind="no_route", local_map=lm)
+        self.mode = "detour"
+        return PlanResult(PlanStatus.NEW, p.waypoints, kind="detour", local_map=lm,
+                          info={"metric": p.metric, "cost": round(p.cost, 3), "expanded": p.expanded,
+                                "cells": int(len(p.cells)), "toward": "base_route"})
+
+    def _rejoin(self, obs: Observation) -> PlanResult:
+        if self.base_route is None:
+            return super()._rejoin(obs)
+        j = self._nearest_on_base(obs.pose.xy)
+        r = self.base_route
+        here = np.array([[obs.pose.x, obs.pose.y, r[j, 2], r[j, 3]]])
+        self.mode = "detour"
+        return PlanResult(PlanStatus.NEW, np.vstack([here, r[j:]]), kind="rejoin", info={"base_route_index": j})
 
     # -- recovery and the base station ------------------------------------------------------
 
@@ -238,6 +279,9 @@ class MemoryPlanner(LocalAStarPlanner):
         """A* on the world grid: static map + measured obstacles, W costs."""
         mem = self.memory
         obstacle = self.static | mem.obstacle_mask()
+        # plan for the drone's 13 cm, not for a point: gaps under ~0.3 m are closed, so
+        # the way round goes where the drone fits
+        obstacle = obstacle | safety_ring(obstacle, 1)
         classes = np.full(mem.grid.shape, CellClass.UNKNOWN, dtype=np.uint8)
         classes[mem.free_mask()] = CellClass.FREE
         classes[safety_ring(obstacle, self.map_spec.safety_cells)] = CellClass.SAFETY
@@ -260,6 +304,9 @@ class MemoryPlanner(LocalAStarPlanner):
         xy[-1] = wps[min(obs.next_waypoint, len(wps) - 1), :2]
         route = np.column_stack([xy, np.full(len(xy), self.mission.altitude), lookahead_yaw(xy, 5, obs.pose.yaw)])
         self.mode = "detour"
+        self.base_route = route
+        self.base_along = arc_lengths(route)
+        self._reset_progress(obs.t, float(self.base_along[-1]), obs.next_waypoint)
         return PlanResult(PlanStatus.NEW, route, kind="global_replan", local_map=lm,
                           info={"cost": round(float(res.cost), 3), "expanded": int(res.expanded),
                                 "cells": int(len(res.path))})
@@ -292,7 +339,7 @@ class MemoryPlanner(LocalAStarPlanner):
             return self._detour(obs, lm)
         if obs.route_done and self.mode == "detour":
             return self._rejoin(obs)
-        ahead = polyline_window(obs.route, obs.route_progress, self.window_m)
+        ahead = polyline_window(obs.route, obs.route_progress, self.window_m, obs.route_along)
         if path_blocked(lm, ahead):
             return self._detour(obs, lm)
         return PlanResult(PlanStatus.KEEP, local_map=lm)
