@@ -445,7 +445,7 @@ def table_figure(rows: Sequence[dict], spec: SweepSpec):
     from matplotlib.figure import Figure
 
     s = summarize(rows)
-    fig = Figure(figsize=(4.6 * len(spec.envs), 4.0), layout="constrained")
+    fig = Figure(figsize=(4.6 * len(spec.envs), 4.6), layout="constrained")
     colors = {p: f"C{i}" for i, p in enumerate(spec.planners)}
     for k, e in enumerate(spec.envs):
         ax = fig.add_subplot(1, len(spec.envs), k + 1)
@@ -456,7 +456,7 @@ def table_figure(rows: Sequence[dict], spec: SweepSpec):
             c = [s[(e, float(d), p)] for d in ds]
             ax.plot(ds, [v.mean for v in c], "-o", color=colors[p], label=p, ms=4)
             if spec.seeds > 1:
-                ax.fill_between(ds, [v.lo for v in c], [v.hi for v in c], color=colors[p], alpha=0.12, lw=0)
+                ax.fill_between(ds, [v.lo for v in c], [v.hi for v in c], color=colors[p], alpha=0.07, lw=0)
             pv = [(d, paper_value(e, d, p)) for d in spec.densities]
             pv = [(d, v) for d, v in pv if v is not None]
             if pv:
@@ -467,7 +467,9 @@ def table_figure(rows: Sequence[dict], spec: SweepSpec):
         ax.grid(alpha=0.3)
         if k == 0:
             ax.set_ylabel("waypoints reached [%]")
-    fig.axes[-1].legend(title="solid: ours, dotted: paper", fontsize=8, loc="lower left")
+    handles, labels = fig.axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9,
+               title="solid: ours (band: seed spread), dotted squares: the paper", title_fontsize=9, frameon=False)
     return fig
 
 
