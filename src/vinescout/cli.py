@@ -287,3 +287,71 @@ def fly(
                + (f" ({m['collision_with']})" if m["collision_with"] else "")
                + f" at {m['flight_time_s']:.1f} s; {m['replans']} replans, {m['no_plans']} without a route")
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
+
+
+@app.command()
+def tractor(
+    hotspots: Path = typer.Option(..., "--hotspots", help="GeoJSON FeatureCollection of hotspot Points, local "
+                                  "metres."),
+    world: Optional[Path] = typer.Option(None, "--world", help="The field as a GeoJSON world file."),
+    env: Optional[str] = typer.Option(None, "--env", help="Or a built-in preset (see `vinescout presets`)."),
+    speed: float = typer.Option(0.2, "--speed", help="Tractor speed in m/s (paper: 0.2)."),
+    treatment_s: float = typer.Option(0.0, "--treatment-s", help="Treatment time per hotspot in s."),
+    tractors: int = typer.Option(1, "--tractors", help="Number of tractors sharing the work."),
+    capacity: Optional[int] = typer.Option(None, "--capacity", help="Hotspots one tank treats (refills at the "
+                                           "entrance)."),
+    entrance: str = typer.Option("sw", "--entrance", help="Field corner of the entrance: sw, se, nw or ne."),
+    time_limit_s: float = typer.Option(2.0, "--time-limit-s", help="OR-Tools time limit in s."),
+    skip_unreachable: bool = typer.Option(False, "--skip-unreachable", help="Leave out (and count) hotspots the "
+                                          "tractor cannot reach instead of failing."),
+    out: Path = typer.Option(Path("out/tractor"), "--out", help="Output folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """Route the tractor from the field entrance through the hotspots and back along the
+    aisles and headlands. Writes tractor_route.geojson, tractor.json and tractor_route.png."""
+    import warnings
+
+    from vinescout.experiments.tractor import plan_hotspot_file, read_hotspots, write_route
+    from vinescout.planning.tractor import UnreachableHotspotWarning
+    from vinescout.provenance import provenance
+    from vinescout.world.geojson import GeoJSONError, read_geojson
+
+    if (world is None) == (env is None):
+        _fail("give the field as exactly one of --world FILE.geojson or --env NAME")
+        return
+    try:
+        if world is not None:
+            field = read_geojson(world)
+        else:
+            from vinescout.world.vineyard import generate_vineyard, preset
+
+            field = generate_vineyard(preset(env))
+        hs = read_hotspots(hotspots)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UnreachableHotspotWarning)
+            plan = plan_hotspot_file(field, hs, entrance=entrance, speed=speed, treatment_s=treatment_s,
+                                     tractors=tractors, capacity=capacity, time_limit_s=time_limit_s,
+                                     unreachable="skip" if skip_unreachable else "error")
+    except (GeoJSONError, ValueError, RuntimeError) as exc:
+        _fail(str(exc))
+        return
+    record = {"config": {"hotspots": str(hotspots), "world": None if world is None else str(world), "env": env,
+                         "speed_m_s": speed, "treatment_s": treatment_s, "tractors": tractors, "capacity": capacity,
+                         "entrance": entrance, "time_limit_s": time_limit_s, "skip_unreachable": skip_unreachable},
+              "provenance": provenance(("numpy", "scipy", "ortools"))}
+    try:
+        paths = write_route(out, field, hs, plan, record)
+    except OSError as exc:
+        _fail(f"cannot write to {out}: {exc}")
+        return
+    s = plan.summary()
+    if as_json:
+        typer.echo(json.dumps(s, indent=2))
+        return
+    for w in caught:
+        typer.secho(f"warning: {w.message}", fg=typer.colors.YELLOW, err=True)
+    typer.echo(f"{field.name}: {s['visited']} hotspot{'' if s['visited'] == 1 else 's'}, {s['tractors']} "
+               f"tractor(s), {s['refills']} refill(s): "
+               f"{s['tractor_hours']:.2f} h at {speed:g} m/s against {s['full_coverage_hours']:.2f} h for the full "
+               f"pass (saves {s['saved_hours']:.2f} h); route {', '.join(f'{x:.0f}' for x in s['route_length_m'])} m")
+    typer.echo("wrote " + ", ".join(str(p) for p in paths))

@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-app = typer.Typer(help="Regenerate the paper's routing results (Table 5, A* timing) beside its numbers.",
+app = typer.Typer(help="Regenerate the paper's results (Table 5, A* timing, tractor hours) beside its numbers.",
                   no_args_is_help=True)
 
 
@@ -90,3 +90,56 @@ def astar_timing_cmd(
         return
     typer.echo(json.dumps(rows, indent=2) if as_json else md)
     typer.echo(f"wrote {out / 'astar_timing.json'}, {out / 'astar_timing.md'}")
+
+
+@app.command("tractor")
+def tractor_cmd(
+    counts: str = typer.Option("0,5,10,15,20,25,30,35,40,45,50", "--counts", help="Hotspot counts N."),
+    runs: int = typer.Option(5, "--runs", help="Random draws per N (paper: 5)."),
+    seed: int = typer.Option(0, "--seed", help="Run r of count N draws with default_rng([seed, N, r])."),
+    env: str = typer.Option("field", "--env", help="Vineyard preset (paper: the 200x200 m field)."),
+    placement: str = typer.Option("vines", "--placement", help="vines (in the canopies) or field (anywhere)."),
+    speed: float = typer.Option(0.2, "--speed", help="Tractor speed in m/s (paper: 0.2)."),
+    treatment_s: float = typer.Option(0.0, "--treatment-s", help="Treatment time per hotspot in s (paper: 0)."),
+    time_limit_s: float = typer.Option(2.0, "--time-limit-s", help="OR-Tools time limit per tour in s."),
+    out: Path = typer.Option(Path("out/reproduce"), "--out", help="Output folder."),
+    progress: bool = typer.Option(True, "--progress/--no-progress"),
+) -> None:
+    """Paper "Complete system performance": tractor hours to treat N random hotspots
+    (N = 0..50, 5 runs each) against the full pass of the field (~20 h; ~17 h at N = 50).
+    Writes tractor.csv, tractor.md (table beside the paper), tractor.png and tractor.json."""
+    import itertools
+
+    from vinescout.experiments.tractor import TractorExperimentSpec, run_tractor_experiment, write_tractor_experiment
+    from vinescout.provenance import provenance
+
+    try:
+        items = [t.strip() for t in counts.split(",") if t.strip()]
+        if not items:
+            raise ValueError("--counts: empty list")
+        try:
+            ns = tuple(int(t) for t in items)
+        except ValueError:
+            raise ValueError(f"--counts: expected comma-separated whole numbers, got {counts!r}") from None
+        spec = TractorExperimentSpec(env=env, counts=ns, runs=runs, seed=seed, speed=speed, treatment_s=treatment_s,
+                                     time_limit_s=time_limit_s, placement=placement)  # type: ignore[arg-type]
+        report = None
+        if progress:
+            total = len(ns) * runs
+
+            done = itertools.count(1)
+
+            def report(row: dict) -> None:
+                typer.echo(f"[{next(done)}/{total}] N={row['n_hotspots']} run {row['run']}: "
+                           f"{row['tractor_hours']:.2f} h", err=True)
+        result = run_tractor_experiment(spec, progress=report)
+    except ValueError as exc:
+        _fail(str(exc))
+        return
+    try:
+        paths = write_tractor_experiment(out, result, provenance(("numpy", "scipy", "ortools")))
+    except OSError as exc:
+        _fail(f"cannot write to {out}: {exc}")
+        return
+    typer.echo((out / "tractor.md").read_text(encoding="utf-8"))
+    typer.echo("wrote " + ", ".join(str(p) for p in paths))

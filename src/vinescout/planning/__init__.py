@@ -1,5 +1,21 @@
-"""Routing: the A* kernel, cost schemes, local replanning and the coverage planner.
+"""Routing: the A* kernel, cost schemes, local replanning, the coverage planner and the
+tractor's tours on the vineyard's row graph.
 
-Import from the submodules (``from vinescout.planning.astar import astar``); the package
-itself stays light so that ``vinescout --help`` does not compile anything.
+``astar`` is imported here (numba compiles its kernel on the first call only, not at
+import). The tour solvers import OR-Tools inside the functions, so importing this package
+does not load it.
 """
+
+from vinescout.planning.astar import AStarResult, astar
+from vinescout.planning.tour import FleetSolution, held_karp, solve_fleet, solve_tour, tour_length
+from vinescout.planning.tractor import (
+    FullPass, GraphPoints, RowGraph, TractorPlan, UnreachableHotspotError, UnreachableHotspotWarning,
+    distance_matrix, full_pass, plan_tractor, point_distances, project_points, row_graph,
+)
+
+__all__ = [
+    "AStarResult", "astar",
+    "FleetSolution", "held_karp", "solve_fleet", "solve_tour", "tour_length",
+    "FullPass", "GraphPoints", "RowGraph", "TractorPlan", "UnreachableHotspotError", "UnreachableHotspotWarning",
+    "distance_matrix", "full_pass", "plan_tractor", "point_distances", "project_points", "row_graph",
+]
