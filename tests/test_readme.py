@@ -15,3 +15,6 @@ def test_readme_python_blocks_run(tmp_path, monkeypatch):
         exec(compile(block, str(README), "exec"), namespace)  # noqa: S102
     assert (tmp_path / "out" / "world.geojson").exists()
     assert namespace["r"].cost > 0 and namespace["plan"].within_budget
+    assert namespace["ep"].end_reason.value in ("complete", "path_end", "battery")
+    assert "hover" in namespace["register_planner"].__globals__["PLANNERS"]
+    namespace["register_planner"].__globals__["PLANNERS"].pop("hover")

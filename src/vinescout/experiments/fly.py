@@ -36,7 +36,10 @@ def episode_record(scenario: Scenario, result: EpisodeResult, provenance: dict) 
 
 
 def write_flight(out: str | Path, scenario: Scenario, result: EpisodeResult, provenance: dict, *,
-                 gif: bool = True, gif_fps: int = 10, gif_speedup: float = 4.0) -> list[Path]:
+                 gif: bool = True, gif_fps: int = 10, gif_speedup: float | None = None,
+                 gif_max_frames: int = 400) -> list[Path]:
+    """``gif_speedup`` None: at least 4x real time, more for a long flight so that the
+    animation keeps every sampled frame within ``gif_max_frames``."""
     from vinescout.io import write_output_set
     from vinescout.viz.episode import plot_episode
 
@@ -49,6 +52,7 @@ def write_flight(out: str | Path, scenario: Scenario, result: EpisodeResult, pro
     if gif:
         from vinescout.viz.animation import save_episode_gif
 
+        speedup = gif_speedup or max(4.0, result.flight_time_s * gif_fps / (gif_max_frames - 2))
         writers["episode.gif"] = lambda p: save_episode_gif(p, scenario.world, result, scenario.plan, fps=gif_fps,
-                                                            speedup=gif_speedup)
+                                                            speedup=speedup, max_frames=gif_max_frames)
     return write_output_set(out, writers)

@@ -45,7 +45,8 @@ BACKENDS: dict[str, BackendFactory] = {}
 
 def register_backend(name: str) -> Callable[[BackendFactory], BackendFactory]:
     def deco(cls: BackendFactory) -> BackendFactory:
-        if name in BACKENDS and BACKENDS[name] is not cls:
+        old = BACKENDS.get(name)
+        if old is not None and old is not cls and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
             raise ValueError(f"backend name {name!r} is already registered")
         BACKENDS[name] = cls
         return cls

@@ -114,7 +114,8 @@ def register_planner(name: str) -> Callable[[PlannerFactory], PlannerFactory]:
     """Class decorator: make a planner available by ``name`` (CLI and sweeps)."""
 
     def deco(cls: PlannerFactory) -> PlannerFactory:
-        if name in PLANNERS and PLANNERS[name] is not cls:
+        old = PLANNERS.get(name)
+        if old is not None and old is not cls and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
             raise ValueError(f"planner name {name!r} is already registered by {PLANNERS[name]!r}")
         PLANNERS[name] = cls
         return cls
