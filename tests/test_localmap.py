@@ -9,6 +9,7 @@ import pytest
 from shapely.geometry import LineString, box
 
 from vinescout.geometry import Pose, body_to_world
+from vinescout.planning.costs import cell_costs
 from vinescout.planning.local import path_blocked
 from vinescout.grid import CellClass
 from vinescout.grid import GridSpec, polyline_mask
@@ -205,11 +206,11 @@ def test_conservative_coverage_of_visible_surfaces():
 def test_costs_blocked_and_validation():
     r = np.array([2.0] * 8)
     m = build_local_map(r, POSE, np.array([[0.0, 0.05], [4.0, 0.05]]))
-    w = m.costs("W")
+    w = cell_costs(m.classes, "W")
     assert w.shape == (40, 40)
     assert np.all(np.isinf(w[m.classes == CellClass.OBSTACLE]))
     assert np.all(w[m.classes == CellClass.GLOBAL_PATH] == 0)
-    s = m.costs("S")
+    s = cell_costs(m.classes, "S")
     assert np.all(s[m.classes != CellClass.OBSTACLE] == 0)
     ahead = lambda x0, x1: body_to_world(POSE, np.array([[x0, 0.05], [x1, 0.05]]))  # noqa: E731
     assert path_blocked(m, ahead(0.0, 3.95))

@@ -26,7 +26,7 @@ from vinescout.sim.types import EpisodeConfig
 from vinescout.world.model import World
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Encounter:
     pose: Pose
     frame: ToFFrame

@@ -31,7 +31,7 @@ class ScenarioConfig:
         return asdict(self)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Scenario:
     config: ScenarioConfig
     world: World

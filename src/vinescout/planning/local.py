@@ -30,7 +30,7 @@ class LocalMapLike(Protocol):
     pose: Pose
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class LocalPlan:
     """A local detour: cells in the local map and world-frame (x, y, z, yaw) waypoints."""
 

@@ -37,7 +37,6 @@ import numpy as np
 
 from vinescout.geometry import Pose, body_to_world, world_to_body
 from vinescout.grid import CellClass, GridSpec, _kernels, local_source_cell
-from vinescout.planning.costs import METRIC_W, CostScheme, cell_costs
 from vinescout.sensing.tof import ToFFrame, ToFSensor, ToFSpec
 
 
@@ -93,10 +92,6 @@ class LocalMap:
     def from_world(self, xy: np.ndarray) -> np.ndarray:
         """World xy (n, 2) -> cells (n, 2) as (row, col); may lie outside the map."""
         return self.grid.to_cell(world_to_body(self.pose, xy))
-
-    def costs(self, metric: str = "W", scheme: CostScheme = METRIC_W) -> np.ndarray:
-        """Per-cell entry costs for A* (``inf`` on obstacles)."""
-        return cell_costs(self.classes, metric, scheme)
 
 
 _NO_PATH = np.zeros((0, 2))
