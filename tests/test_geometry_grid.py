@@ -65,3 +65,26 @@ def test_safety_ring_is_a_chebyshev_band():
     ring = safety_ring(occ, 2)
     assert ring.sum() == 25 - 1 and not ring[4, 4]
     assert not safety_ring(np.zeros((3, 3), bool), 2).any()
+
+
+def test_a_path_without_extent_keeps_the_current_heading():
+    assert lookahead_yaw(np.array([[2.0, 3.0]]), 5, current_yaw=1.2).tolist() == [1.2]
+    assert lookahead_yaw(np.array([[2.0, 3.0]] * 4), 5, current_yaw=-2.0).tolist() == [-2.0] * 4
+    assert lookahead_yaw(np.array([[2.0, 3.0]])).tolist() == [0.0]
+
+
+def test_a_one_cell_detour_keeps_the_drones_yaw():
+    from dataclasses import dataclass
+
+    from vinescout.grid import CellClass, GridSpec
+    from vinescout.planning.local import replan
+
+    @dataclass(frozen=True)
+    class Map:
+        classes: np.ndarray
+        grid: GridSpec
+        pose: Pose
+
+    m = Map(np.full((40, 40), CellClass.FREE, np.uint8), GridSpec((0.0, -2.0), (40, 40)), Pose(5.0, 5.0, 1.0, 2.5))
+    p = replan(m, (5.0, 5.0))  # the target is the drone's own cell
+    assert len(p.cells) == 1 and p.waypoints[0, 3] == 2.5

@@ -149,3 +149,40 @@ def test_cli_reproduce_waypoints_and_its_errors(tmp_path):
     (tmp_path / "f" / "waypoints.csv").write_text("nope\n")
     r = runner.invoke(app, ["reproduce", "waypoints", "--out", str(tmp_path / "f"), "--no-progress", "--envs", "1"])
     assert r.exit_code == 2 and "not a vinescout waypoints results file" in r.output
+
+
+def test_a_killed_worker_loses_only_unfinished_episodes(tmp_path, monkeypatch):
+    """A worker that dies mid-sweep: finished rows are kept, the sweep says how to resume,
+    and the next run redoes only what is missing."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    import os
+
+    import vinescout.experiments.waypoints as wp
+
+    @register_planner("test-dies")
+    class Dies:
+        name = "test-dies"
+        stuck_timeout_s = 20.0
+
+        def reset(self, mission, rng):
+            os._exit(3)  # the process vanishes, as under the OOM killer
+
+        def update(self, obs):  # pragma: no cover
+            raise AssertionError
+
+    def forked(scheduler, workers):  # fork: the worker inherits the test's planner
+        pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
+        return pool.submit, cf.as_completed, (lambda: pool.shutdown(cancel_futures=True))
+
+    monkeypatch.setattr(wp, "_executor", forked)
+    spec = _small(densities=(0.0,), planners=("B", "W", "test-dies"))
+    try:
+        with pytest.raises(SweepError, match="a worker process died.*run the same command again"):
+            run_sweep(spec, tmp_path, progress=False)
+        kept = {r["planner"] for r in _rows(tmp_path / "waypoints.csv")}
+        assert "test-dies" not in kept and kept <= {"B", "W"}
+        again = run_sweep(_small(densities=(0.0,), planners=("B", "W")), tmp_path, workers=1, progress=False)
+        assert again.done_before == len(kept) and again.ran == 2 - len(kept)
+    finally:
+        PLANNERS.pop("test-dies")

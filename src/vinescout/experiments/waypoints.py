@@ -18,6 +18,7 @@ import math
 import os
 import time
 import traceback
+from concurrent.futures.process import BrokenProcessPool
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
@@ -328,7 +329,14 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None, worke
             try:
                 futures = [submit(run_task, t, spec.episode, chash) for t in todo]
                 for fut in as_completed(futures):
-                    row = fut.result()
+                    try:
+                        row = fut.result()
+                    except BrokenProcessPool:
+                        done_now = len(results.rows) - len(latest)
+                        raise SweepError(
+                            f"a worker process died (killed, or out of memory) after {done_now} of {len(todo)} "
+                            f"episodes; those are saved in {results.path}: run the same command again to resume"
+                        ) from None
                     results.append(row)
                     failed += bool(row["error"])
                     if on_row is not None:
