@@ -1,0 +1,62 @@
+"""Fleet assignment: sorties fit the battery, and the makespan is the brute-force optimum."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from vinescout.mission.fleet import Sortie, assign_sorties, split_sorties
+
+
+def _brute_makespan(d, drones, swap):
+    best = float("inf")
+    for assign in itertools.product(range(drones), repeat=len(d)):
+        loads = [0.0] * drones
+        counts = [0] * drones
+        for j, k in enumerate(assign):
+            loads[k] += d[j]
+            counts[k] += 1
+        best = min(best, max(l + swap * max(c - 1, 0) for l, c in zip(loads, counts)))
+    return best
+
+
+def test_areas_too_long_for_one_battery_are_cut_into_equal_sorties():
+    s = split_sorties([250.0, 600.0, 0.0], [20.0, 30.0, 10.0], 300.0)
+    assert [(x.area, x.parts) for x in s] == [(0, 1), (1, 3), (1, 3), (1, 3), (2, 1)]
+    assert all(x.duration_s <= 300.0 + 1e-9 for x in s)
+    assert sum(x.flight_s for x in s if x.area == 1) == pytest.approx(600.0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_assignment_is_optimal_on_small_fleets(seed):
+    rng = np.random.default_rng(seed)
+    n, drones, swap = int(rng.integers(2, 7)), int(rng.integers(1, 4)), float(rng.choice([0.0, 60.0]))
+    sorties = [Sortie(i, 0, 1, float(rng.uniform(50, 300)), float(rng.uniform(0, 40))) for i in range(n)]
+    plan = assign_sorties(sorties, drones, swap_s=swap)
+    best = _brute_makespan([s.duration_s for s in sorties], drones, swap)
+    assert plan.optimal and plan.makespan_s == pytest.approx(best, abs=0.02)
+    assert len(plan.drone_of) == n and all(0 <= d < drones for d in plan.drone_of)
+    assert plan.makespan_s == pytest.approx(max(plan.busy_s()))
+
+
+def test_one_drone_per_area_and_idle_extra_drones():
+    sorties = split_sorties([290.0] * 4, [5.0] * 4, 300.0)
+    plan = assign_sorties(sorties, 4)
+    assert sorted(plan.drone_of) == [0, 1, 2, 3] and plan.makespan_s == pytest.approx(295.0)
+    more = assign_sorties(sorties, 10)
+    assert more.makespan_s == pytest.approx(295.0) and len(set(more.drone_of)) == 4
+    one = assign_sorties(sorties, 1, swap_s=60.0)
+    assert one.makespan_s == pytest.approx(4 * 295.0 + 3 * 60.0)
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ValueError, match="round trip"):
+        split_sorties([100.0], [400.0], 300.0)
+    with pytest.raises(ValueError, match="one value per area"):
+        split_sorties([100.0], [], 300.0)
+    with pytest.raises(ValueError, match="drones"):
+        assign_sorties([], 0)
+    with pytest.raises(ValueError, match="finite"):
+        split_sorties([float("nan")], [1.0], 300.0)
