@@ -7,12 +7,13 @@ a physics engine and a radio link to a real Crazyflie fit the same loop.
 
 from __future__ import annotations
 
-from typing import Callable, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from vinescout.geometry import Pose
 from vinescout.sensing.tof import ToFFrame, ToFSpec
+from vinescout.sim.registry import Registry
 from vinescout.sim.types import DroneState, EpisodeConfig, VelocityCommand
 from vinescout.world.model import World
 
@@ -39,30 +40,12 @@ class DroneBackend(Protocol):
         ...
 
 
-BackendFactory = Callable[[], DroneBackend]
-BACKENDS: dict[str, BackendFactory] = {}
+BACKENDS = Registry("backend", ("vinescout.sim.backends.kinematic", "vinescout.sim.backends.mujoco"))
 
 
-def register_backend(name: str) -> Callable[[BackendFactory], BackendFactory]:
-    def deco(cls: BackendFactory) -> BackendFactory:
-        old = BACKENDS.get(name)
-        if old is not None and old is not cls and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
-            raise ValueError(f"backend name {name!r} is already registered")
-        BACKENDS[name] = cls
-        return cls
-
-    return deco
+def register_backend(name: str):
+    return BACKENDS.register(name)
 
 
 def make_backend(name: str) -> DroneBackend:
-    import importlib
-
-    for mod in ("kinematic", "mujoco"):
-        try:
-            importlib.import_module(f"vinescout.sim.backends.{mod}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"vinescout.sim.backends.{mod}":
-                raise
-    if name not in BACKENDS:
-        raise ValueError(f"unknown backend {name!r}; known: {', '.join(BACKENDS)}")
-    return BACKENDS[name]()
+    return BACKENDS.make(name)

@@ -19,12 +19,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Callable, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from vinescout.geometry import Pose
 from vinescout.sensing.tof import ToFFrame, ToFSpec
+from vinescout.sim.registry import Registry
 from vinescout.world.model import World
 
 
@@ -106,46 +107,19 @@ class Planner(Protocol):
     def update(self, obs: Observation) -> PlanResult: ...
 
 
-PlannerFactory = Callable[..., Planner]
-PLANNERS: dict[str, PlannerFactory] = {}
+PLANNERS = Registry("planner", tuple(f"vinescout.sim.planners.{m}" for m in
+                                     ("blind", "random_walk", "local_astar", "memory", "reactive")))
 
 
-def register_planner(name: str) -> Callable[[PlannerFactory], PlannerFactory]:
+def register_planner(name: str):
     """Class decorator: make a planner available by ``name`` (CLI and sweeps)."""
-
-    def deco(cls: PlannerFactory) -> PlannerFactory:
-        old = PLANNERS.get(name)
-        if old is not None and old is not cls and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
-            raise ValueError(f"planner name {name!r} is already registered by {PLANNERS[name]!r}")
-        PLANNERS[name] = cls
-        return cls
-
-    return deco
+    return PLANNERS.register(name)
 
 
 def planner_names() -> list[str]:
-    _load_builtin()
-    return list(PLANNERS)
+    return PLANNERS.names()
 
 
 def make_planner(name: str, **options) -> Planner:
     """A fresh planner by registered name (options go to its constructor)."""
-    _load_builtin()
-    if name not in PLANNERS:
-        raise ValueError(f"unknown planner {name!r}; known: {', '.join(PLANNERS)}")
-    try:
-        return PLANNERS[name](**options)
-    except TypeError as exc:
-        raise ValueError(f"planner {name!r}: bad options {sorted(options)} ({exc})") from None
-
-
-def _load_builtin() -> None:
-    """Import the built-in planner modules, which register themselves."""
-    import importlib
-
-    for mod in ("blind", "random_walk", "local_astar", "memory", "reactive"):
-        try:
-            importlib.import_module(f"vinescout.sim.planners.{mod}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"vinescout.sim.planners.{mod}":
-                raise
+    return PLANNERS.make(name, **options)

@@ -67,7 +67,10 @@ class LocalAStarPlanner:
 
     def _detour(self, obs: Observation, lm: LocalMap) -> PlanResult:
         wp = self.mission.waypoints
-        target = wp[min(obs.next_waypoint, len(wp) - 1), :2]
+        return self._plan_to(obs, lm, wp[min(obs.next_waypoint, len(wp) - 1), :2])
+
+    def _plan_to(self, obs: Observation, lm: LocalMap, target: np.ndarray, **info) -> PlanResult:
+        """A* from the drone to ``target`` (world xy) projected into the local map."""
         p = replan(lm, target, metric=self.metric, scheme=self.scheme, altitude=self.mission.altitude)
         if p is None:
             self.mode = "hold"
@@ -75,7 +78,7 @@ class LocalAStarPlanner:
         self.mode = "detour"
         return PlanResult(PlanStatus.NEW, p.waypoints, kind="detour", local_map=lm,
                           info={"metric": p.metric, "cost": round(p.cost, 3), "expanded": p.expanded,
-                                "cells": int(len(p.cells))})
+                                "cells": int(len(p.cells)), **info})
 
     # -- the loop's entry point -------------------------------------------------------------
 

@@ -215,26 +215,13 @@ class MemoryPlanner(LocalAStarPlanner):
         if self.base_route is not None:  # a sub-goal a few metres along the way round
             j = self._nearest_on_base(obs.pose.xy)
             k = min(int(np.searchsorted(self.base_along, self.base_along[j] + self.subgoal_m)), len(self.base_route) - 1)
-            target = self.base_route[k, :2]
-            return self._plan_to(obs, lm, target)
+            return self._plan_to(obs, lm, self.base_route[k, :2], toward="base_route")
         cell = lm.from_world(target[None])[0]
         if lm.grid.contains(cell) and lm.classes[cell[0], cell[1]] == CellClass.SAFETY:
             classes = lm.classes.copy()
             classes[cell[0], cell[1]] = CellClass.FREE
             lm = dataclasses.replace(lm, classes=classes)
         return super()._detour(obs, lm)
-
-    def _plan_to(self, obs: Observation, lm: LocalMap, target: np.ndarray) -> PlanResult:
-        from vinescout.planning.local import replan
-
-        p = replan(lm, target, metric=self.metric, scheme=self.scheme, altitude=self.mission.altitude)
-        if p is None:
-            self.mode = "hold"
-            return PlanResult(PlanStatus.NO_PLAN, kind="no_route", local_map=lm)
-        self.mode = "detour"
-        return PlanResult(PlanStatus.NEW, p.waypoints, kind="detour", local_map=lm,
-                          info={"metric": p.metric, "cost": round(p.cost, 3), "expanded": p.expanded,
-                                "cells": int(len(p.cells)), "toward": "base_route"})
 
     def _rejoin(self, obs: Observation) -> PlanResult:
         if self.base_route is None:

@@ -1,0 +1,57 @@
+"""Name -> class registries for the closed loop's extension points (planners, backends).
+
+A built-in class registers itself when its module is imported; the registry imports the
+built-in modules the first time a name is looked up, so ``vinescout --help`` stays fast
+and a user's class registered anywhere before the lookup is found the same way.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Callable, TypeVar
+
+T = TypeVar("T")
+
+
+class Registry(dict):
+    """A dict of name -> factory with a class decorator and clear lookup errors."""
+
+    def __init__(self, kind: str, builtin_modules: tuple[str, ...]) -> None:
+        super().__init__()
+        self.kind = kind
+        self._builtin = builtin_modules
+        self._loaded = False
+
+    def register(self, name: str) -> Callable[[T], T]:
+        """Class decorator: make ``cls`` available by ``name`` (re-registering the same
+        class, e.g. a module run twice in a notebook, replaces it)."""
+
+        def deco(cls: T) -> T:
+            old = dict.get(self, name)
+            if old is not None and old is not cls and \
+                    (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
+                raise ValueError(f"{self.kind} name {name!r} is already registered by {old!r}")
+            self[name] = cls
+            return cls
+
+        return deco
+
+    def _load(self) -> None:
+        if not self._loaded:
+            for mod in self._builtin:
+                importlib.import_module(mod)
+            self._loaded = True
+
+    def names(self) -> list[str]:
+        self._load()
+        return list(self)
+
+    def make(self, name: str, **options):
+        """A fresh instance by registered name (options go to its constructor)."""
+        self._load()
+        if name not in self:
+            raise ValueError(f"unknown {self.kind} {name!r}; known: {', '.join(self)}")
+        try:
+            return self[name](**options)
+        except TypeError as exc:
+            raise ValueError(f"{self.kind} {name!r}: bad options {sorted(options)} ({exc})") from None
