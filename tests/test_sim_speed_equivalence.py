@@ -37,7 +37,7 @@ from vinescout.sensing.tof import (
     cast_fan,
 )
 from vinescout.sim.backends.kinematic import FootprintChecker, KinematicBackend
-from vinescout.sim.tracker import RouteTracker
+from vinescout.sim.tracker import CORNER_SPAN, RouteTracker, corner_speed
 from vinescout.sim.types import DroneState, EpisodeConfig, VelocityCommand
 
 DATA = Path(__file__).parent / "data"
@@ -472,7 +472,16 @@ class RouteTrackerNp:
         cx, cy, cyaw = self._point(self.progress + self.lookahead)
         dx, dy = cx - state.x, cy - state.y
         dist = math.hypot(dx, dy)
+        ahead = self.lookahead
+        while dist < 0.5 * self.lookahead and self.progress + ahead < self.length:
+            ahead += self.lookahead  # the route folds back (a spike to a waypoint): look further
+            cx, cy, cyaw = self._point(self.progress + ahead)
+            dx, dy = cx - state.x, cy - state.y
+            dist = math.hypot(dx, dy)
         speed = min(self.cruise, self.gain * (self.length - self.progress + dist))
+        s0 = self.progress
+        speed = min(speed, corner_speed(self._point(s0), self._point(s0 + CORNER_SPAN),
+                                        self._point(s0 + 2 * CORNER_SPAN), self.cruise))
         yaw = cyaw
         if dist > 1e-3:
             travel = math.atan2(dy, dx)

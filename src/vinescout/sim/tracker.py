@@ -32,6 +32,27 @@ def _wrap(a: float) -> float:
     return (a + _PI) % _TWO_PI - _PI
 
 
+CORNER_SPAN = 0.3
+"""Metres between the three route points whose turn sets the corner speed; two spans
+(0.6 m) cover the braking distance from 1 m/s at 2 m/s^2 plus the carrot."""
+CORNER_FLOOR = 0.25
+"""Fraction of the cruise speed kept through the sharpest turn."""
+
+
+def corner_speed(p0: tuple, p1: tuple, p2: tuple, cruise: float) -> float:
+    """Speed cap for the turn p0 -> p1 -> p2 ahead: ``cruise`` times the cosine of the turn
+    angle (not below ``CORNER_FLOOR``). A point mass that must turn 90 deg at 1 m/s with
+    2 m/s^2 swings ~0.25 m wide of the route, enough to touch a barrel the route clears
+    by 0.16 m; slowing first keeps it on the route, as a multirotor's planner does."""
+    ax, ay = p1[0] - p0[0], p1[1] - p0[1]
+    bx, by = p2[0] - p1[0], p2[1] - p1[1]
+    na, nb = math.hypot(ax, ay), math.hypot(bx, by)
+    if na < 1e-6 or nb < 1e-6:
+        return cruise
+    c = (ax * bx + ay * by) / (na * nb)
+    return cruise * max(CORNER_FLOOR, c)
+
+
 class RouteTracker:
     def __init__(self, route: np.ndarray, cruise_speed: float, lookahead: float, gain: float = 2.0) -> None:
         r = np.asarray(route, dtype=float)
@@ -82,8 +103,17 @@ class RouteTracker:
         cx, cy, cyaw = self._point(self.progress + self.lookahead)
         dx, dy = cx - x, cy - y
         dist = math.hypot(dx, dy)
-        # cruise, then a proportional approach to the end of the route
+        ahead = self.lookahead
+        while dist < 0.5 * self.lookahead and self.progress + ahead < self.length:
+            ahead += self.lookahead  # the route folds back (a spike to a waypoint): look further
+            cx, cy, cyaw = self._point(self.progress + ahead)
+            dx, dy = cx - x, cy - y
+            dist = math.hypot(dx, dy)
+        # cruise, then a proportional approach to the end of the route, slower into turns
         speed = min(self.cruise, self.gain * (self.length - self.progress + dist))
+        s0 = self.progress
+        speed = min(speed, corner_speed(self._point(s0), self._point(s0 + CORNER_SPAN),
+                                        self._point(s0 + 2 * CORNER_SPAN), self.cruise))
         yaw = cyaw
         if dist > 1e-3:
             travel = math.atan2(dy, dx)
