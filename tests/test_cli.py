@@ -28,6 +28,8 @@ def test_plan_writes_world_picture_and_summary(tmp_path):
     assert (out / "coverage.png").read_bytes()[:4] == b"\x89PNG"
     saved = json.loads((out / "summary.json").read_text())
     assert saved["config"]["seed"] == 4 and saved["provenance"]["vinescout"]
+    assert saved["summary"] == summary and summary["warning_count"] == 0
+    assert sorted(p.name for p in out.iterdir()) == ["coverage.png", "summary.json", "world.geojson"]
 
 
 def test_plan_on_a_written_world_keeps_its_barrels(tmp_path):
@@ -58,7 +60,7 @@ def test_plan_reports_a_bad_geojson_by_file_and_feature(tmp_path):
 @pytest.mark.parametrize("args, needle", [
     (["plan", "--env", "env9"], "env9"),
     (["plan", "--barrels", "150"], "--barrels"),
-    (["plan", "--aisles-per-pass", "0"], "aisles_per_pass"),
+    (["plan", "--aisles-per-pass", "0"], "--aisles-per-pass: "),
     (["plan", "--env", "env1", "--barrels", "60"], "barrels"),
 ])
 def test_plan_bad_options_fail_cleanly(tmp_path, args, needle):
@@ -95,3 +97,39 @@ def test_fixtures_gallery_reports_w_expanding_more_than_s(tmp_path):
         assert r["reactive"]["reached"] is False  # the paper: the reactive baseline gets stuck
     assert (tmp_path / "fixtures.png").stat().st_size > 20_000
     assert json.loads((tmp_path / "fixtures.json").read_text()) == rows
+
+
+def test_plan_says_and_counts_rows_left_unseen(tmp_path):
+    res = runner.invoke(app, ["plan", "--barrels", "0", "--aisles-per-pass", "1000000", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert "warning: 10 of 14 rows are not seen from any flown aisle" in res.stderr
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved["summary"]["warning_count"] == len(saved["summary"]["warnings"]) == 1
+    assert saved["summary"]["coverage"]["rows_seen"] == 4
+
+
+def test_plan_records_its_input_by_content_hash_and_leaves_other_files_alone(tmp_path):
+    import hashlib
+
+    first = tmp_path / "a"
+    assert runner.invoke(app, ["plan", "--env", "env1", "--barrels", "0", "--out", str(first)]).exit_code == 0
+    field = first / "world.geojson"
+    again = tmp_path / "b"
+    again.mkdir()
+    (again / "notes.txt").write_text("mine")
+    res = runner.invoke(app, ["plan", "--world", str(field), "--out", str(again)])
+    assert res.exit_code == 0, res.output
+    prov = json.loads((again / "summary.json").read_text())["provenance"]
+    assert prov["inputs"]["world"] == {"path": str(field), "bytes": field.stat().st_size,
+                                       "sha256": hashlib.sha256(field.read_bytes()).hexdigest()}
+    assert json.loads((first / "summary.json").read_text())["provenance"]["inputs"] == {}
+    assert sorted(p.name for p in again.iterdir()) == ["coverage.png", "notes.txt", "summary.json", "world.geojson"]
+    assert (again / "notes.txt").read_text() == "mine"
+
+
+@pytest.mark.parametrize("standoff, words", [("-5", "> 0"), ("0", "> 0"), ("1000", "more than")])
+def test_local_names_the_standoff(tmp_path, standoff, words):
+    res = runner.invoke(app, ["local", "--standoff", standoff, "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert res.output.startswith("error: --standoff: ") and words in res.output
+    assert not (tmp_path / "o").exists()

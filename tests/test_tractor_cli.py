@@ -1,4 +1,5 @@
 import csv
+import hashlib
 import json
 
 import numpy as np
@@ -45,6 +46,9 @@ def test_route_files_from_a_preset(tmp_path):
     assert record["summary"]["tractor_hours"] == pytest.approx(record["summary"]["route_length_m"][0] / 0.2 / 3600,
                                                                abs=1e-3)
     assert record["provenance"]["vinescout"] and record["config"]["env"] == "env3"
+    data = open(src, "rb").read()
+    assert record["provenance"]["inputs"] == {"hotspots": {"path": src, "bytes": len(data),
+                                                           "sha256": hashlib.sha256(data).hexdigest()}}
     assert [v["order"] for v in record["visits"]] == [1, 2, 3, 4, 5]
     assert (out / "tractor_route.png").read_bytes()[:4] == b"\x89PNG"
 
@@ -61,6 +65,8 @@ def test_route_on_a_world_file_with_two_tractors_and_a_tank(tmp_path):
     s = json.loads(res.output)
     assert s["visited"] == 9 and s["tractors"] == 2 and s["refills"] >= 9 // 3 - 2
     record = json.loads((out / "tractor.json").read_text())
+    assert set(record["provenance"]["inputs"]) == {"hotspots", "world"}
+    assert record["provenance"]["inputs"]["world"]["sha256"] == hashlib.sha256(world.read_bytes()).hexdigest()
     for v in range(2):
         trips = {}
         for visit in record["visits"]:

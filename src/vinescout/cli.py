@@ -1,17 +1,49 @@
-"""The ``vinescout`` command: a thin layer over the library."""
+"""The ``vinescout`` command: a thin layer over the library (parse, call it, print).
+
+Errors are reported in one place, the root group (``VinescoutGroup``): a
+``VinescoutError`` (or another ``ValueError`` of the library, or an ``OSError``) ends as
+one line ``error: ...`` and exit code 2, for every command including ``detect`` and
+``reproduce``. Options are checked as they are parsed, before any work: numbers must be
+finite (``finite_option``), ``--out`` must be a folder that can hold the results
+(``out_dir_option``).
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import re
+import signal
+import threading
+from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Optional
+from typing import Any, NoReturn, Optional
 
 import typer
+from typer.core import TyperGroup
 
 from vinescout.detection.cli import app as detect_app
+from vinescout.errors import VinescoutError
 from vinescout.experiments.cli import app as reproduce_app
+from vinescout.io import finite_option, out_dir_option
+
+
+class VinescoutGroup(TyperGroup):
+    """The root command: what the commands raise as bad input ends here as one line."""
+
+    def invoke(self, ctx: Any) -> Any:
+        with _sigterm_unwinds():
+            try:
+                return super().invoke(ctx)
+            except typer.BadParameter as exc:  # an option of the wrong type, e.g. --seed nan
+                hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+                fail(exc.format_message() + hint)
+            except (ValueError, OSError) as exc:  # VinescoutError, and the library's other ValueErrors
+                fail(describe(exc))
+
 
 app = typer.Typer(
+    cls=VinescoutGroup,
     help="vinescout: nano-drone vineyard scouting, onboard A* obstacle avoidance, "
     "beetle detection and ground-vehicle hotspot routing.",
     no_args_is_help=True,
@@ -22,9 +54,101 @@ app.add_typer(detect_app, name="detect")
 app.add_typer(reproduce_app, name="reproduce")
 
 
-def _fail(message: str) -> None:
+def describe(exc: BaseException) -> str:
+    """One line for an error: an OSError by file and reason, others by their message."""
+    if isinstance(exc, OSError) and exc.filename and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    text = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+    return text or type(exc).__name__
+
+
+def fail(message: str) -> NoReturn:
     typer.secho(f"error: {message}", fg=typer.colors.RED, err=True)
     raise typer.Exit(code=2)
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds() -> Iterator[None]:
+    """SIGTERM raises SystemExit(143) instead of killing the process outright, so that an
+    output set being written is cleaned up (``vinescout.io.write_output_set``)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def unwind(signum: int, frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, unwind)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def naming_options(options: Mapping[str, str]) -> Iterator[None]:
+    """The library names its fields (``waypoint_spacing``), the user typed options
+    (``--spacing``): a ValueError naming a field is raised again naming the option."""
+    try:
+        yield
+    except ValueError as exc:
+        msg = describe(exc)
+        named = [opt for field, opt in options.items() if re.search(rf"\b{re.escape(field)}\b", msg)]
+        named = [opt for opt in dict.fromkeys(named) if opt not in msg]
+        if not named:
+            raise
+        raise VinescoutError(f"{', '.join(named)}: {msg}") from exc
+
+
+def _float(default: Optional[float], *decls: str, help: str) -> Any:
+    """A float option that refuses NaN and infinities, naming itself."""
+    return typer.Option(default, *decls, callback=finite_option, help=help)
+
+
+def _out(default: str, help: str = "Output folder (created if missing; other files in it are left alone).") -> Any:
+    return typer.Option(Path(default), "--out", callback=out_dir_option, help=help)
+
+
+def _barrel_percent(value: Optional[float], default: float) -> float:
+    pct = default if value is None else value
+    if not 0 <= pct < 100:
+        raise VinescoutError(f"--barrels must be in [0, 100), got {pct:g}")
+    return pct
+
+
+def _given_world(env: str, world: Optional[Path]) -> Any:
+    """The ``--world`` field, or None after checking that ``--env`` names a preset."""
+    from vinescout.world.geojson import read_geojson
+    from vinescout.world.vineyard import preset
+
+    if world is not None:
+        return read_geojson(world)
+    preset(env)
+    return None
+
+
+def _known(option: str, kind: str, name: str, known: list[str]) -> None:
+    """Refuse an unknown registered name before any work (a flight takes seconds)."""
+    if name not in known:
+        raise VinescoutError(f"{option}: unknown {kind} {name!r}; known: {', '.join(known)}")
+
+
+def _warn(messages: list[str]) -> None:
+    for w in messages:
+        typer.secho(f"warning: {w}", fg=typer.colors.YELLOW, err=True)
+
+
+def _wrote(paths: list[Path]) -> None:
+    typer.echo("wrote " + ", ".join(str(p) for p in paths))
+
+
+_SCENARIO_OPTIONS = {"percent": "--barrels", "preset": "--env"}
+_PLAN_OPTIONS = {**_SCENARIO_OPTIONS, "aisles_per_pass": "--aisles-per-pass", "waypoint_spacing": "--spacing",
+                 "exploring_budget": "--budget"}
+_FLY_OPTIONS = {**_SCENARIO_OPTIONS, "planner": "--planner", "backend": "--backend", "battery_s": "--battery-s",
+                "exploring_s": "--battery-s", "pose_noise_xy": "--pose-noise"}
+_TRACTOR_OPTIONS = {"preset": "--env", "speed": "--speed", "treatment_s": "--treatment-s", "tractors": "--tractors",
+                    "capacity": "--capacity", "entrance": "--entrance", "time_limit_s": "--time-limit-s"}
 
 
 @app.command()
@@ -43,52 +167,44 @@ def presets() -> None:
 def plan(
     env: str = typer.Option("env3", help="Built-in vineyard preset (see `vinescout presets`)."),
     world: Optional[Path] = typer.Option(None, "--world", help="Plan on this GeoJSON field instead of a preset."),
-    barrels: Optional[float] = typer.Option(
+    barrels: Optional[float] = _float(
         None, help="Area covered by random 1 m^2 barrels, in % (default 2 for a preset, 0 for --world)."
     ),
     seed: int = typer.Option(0, help="Seed of the barrel placement."),
     aisles_per_pass: int = typer.Option(2, help="Fly every k-th aisle (2: each row seen from one side)."),
-    spacing: float = typer.Option(3.0, help="Waypoint spacing along an aisle [m]."),
-    budget: float = typer.Option(300.0, help="Exploring battery budget [s] (paper: ~5 min)."),
-    out: Path = typer.Option(Path("out/plan"), help="Output folder."),
+    spacing: float = _float(3.0, help="Waypoint spacing along an aisle [m]."),
+    budget: float = _float(300.0, help="Exploring battery budget [s] (paper: ~5 min)."),
+    out: Path = _out("out/plan"),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Generate a vineyard (or read one), plan its coverage flight, place barrels, and write
     world.geojson, coverage.png and summary.json to OUT.
     """
-    from vinescout.io import atomic_write_json
+    from vinescout.io import figure_writer, json_writer, write_output_set
     from vinescout.mission.scenario import ScenarioConfig, build_scenario
     from vinescout.planning.coverage import CoverageSpec
     from vinescout.provenance import provenance
-    from vinescout.viz.figure import save_figure
     from vinescout.viz.world import plot_world
-    from vinescout.world.barrels import BarrelPlacementError
-    from vinescout.world.geojson import GeoJSONError, path_feature, read_geojson, write_geojson
+    from vinescout.world.geojson import path_feature, world_to_geojson
 
-    try:
+    with naming_options(_PLAN_OPTIONS):
         coverage = CoverageSpec(aisles_per_pass=aisles_per_pass, waypoint_spacing=spacing, exploring_budget=budget)
-        given = read_geojson(world) if world is not None else None
-        if given is None:
-            from vinescout.world.vineyard import preset
-
-            preset(env)  # validates the name
-        pct = barrels if barrels is not None else (0.0 if given is not None else 2.0)
-        if pct < 0 or pct >= 100:
-            _fail(f"--barrels must be in [0, 100), got {pct}")
-        config = ScenarioConfig(env=env if given is None else str(world), barrel_percent=pct, seed=seed, coverage=coverage)
+        given = _given_world(env, world)
+        pct = _barrel_percent(barrels, 0.0 if given is not None else 2.0)
+        config = ScenarioConfig(env=env if given is None else str(world), barrel_percent=pct, seed=seed,
+                                coverage=coverage)
         scenario = build_scenario(config, world=given)
-    except (GeoJSONError, BarrelPlacementError, ValueError) as exc:
-        _fail(str(exc))
-        return
-    out.mkdir(parents=True, exist_ok=True)
+    summary = {**scenario.summary(), "warning_count": len(scenario.warnings)}
     p = scenario.plan
-    feat = path_feature(p.path[:, :2].round(4), kind="path", name="coverage", z=p.path[:, 2], yaw=p.path[:, 3].round(4))
+    path = path_feature(p.path[:, :2].round(4), kind="path", name="coverage", z=p.path[:, 2], yaw=p.path[:, 3].round(4))
     wps = path_feature(p.waypoints[:, :2], kind="waypoints", z=p.waypoints[:, 2], yaw=p.waypoints[:, 3].round(4))
-    write_geojson(scenario.world, out / "world.geojson", extra_features=[feat, wps])
     fig, _ = plot_world(scenario.world, p)
-    save_figure(fig, out / "coverage.png")
-    summary = scenario.summary()
-    atomic_write_json(out / "summary.json", {"config": config.to_dict(), "summary": summary, "provenance": provenance()})
+    paths = write_output_set(out, {
+        "world.geojson": json_writer(world_to_geojson(scenario.world, extra_features=[path, wps])),
+        "coverage.png": figure_writer(fig),
+        "summary.json": json_writer({"config": config.to_dict(), "summary": summary,
+                                     "provenance": provenance(inputs={"world": world})}),
+    })
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
         return
@@ -99,64 +215,46 @@ def plan(
                f"{c['length_m']:.0f} m, {c['flight_time_s'] / 60:.1f} min at {coverage.speed:g} m/s "
                f"(budget {budget / 60:.1f} min), rows seen {c['rows_seen']}/{c['rows_total']} "
                f"({c['rows_seen_both_sides']} from both sides)")
-    for w in summary["warnings"]:
-        typer.secho(f"warning: {w}", fg=typer.colors.YELLOW)
-    typer.echo(f"wrote {out / 'world.geojson'}, {out / 'coverage.png'}, {out / 'summary.json'}")
+    _warn(summary["warnings"])
+    _wrote(paths)
 
 
 @app.command()
 def local(
     env: str = typer.Option("env3", help="Built-in vineyard preset."),
-    barrels: float = typer.Option(2.0, help="Area covered by random barrels, in %."),
+    barrels: float = _float(2.0, help="Area covered by random barrels, in %."),
     seed: int = typer.Option(0, help="Seed of the barrel placement and of the ToF noise."),
-    standoff: float = typer.Option(1.5, help="Distance along the path before the first blocking barrel [m]."),
-    out: Path = typer.Option(Path("out/local"), help="Output folder."),
+    standoff: float = _float(1.5, help="Distance along the path before the first blocking barrel [m]."),
+    out: Path = _out("out/local"),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """One obstacle encounter: the drone a little before the first barrel on its coverage
     path, one simulated ToF frame, the local map, and the W and S detours (local_map.png).
     """
     import numpy as np
-    from matplotlib.figure import Figure
 
-    from vinescout.io import atomic_write_json
-    from vinescout.mission.encounter import encounter, encounter_global_cells, first_blocking_barrel
+    from vinescout.io import figure_writer, json_writer, write_output_set
+    from vinescout.mission.encounter import encounter, first_blocking_barrel
     from vinescout.mission.scenario import ScenarioConfig, build_scenario
     from vinescout.provenance import provenance
-    from vinescout.viz.figure import save_figure
-    from vinescout.viz.localmap import plot_local_map
-    from vinescout.world.barrels import BarrelPlacementError
 
-    try:
-        config = ScenarioConfig(env=env, barrel_percent=barrels, seed=seed)
+    with naming_options(_SCENARIO_OPTIONS):
+        config = ScenarioConfig(env=env, barrel_percent=_barrel_percent(barrels, 2.0), seed=seed)
         scenario = build_scenario(config)
-    except (BarrelPlacementError, ValueError) as exc:
-        _fail(str(exc))
-        return
     hit = first_blocking_barrel(scenario.world, scenario.plan)
     if hit is None:
-        _fail(f"no barrel lies on the coverage path of {env} with {barrels:g} % barrels and seed {seed}; "
-              "try another --seed or more --barrels")
-        return
+        raise VinescoutError(f"no barrel lies on the coverage path of {env} with {barrels:g} % barrels and seed "
+                             f"{seed}; try another --seed or more --barrels")
     try:
         enc = encounter(scenario.world, scenario.plan, hit, standoff=standoff, seed=seed)
-    except ValueError as exc:
-        _fail(f"--standoff: {exc}")
-        return
-    fig = Figure(figsize=(12.5, 5.2), layout="constrained")
-    gp = encounter_global_cells(enc, scenario.plan)
-    for k, metric in enumerate(("W", "S")):
-        p = enc.plans[metric]
-        ax = fig.add_subplot(1, 2, k + 1)
-        title = f"metric {metric}: " + ("no route" if p is None else f"cost {p.cost:.1f}, {p.expanded} expanded")
-        plot_local_map(enc.local_map, local_path=None if p is None else p.cells, global_path=gp, ax=ax, title=title)
-    fig.suptitle(f"{env}, seed {seed}: drone at ({enc.pose.x:.1f}, {enc.pose.y:.1f}) m, "
-                 f"yaw {np.degrees(enc.pose.yaw):.0f} deg, path blocked: {enc.blocked}")
-    out.mkdir(parents=True, exist_ok=True)
-    save_figure(fig, out / "local_map.png")
+    except ValueError as exc:  # every reason the encounter refuses is about the standoff
+        raise VinescoutError(f"--standoff: {describe(exc)}") from exc
     summary = enc.summary()
-    atomic_write_json(out / "summary.json", {"config": config.to_dict(), "standoff_m": standoff,
-                                              "summary": summary, "provenance": provenance()})
+    paths = write_output_set(out, {
+        "local_map.png": figure_writer(_encounter_figure(enc, scenario, f"{env}, seed {seed}")),
+        "summary.json": json_writer({"config": config.to_dict(), "standoff_m": standoff, "summary": summary,
+                                     "provenance": provenance()}),
+    })
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
         return
@@ -167,81 +265,88 @@ def local(
         typer.echo(f"  {metric}: " + ("no route in the local map" if s is None else
                    f"cost {s['cost']:.1f}, {s['cells']} cells, {s['expanded']} nodes expanded, "
                    f"b* {s['effective_branching_factor']:.3f}"))
-    typer.echo(f"wrote {out / 'local_map.png'}, {out / 'summary.json'}")
+    _wrote(paths)
+
+
+def _encounter_figure(enc: Any, scenario: Any, label: str) -> Any:
+    """The local map with the W and S detours side by side."""
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from vinescout.mission.encounter import encounter_global_cells
+    from vinescout.viz.localmap import plot_local_map
+
+    fig = Figure(figsize=(12.5, 5.2), layout="constrained")
+    gp = encounter_global_cells(enc, scenario.plan)
+    for k, metric in enumerate(("W", "S")):
+        p = enc.plans[metric]
+        title = f"metric {metric}: " + ("no route" if p is None else f"cost {p.cost:.1f}, {p.expanded} expanded")
+        plot_local_map(enc.local_map, local_path=None if p is None else p.cells, global_path=gp,
+                       ax=fig.add_subplot(1, 2, k + 1), title=title)
+    fig.suptitle(f"{label}: drone at ({enc.pose.x:.1f}, {enc.pose.y:.1f}) m, "
+                 f"yaw {np.degrees(enc.pose.yaw):.0f} deg, path blocked: {enc.blocked}")
+    return fig
 
 
 @app.command()
 def fixtures(
-    out: Path = typer.Option(Path("out/fixtures"), help="Output folder (fixtures.png, fixtures.json)."),
+    out: Path = _out("out/fixtures", "Output folder (fixtures.png, fixtures.json)."),
     as_json: bool = typer.Option(False, "--json", help="Print the per-fixture numbers as JSON."),
 ) -> None:
     """Local routing on the five irregular, non-convex obstacles (A-E): A* with metrics W
     and S and the reactive baseline (navground's HLBehavior), like the paper's figure."""
     from vinescout.experiments.fixtures import fixtures_figure, run_fixtures
-    from vinescout.io import write_output_set
+    from vinescout.io import figure_writer, json_text, text_writer, write_output_set
 
     try:
         res = run_fixtures()
-    except ImportError as exc:
-        _fail(str(exc))
-        return
+    except ImportError as exc:  # the reactive baseline needs navground
+        raise VinescoutError(describe(exc)) from exc
     rows = {k: fr.to_dict() for k, fr in res.items()}
-    fig = fixtures_figure(res)
-    blob = json.dumps(rows, indent=2, allow_nan=False)
-    try:
-        paths = write_output_set(out, {
-            "fixtures.png": lambda p: fig.savefig(p, format="png", dpi=120, bbox_inches="tight"),
-            "fixtures.json": lambda p: p.write_text(blob + "\n", encoding="utf-8")})
-    except OSError as exc:
-        _fail(f"cannot write to {out}: {exc}")
-        return
+    blob = json_text(rows)
+    paths = write_output_set(out, {"fixtures.png": figure_writer(fixtures_figure(res)),
+                                   "fixtures.json": text_writer(blob)})
     if as_json:
-        typer.echo(blob)
+        typer.echo(blob, nl=False)
         return
     for name, r in rows.items():
         w, s, h = r["W"], r["S"], r["reactive"]
         typer.echo(f"{name}: {r['description']}; expanded W {w['expanded']} / S {s['expanded']} "
                    f"(x{w['expanded'] / s['expanded']:.2f}), b* W {w['b*']:.3f} S {s['b*']:.3f}; "
                    f"reactive {'reached the goal' if h['reached'] else h['end']} after {h['length_m']:.2f} m")
-    typer.echo("wrote " + ", ".join(str(p) for p in paths))
+    _wrote(paths)
 
 
 @app.command("sensor-speed")
 def sensor_speed(
-    out: Path = typer.Option(Path("out/sensor-speed"), help="Output folder (tof_max_speed.png)."),
+    out: Path = _out("out/sensor-speed", "Output folder (tof_max_speed.png)."),
 ) -> None:
     """Heat map of the maximum detectable obstacle speed of the ToF sensor versus distance
     and object size (paper: 4.5-19.5 m/s up to 0.65 m)."""
+    from vinescout.io import figure_writer, write_output_set
     from vinescout.sensing.speed import PAPER_DISTANCES, PAPER_SIDES, max_detectable_speed
-    from vinescout.viz.speed import save_speed_heatmap
+    from vinescout.viz.speed import plot_speed_heatmap
 
-    if out.exists() and not out.is_dir():
-        _fail(f"--out {out} exists and is not a folder")
-        return
     v = max_detectable_speed(PAPER_DISTANCES[:, None], PAPER_SIDES[None, :])
-    try:
-        path = save_speed_heatmap(out / "tof_max_speed.png")
-    except OSError as exc:
-        _fail(f"cannot write to {out}: {exc}")
-        return
+    paths = write_output_set(out, {"tof_max_speed.png": figure_writer(plot_speed_heatmap().figure)})
     typer.echo(f"max detectable speed {v.min():.2f}-{v.max():.2f} m/s for distances "
                f"{PAPER_DISTANCES.min():.2f}-{PAPER_DISTANCES.max():.2f} m and object sides "
-               f"{PAPER_SIDES.min():.2f}-{PAPER_SIDES.max():.2f} m; wrote {path}")
+               f"{PAPER_SIDES.min():.2f}-{PAPER_SIDES.max():.2f} m; wrote {paths[0]}")
 
 
 @app.command()
 def fly(
     env: str = typer.Option("env3", help="Built-in vineyard preset (see `vinescout presets`)."),
     world: Optional[Path] = typer.Option(None, "--world", help="Fly this GeoJSON field instead of a preset."),
-    barrels: Optional[float] = typer.Option(None, help="Area covered by random barrels, in % (default 5 for a "
-                                            "preset, 0 for --world)."),
+    barrels: Optional[float] = _float(None, help="Area covered by random barrels, in % (default 5 for a "
+                                      "preset, 0 for --world)."),
     planner: str = typer.Option("W", help="B, R, W, S, reactive, WM (or any registered planner)."),
     backend: str = typer.Option("kinematic", help="kinematic or mujoco."),
     seed: int = typer.Option(0, help="Seed of the barrels, the sensor noise and the planner."),
-    battery_s: float = typer.Option(360.0, "--battery-s", help="Flight time before the battery ends [s]."),
-    pose_noise: float = typer.Option(0.0, "--pose-noise", help="Std of the pose estimate's x/y error [m]."),
+    battery_s: float = _float(360.0, "--battery-s", help="Flight time before the battery ends [s]."),
+    pose_noise: float = _float(0.0, "--pose-noise", help="Std of the pose estimate's x/y error [m]."),
     gif: bool = typer.Option(True, "--gif/--no-gif", help="Also write the animation."),
-    out: Path = typer.Option(Path("out/fly"), help="Output folder."),
+    out: Path = _out("out/fly"),
     as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON."),
 ) -> None:
     """Fly one closed-loop episode: the drone follows its coverage path, senses at 15 Hz
@@ -250,31 +355,22 @@ def fly(
     from vinescout.experiments.fly import write_flight
     from vinescout.mission.scenario import ScenarioConfig, build_scenario
     from vinescout.provenance import provenance
-    from vinescout.sim.planners.base import planner_names
+    from vinescout.sim.backends.base import BACKENDS
+    from vinescout.sim.planners.base import PLANNERS
     from vinescout.sim.types import EpisodeConfig
-    from vinescout.world.barrels import BarrelPlacementError
-    from vinescout.world.geojson import GeoJSONError, read_geojson
 
-    try:
-        if planner not in planner_names():
-            raise ValueError(f"--planner: unknown planner {planner!r}; known: {', '.join(planner_names())}")
-        given = read_geojson(world) if world is not None else None
-        pct = barrels if barrels is not None else (0.0 if given is not None else 5.0)
-        if not (0 <= pct < 100):
-            raise ValueError(f"--barrels must be in [0, 100), got {pct}")
+    _known("--planner", "planner", planner, PLANNERS.names())
+    _known("--backend", "backend", backend, BACKENDS.names())
+    with naming_options(_FLY_OPTIONS):
+        given = _given_world(env, world)
+        pct = _barrel_percent(barrels, 0.0 if given is not None else 5.0)
         config = EpisodeConfig(battery_s=battery_s, exploring_s=min(300.0, battery_s), pose_noise_xy=pose_noise,
                                record_maps_every_s=0.2 if gif else None)
         scenario = build_scenario(ScenarioConfig(env=env if given is None else str(world), barrel_percent=pct,
                                                  seed=seed), world=given)
         result = fly_episode(scenario, planner, backend=backend, seed=seed, config=config)
-    except (GeoJSONError, BarrelPlacementError, ValueError) as exc:
-        _fail(str(exc))
-        return
-    try:
-        paths = write_flight(out, scenario, result, provenance(("numpy", "shapely", "numba")), gif=gif)
-    except OSError as exc:
-        _fail(f"cannot write to {out}: {exc}")
-        return
+    paths = write_flight(out, scenario, result, provenance(("numpy", "shapely", "numba"), inputs={"world": world}),
+                         gif=gif)
     m = result.metrics()
     if as_json:
         typer.echo(json.dumps(m, indent=2))
@@ -286,7 +382,7 @@ def fly(
                f"{config.exploring_s:g} s exploring share); end: {m['end_reason']}"
                + (f" ({m['collision_with']})" if m["collision_with"] else "")
                + f" at {m['flight_time_s']:.1f} s; {m['replans']} replans, {m['no_plans']} without a route")
-    typer.echo("wrote " + ", ".join(str(p) for p in paths))
+    _wrote(paths)
 
 
 @app.command()
@@ -295,16 +391,16 @@ def tractor(
                                   "metres."),
     world: Optional[Path] = typer.Option(None, "--world", help="The field as a GeoJSON world file."),
     env: Optional[str] = typer.Option(None, "--env", help="Or a built-in preset (see `vinescout presets`)."),
-    speed: float = typer.Option(0.2, "--speed", help="Tractor speed in m/s (paper: 0.2)."),
-    treatment_s: float = typer.Option(0.0, "--treatment-s", help="Treatment time per hotspot in s."),
+    speed: float = _float(0.2, "--speed", help="Tractor speed in m/s (paper: 0.2)."),
+    treatment_s: float = _float(0.0, "--treatment-s", help="Treatment time per hotspot in s."),
     tractors: int = typer.Option(1, "--tractors", help="Number of tractors sharing the work."),
     capacity: Optional[int] = typer.Option(None, "--capacity", help="Hotspots one tank treats (refills at the "
                                            "entrance)."),
     entrance: str = typer.Option("sw", "--entrance", help="Field corner of the entrance: sw, se, nw or ne."),
-    time_limit_s: float = typer.Option(2.0, "--time-limit-s", help="OR-Tools time limit in s."),
+    time_limit_s: float = _float(2.0, "--time-limit-s", help="OR-Tools time limit in s."),
     skip_unreachable: bool = typer.Option(False, "--skip-unreachable", help="Leave out (and count) hotspots the "
                                           "tractor cannot reach instead of failing."),
-    out: Path = typer.Option(Path("out/tractor"), "--out", help="Output folder."),
+    out: Path = _out("out/tractor"),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Route the tractor from the field entrance through the hotspots and back along the
@@ -314,44 +410,34 @@ def tractor(
     from vinescout.experiments.tractor import plan_hotspot_file, read_hotspots, write_route
     from vinescout.planning.tractor import UnreachableHotspotWarning
     from vinescout.provenance import provenance
-    from vinescout.world.geojson import GeoJSONError, read_geojson
+    from vinescout.world.geojson import read_geojson
+    from vinescout.world.vineyard import generate_vineyard, preset
 
     if (world is None) == (env is None):
-        _fail("give the field as exactly one of --world FILE.geojson or --env NAME")
-        return
-    try:
-        if world is not None:
-            field = read_geojson(world)
-        else:
-            from vinescout.world.vineyard import generate_vineyard, preset
-
-            field = generate_vineyard(preset(env))
+        raise VinescoutError("give the field as exactly one of --world FILE.geojson or --env NAME")
+    with naming_options(_TRACTOR_OPTIONS):
+        field = read_geojson(world) if world is not None else generate_vineyard(preset(env))
         hs = read_hotspots(hotspots)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UnreachableHotspotWarning)
-            plan = plan_hotspot_file(field, hs, entrance=entrance, speed=speed, treatment_s=treatment_s,
-                                     tractors=tractors, capacity=capacity, time_limit_s=time_limit_s,
-                                     unreachable="skip" if skip_unreachable else "error")
-    except (GeoJSONError, ValueError, RuntimeError) as exc:
-        _fail(str(exc))
-        return
+            try:
+                plan = plan_hotspot_file(field, hs, entrance=entrance, speed=speed, treatment_s=treatment_s,
+                                         tractors=tractors, capacity=capacity, time_limit_s=time_limit_s,
+                                         unreachable="skip" if skip_unreachable else "error")
+            except RuntimeError as exc:  # OR-Tools found no tour within the time limit
+                raise VinescoutError(f"--time-limit-s: {describe(exc)}") from exc
     record = {"config": {"hotspots": str(hotspots), "world": None if world is None else str(world), "env": env,
                          "speed_m_s": speed, "treatment_s": treatment_s, "tractors": tractors, "capacity": capacity,
                          "entrance": entrance, "time_limit_s": time_limit_s, "skip_unreachable": skip_unreachable},
-              "provenance": provenance(("numpy", "scipy", "ortools"))}
-    try:
-        paths = write_route(out, field, hs, plan, record)
-    except OSError as exc:
-        _fail(f"cannot write to {out}: {exc}")
-        return
+              "provenance": provenance(("numpy", "scipy", "ortools"), inputs={"hotspots": hotspots, "world": world})}
+    paths = write_route(out, field, hs, plan, record)
     s = plan.summary()
     if as_json:
         typer.echo(json.dumps(s, indent=2))
         return
-    for w in caught:
-        typer.secho(f"warning: {w.message}", fg=typer.colors.YELLOW, err=True)
+    _warn([str(w.message) for w in caught])
     typer.echo(f"{field.name}: {s['visited']} hotspot{'' if s['visited'] == 1 else 's'}, {s['tractors']} "
                f"tractor(s), {s['refills']} refill(s): "
                f"{s['tractor_hours']:.2f} h at {speed:g} m/s against {s['full_coverage_hours']:.2f} h for the full "
                f"pass (saves {s['saved_hours']:.2f} h); route {', '.join(f'{x:.0f}' for x in s['route_length_m'])} m")
-    typer.echo("wrote " + ", ".join(str(p) for p in paths))
+    _wrote(paths)

@@ -1,15 +1,36 @@
-"""Atomic file output: a result file is either the old one or the complete new one."""
+"""File output: a result file is either the old one or the complete new one, and a
+command's set of files appears whole or not at all. Also the checks of command-line
+input that guard the output: an ``--out`` folder that can hold it, numbers JSON can hold."""
 
 from __future__ import annotations
 
+import contextlib
+import glob
 import json
+import math
 import os
+import signal
 import tempfile
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Callable
 
+from vinescout.errors import VinescoutError
 
-def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path:
+Writer = Callable[[Path], None]
+"""Writes one output file to the path it is given (a temporary name in the folder)."""
+
+
+class OutputFolderError(VinescoutError):
+    """An output folder that cannot hold the results (a file, not writable, under a file)."""
+
+
+class OutputWriteError(OSError):
+    """Writing an output set failed; the message names the file and the reason."""
+
+
+def atomic_write(path: str | os.PathLike, write: Writer) -> Path:
     """Call ``write(tmp_path)`` then move the file into place atomically.
 
     The temporary file lives in the destination folder (same file system), so the final
@@ -44,9 +65,13 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     return atomic_write(path, lambda p: p.write_bytes(data))
 
 
-def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
+def json_text(obj: Any, indent: int | None = 2) -> str:
     """JSON as RFC 8259 has it: NaN or infinity anywhere is an error, not a bare `NaN`."""
-    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default, allow_nan=False) + "\n")
+    return json.dumps(obj, indent=indent, sort_keys=False, default=_json_default, allow_nan=False) + "\n"
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
+    return atomic_write_text(path, json_text(obj))
 
 
 def _json_default(o: Any) -> Any:
@@ -61,31 +86,166 @@ def _json_default(o: Any) -> Any:
     raise TypeError(f"not JSON serializable: {type(o).__name__}")
 
 
-def write_output_set(out_dir: str | os.PathLike, writers: dict[str, Callable[[Path], None]]) -> list[Path]:
+# --- writers for an output set: the content is made before any file is touched ---------
+
+
+def text_writer(text: str) -> Writer:
+    return lambda p: p.write_text(text, encoding="utf-8")
+
+
+def json_writer(obj: Any, indent: int | None = 2) -> Writer:
+    """Serialize now, so that a value JSON cannot hold fails before the set is staged."""
+    return text_writer(json_text(obj, indent))
+
+
+def figure_writer(fig: Any, dpi: int = 120) -> Writer:
+    """A matplotlib figure as PNG."""
+    return lambda p: fig.savefig(p, format="png", dpi=dpi, bbox_inches="tight")
+
+
+def write_output_set(out_dir: str | os.PathLike, writers: dict[str, Writer]) -> list[Path]:
     """Write a command's whole set of output files into ``out_dir``, or none of them.
 
     Each ``writers[name](tmp_path)`` writes one file under a temporary name in the
-    folder; only when all succeeded are they renamed into place, so a failure (or a kill)
-    while writing leaves the previous set as it was and no stray temporary files. Other
-    files in the folder are left alone.
+    folder; only when all succeeded are they renamed into place (SIGINT and SIGTERM wait
+    until those few renames are done), so a failure or an interrupt while writing leaves
+    the previous set as it was and no stray temporary files. Temporary files that an
+    earlier killed run left for the same names are removed; other files in the folder
+    are left alone. A failure to write is an ``OutputWriteError`` naming the file.
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"output folder {out} exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    _guarded(out, out.mkdir, parents=True, exist_ok=True)
     staged: list[tuple[Path, Path]] = []
     try:
         for name, write in writers.items():
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
-            os.close(fd)
-            tmp_path = Path(tmp)
+            _remove_stale(out, name)
+            tmp_path = _guarded(out / name, _staging_file, out, name)
             staged.append((tmp_path, out / name))
-            os.chmod(tmp_path, 0o666 & ~_umask())
-            write(tmp_path)
-        for tmp_path, final in staged:
-            os.replace(tmp_path, final)
+            _guarded(out / name, write, tmp_path)
+        with _signals_held():
+            for tmp_path, final in staged:
+                _guarded(final, os.replace, tmp_path, final)
     except BaseException:
         for tmp_path, _ in staged:
             tmp_path.unlink(missing_ok=True)
         raise
     return [final for _, final in staged]
+
+
+def _guarded(target: Path, step: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """Run one file-system step; an ``OSError`` becomes one that names ``target``."""
+    try:
+        return step(*args, **kwargs)
+    except OutputWriteError:
+        raise
+    except OSError as exc:
+        err = OutputWriteError(f"cannot write {target}: {_reason(exc)}")
+        err.errno = exc.errno
+        raise err from exc
+
+
+def _staging_file(out: Path, name: str) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
+    os.close(fd)
+    os.chmod(tmp, 0o666 & ~_umask())
+    return Path(tmp)
+
+
+def _remove_stale(out: Path, name: str) -> None:
+    """Staging files of ``name`` left by a run that was killed (SIGKILL cannot clean up)."""
+    for stale in glob.glob(os.path.join(glob.escape(str(out)), f".{glob.escape(name)}.*.tmp")):
+        with contextlib.suppress(OSError):
+            os.unlink(stale)
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT/SIGTERM arriving now are acted on when the block ends. Python handlers run
+    in the main thread whichever thread received the signal, so a signal mask would not
+    do (numpy's BLAS threads would take the signal); elsewhere nothing is held."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {s: signal.signal(s, lambda signum, frame: caught.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
+        for signum in caught:
+            _deliver(signum, previous[signum])
+
+
+def _deliver(signum: int, handler: Any) -> None:
+    if callable(handler):
+        handler(signum, None)
+    elif handler != signal.SIG_IGN:  # the default action (or a handler not set from Python)
+        signal.raise_signal(signum)
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc) or type(exc).__name__
+
+
+# --- checks of command-line input, before any work --------------------------------------
+
+
+def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
+    """Refuse an output folder that cannot hold the results, before any work is done.
+
+    The folder may exist (its other files are left alone) or be created; it must not be
+    a file (``/dev/null`` included), lie under a file, or sit where files cannot be made.
+    """
+    out = Path(path)
+    try:
+        if out.exists() and not out.is_dir():
+            raise OutputFolderError(f"{option} {out}: exists and is not a folder; give a folder "
+                                    "(it is created if missing)")
+        base = _nearest_existing(out)
+        if not base.is_dir():
+            raise OutputFolderError(f"{option} {out}: {base} is a file, not a folder")
+    except OSError as exc:
+        raise OutputFolderError(f"{option} {out}: cannot check the folder: {_reason(exc)}") from None
+    _probe_writable(base, out, option)
+    return out
+
+
+def _nearest_existing(path: Path) -> Path:
+    for p in (path, *path.parents):
+        if os.path.lexists(p):
+            return p
+    return Path(".")
+
+
+def _probe_writable(folder: Path, out: Path, option: str) -> None:
+    """Make and remove a file: the one test that also holds for root, /proc and read-only mounts."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".vinescout-probe.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        where = "" if folder == out else f" (in {folder})"
+        raise OutputFolderError(f"{option} {out}: cannot create files there{where}: {_reason(exc)}") from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def out_dir_option(ctx: Any, param: Any, value: Any) -> Any:
+    """Typer/click option callback: ``check_output_dir`` under the option's own name."""
+    return None if value is None else check_output_dir(value, _option_name(param))
+
+
+def finite_option(ctx: Any, param: Any, value: Any) -> Any:
+    """Typer/click option callback: refuse NaN and infinities (JSON cannot hold them)."""
+    values = value if isinstance(value, (list, tuple)) else (value,)
+    for v in values:
+        if isinstance(v, float) and not math.isfinite(v):
+            raise VinescoutError(f"{_option_name(param)} must be a finite number, got {v}")
+    return value
+
+
+def _option_name(param: Any) -> str:
+    opts = getattr(param, "opts", None) or [f"--{getattr(param, 'name', 'value')}"]
+    return max(opts, key=len)

@@ -30,11 +30,28 @@ def test_fly_writes_its_output_set(tmp_path):
 def test_fly_bad_input_exits_2_with_a_clear_message(tmp_path):
     runner = CliRunner()
     for args, words in ((["--planner", "Q"], "unknown planner 'Q'"), (["--barrels", "150"], "--barrels must be in"),
-                        (["--env", "env9"], "unknown preset"), (["--battery-s", "nan"], "battery_s"),
+                        (["--env", "env9"], "unknown preset"),
+                        (["--battery-s", "nan"], "--battery-s must be a finite number"),
                         (["--world", str(tmp_path / "none.geojson")], "none.geojson")):
         r = runner.invoke(app, ["fly", "--no-gif", "--out", str(tmp_path / "o"), *args])
         assert r.exit_code == 2 and words in r.output, (args, r.output)
         assert r.exception is None or isinstance(r.exception, SystemExit)
+
+
+def test_fly_records_the_world_file_by_content_hash(tmp_path):
+    import hashlib
+
+    from vinescout.world.geojson import write_geojson
+    from vinescout.world.vineyard import generate_vineyard
+
+    field = write_geojson(generate_vineyard("env1"), tmp_path / "field.geojson")
+    out = tmp_path / "o"
+    r = CliRunner().invoke(app, ["fly", "--world", str(field), "--no-gif", "--battery-s", "20", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    inputs = json.loads((out / "episode.json").read_text())["provenance"]["inputs"]
+    assert inputs == {"world": {"path": str(field), "bytes": field.stat().st_size,
+                                "sha256": hashlib.sha256(field.read_bytes()).hexdigest()}}
+    assert sorted(p.name for p in out.iterdir()) == ["episode.json", "episode.png"]
 
 
 def test_reproduce_astar_timing(tmp_path):

@@ -1,0 +1,253 @@
+"""Bad input to the command line, as a careless or hostile user gives it.
+
+Each case is the arguments, the exit code and the words its message must contain. Every
+case must end with exactly one line ``error: ...`` (no traceback), write nothing (the
+previous output set and the folder's other files stay as they were) and leave no
+temporary files behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from vinescout.cli import app
+
+IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
+HAS_PROC = Path("/proc/self").exists()
+
+HOTSPOTS = {"type": "FeatureCollection", "properties": {"frame": "local-xy-m"},
+            "features": [{"type": "Feature", "geometry": {"type": "Point", "coordinates": [5.0, 6.1]},
+                          "properties": {}}]}
+
+# Each command with what it needs besides --out (kept cheap: the case fails before work).
+COMMANDS: dict[str, list[str]] = {
+    "plan": ["plan", "--env", "env1"],
+    "local": ["local", "--env", "env1"],
+    "fixtures": ["fixtures"],
+    "sensor-speed": ["sensor-speed"],
+    "fly": ["fly", "--env", "env1", "--no-gif"],
+    "tractor": ["tractor", "--hotspots", "{hs}", "--env", "env1"],
+    "reproduce waypoints": ["reproduce", "waypoints", "--no-progress"],
+    "reproduce astar-timing": ["reproduce", "astar-timing"],
+    "reproduce tractor": ["reproduce", "tractor", "--no-progress"],
+}
+
+# (label, --out value, words of the message)
+BAD_OUT = [
+    ("a file", "{file}", ["--out", "is not a folder"]),
+    ("/dev/null", "/dev/null", ["--out", "/dev/null", "is not a folder"]),
+    ("under a file", "{file}/sub/dir", ["--out", "is a file, not a folder"]),
+    ("read-only folder", "{ro}/out", ["--out", "cannot create files"]),
+    ("/proc", "/proc/vinescout-out", ["--out", "/proc", "cannot create files"]),
+]
+
+# Every numeric option of the top-level commands: floats refuse NaN and infinities,
+# integers refuse anything that is not a whole number.
+FLOATS = {
+    "plan": ["--barrels", "--spacing", "--budget"],
+    "local": ["--barrels", "--standoff"],
+    "fly": ["--barrels", "--battery-s", "--pose-noise"],
+    "tractor": ["--speed", "--treatment-s", "--time-limit-s"],
+    "reproduce waypoints": ["--battery-s"],
+    "reproduce tractor": ["--speed", "--treatment-s", "--time-limit-s"],
+}
+INTS = {
+    "plan": ["--seed", "--aisles-per-pass"],
+    "local": ["--seed"],
+    "fly": ["--seed"],
+    "tractor": ["--tractors", "--capacity"],
+    "reproduce waypoints": ["--seeds", "--workers"],
+    "reproduce astar-timing": ["--repeats"],
+    "reproduce tractor": ["--runs", "--seed"],
+}
+
+
+def _cases() -> list:
+    cases = []
+    for cmd, base in COMMANDS.items():
+        for label, value, words in BAD_OUT:
+            marks = []
+            if label == "read-only folder":
+                marks.append(pytest.mark.skipif(IS_ROOT, reason="root writes into read-only folders; see /proc"))
+            if label == "/proc":
+                marks.append(pytest.mark.skipif(not HAS_PROC, reason="no /proc here"))
+            cases.append(pytest.param([*base, "--out", value], 2, words, id=f"{cmd} --out {label}", marks=marks))
+    for cmd, opts in FLOATS.items():
+        for opt in opts:
+            for bad in ("nan", "inf", "-inf"):
+                cases.append(pytest.param([*COMMANDS[cmd], opt, bad], 2, [opt, "finite", bad.lstrip("-")],
+                                          id=f"{cmd} {opt} {bad}"))
+    for cmd, opts in INTS.items():
+        for opt in opts:
+            cases.append(pytest.param([*COMMANDS[cmd], opt, "nan"], 2, [opt, "integer"], id=f"{cmd} {opt} nan"))
+    named = [
+        (["plan", "--env", "env9"], ["--env", "unknown preset 'env9'"]),
+        (["local", "--env", "env9"], ["--env", "unknown preset 'env9'"]),
+        (["fly", "--env", "env9", "--no-gif"], ["--env", "unknown preset 'env9'"]),
+        (["fly", "--planner", "Q", "--no-gif"], ["--planner", "unknown planner 'Q'", "known: "]),
+        (["fly", "--backend", "warp", "--no-gif"], ["--backend", "unknown backend 'warp'", "kinematic"]),
+        (["tractor", "--hotspots", "{hs}", "--env", "env9"], ["--env", "unknown preset 'env9'"]),
+        (["tractor", "--hotspots", "{hs}", "--env", "env1", "--entrance", "middle"], ["entrance", "middle"]),
+        (["reproduce", "waypoints", "--planners", "B,Q"], ["--planners", "unknown planner", "'Q'"]),
+        (["reproduce", "waypoints", "--backend", "warp"], ["--backend", "warp"]),
+        (["reproduce", "waypoints", "--envs", "4"], ["--envs", "envs must be among"]),
+        (["reproduce", "waypoints", "--densities", "1,nan"], ["--densities", "finite"]),
+        (["reproduce", "tractor", "--env", "env9"], ["env9"]),
+        (["reproduce", "tractor", "--placement", "sky"], ["placement", "sky"]),
+        (["reproduce", "tractor", "--counts", "1,inf"], ["--counts", "whole numbers"]),
+        (["plan", "--barrels", "150"], ["--barrels", "[0, 100)"]),
+        (["plan", "--spacing", "0"], ["--spacing", "waypoint_spacing"]),
+        (["plan", "--budget", "-1"], ["--budget", "exploring_budget"]),
+        (["plan", "--aisles-per-pass", "0"], ["--aisles-per-pass", "aisles_per_pass"]),
+        (["fly", "--pose-noise", "-1", "--no-gif"], ["--pose-noise", "pose_noise_xy"]),
+        (["tractor", "--hotspots", "{hs}", "--env", "env1", "--speed", "0"], ["--speed", "positive"]),
+        (["plan", "--world", "{tmp}/missing.geojson"], ["missing.geojson"]),
+        (["tractor", "--hotspots", "{tmp}/missing.geojson", "--env", "env1"], ["missing.geojson"]),
+    ]
+    for args, words in named:
+        cases.append(pytest.param(args, 2, words, id=" ".join(a for a in args if "{" not in a)))
+    return cases
+
+
+CASES = _cases()
+
+
+@pytest.fixture
+def places(tmp_path) -> dict[str, str]:
+    """The files and folders the cases point at, and a previous output set in ``prev``."""
+    (tmp_path / "a_file.txt").write_text("not a folder")
+    (tmp_path / "hs.geojson").write_text(json.dumps(HOTSPOTS))
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    prev = tmp_path / "prev"
+    prev.mkdir()
+    for name in ("world.geojson", "coverage.png", "summary.json", "local_map.png", "episode.json", "tractor.json",
+                 "fixtures.json", "tof_max_speed.png", "astar_timing.json", "waypoints.csv", "other.txt"):
+        (prev / name).write_text(f"previous {name}")
+    yield {"tmp": str(tmp_path), "file": str(tmp_path / "a_file.txt"), "hs": str(tmp_path / "hs.geojson"),
+           "ro": str(ro), "prev": str(prev)}
+    ro.chmod(0o755)
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_the_corpus_covers_every_command_and_numeric_option():
+    ids = {c.id for c in CASES}
+    assert len(CASES) >= 100
+    for cmd in COMMANDS:
+        assert sum(i.startswith(f"{cmd} --out") for i in ids) == len(BAD_OUT)
+    for table in (FLOATS, INTS):
+        assert all(f"{cmd} {opt} nan" in ids for cmd, opts in table.items() for opt in opts)
+
+
+@pytest.mark.parametrize("args, code, words", CASES)
+def test_bad_input_ends_with_one_clear_line_and_writes_nothing(places, args, code, words):
+    args = [a.format(**places) for a in args]
+    if "--out" not in args:
+        args += ["--out", places["prev"]]
+    tmp = Path(places["tmp"])
+    before = snapshot(tmp)
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == code, res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
+    assert "Traceback" not in res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), res.output
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    assert snapshot(tmp) == before  # nothing written, nothing half-written, no temporary file
+
+
+# --- a failure while writing, and a kill, leave the previous set as it was -----------------
+
+
+def test_a_failure_while_writing_is_one_line_and_keeps_the_previous_set(tmp_path, monkeypatch):
+    out = tmp_path / "plan"
+    runner = CliRunner()
+    assert runner.invoke(app, ["plan", "--env", "env1", "--barrels", "0", "--out", str(out)]).exit_code == 0
+    (out / "mine.txt").write_text("keep me")
+    before = snapshot(out)
+
+    def disk_full(self, *args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("matplotlib.figure.Figure.savefig", disk_full)
+    res = runner.invoke(app, ["plan", "--env", "env2", "--barrels", "0", "--out", str(out)])
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    assert res.output.strip().splitlines() == [f"error: cannot write {out / 'coverage.png'}: No space left on device"]
+    assert snapshot(out) == before
+
+
+KILLED_RUN = textwrap.dedent("""
+    import os, signal, sys
+    import matplotlib.figure
+    import vinescout.io
+    from vinescout.cli import app
+
+    where = sys.argv[1]
+    if where == "staging":  # SIGTERM while the files are being staged: none may appear
+        real = matplotlib.figure.Figure.savefig
+        def savefig(self, *a, **k):
+            real(self, *a, **k)
+            os.kill(os.getpid(), signal.SIGTERM)
+        matplotlib.figure.Figure.savefig = savefig
+    else:  # SIGTERM at the first rename: it waits until the whole set is in place
+        real_replace = os.replace
+        def replace(src, dst):
+            os.kill(os.getpid(), signal.SIGTERM)
+            real_replace(src, dst)
+        vinescout.io.os.replace = replace
+    app(["plan", "--env", "env2", "--barrels", "0", "--out", sys.argv[2]])
+""")
+
+
+@pytest.mark.parametrize("where", ["staging", "renaming"])
+def test_sigterm_leaves_a_whole_set_and_no_temporary_files(tmp_path, where):
+    out = tmp_path / "plan"
+    assert CliRunner().invoke(app, ["plan", "--env", "env1", "--barrels", "0", "--out", str(out)]).exit_code == 0
+    before = snapshot(out)
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    proc = subprocess.run([sys.executable, "-c", KILLED_RUN, where, str(out)], capture_output=True, text=True,
+                          env=env, timeout=600)
+    assert proc.returncode == 128 + 15, proc.stderr
+    after = snapshot(out)
+    assert sorted(after) == ["coverage.png", "summary.json", "world.geojson"]  # no .tmp left
+    if where == "staging":
+        assert after == before
+    else:  # all three are the new run's
+        assert all(after[k] != before[k] for k in after)
+        assert json.loads(after["summary.json"])["config"]["env"] == "env2"
+
+
+def test_the_next_run_sweeps_away_what_a_sigkill_left(tmp_path):
+    out = tmp_path / "plan"
+    out.mkdir()
+    left = [out / ".summary.json.k1ll3d00.tmp", out / ".coverage.png.x8y9z0ab.tmp"]
+    for p in left:
+        p.write_text("half")
+    (out / ".mine.tmp").write_text("not ours")
+    res = CliRunner().invoke(app, ["plan", "--env", "env1", "--barrels", "0", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in out.iterdir()) == [".mine.tmp", "coverage.png", "summary.json", "world.geojson"]
+
+
+@pytest.mark.parametrize("args, words", [(["--planner", "Q"], "--planner: unknown planner 'Q'"),
+                                         (["--backend", "warp"], "--backend: unknown backend 'warp'")])
+def test_fly_refuses_unknown_names_before_any_work(tmp_path, monkeypatch, args, words):
+    def no_work(*a, **k):
+        raise AssertionError("built a scenario for a flight that cannot run")
+
+    monkeypatch.setattr("vinescout.mission.scenario.build_scenario", no_work)
+    res = CliRunner().invoke(app, ["fly", "--no-gif", "--out", str(tmp_path / "o"), *args])
+    assert res.exit_code == 2 and res.output.startswith(f"error: {words}"), res.output
