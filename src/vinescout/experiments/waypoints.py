@@ -41,8 +41,7 @@ DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM")
 COLUMNS: tuple[str, ...] = (
     "env", "density_pct", "planner", "seed", "backend", "barrels", "waypoints_total", "waypoints_reached",
     "waypoints_reached_pct", "waypoints_reached_exploring", "collided", "collision_with", "blocked", "end_reason",
-    "flight_time_s", "distance_m", "replans", "no_plans", "known_route_m", "known_reached_pct", "wall_s", "error",
-    "config_hash",
+    "flight_time_s", "distance_m", "replans", "no_plans", "known_route_m", "wall_s", "error", "config_hash",
     "vinescout", "git",
 )
 """The results file's header; the first ten are the documented contract."""
@@ -114,21 +113,17 @@ def _scenario(env: int, density_pct: float, seed: int):
 
 
 @lru_cache(maxsize=8)
-def known_barrels_flight(env: int, density_pct: float, seed: int, episode: EpisodeConfig) -> tuple[float, float]:
-    """What a drone that knew the barrels would do: the coverage flight planned with them
-    on the map (its length, m), flown blind through the true world in the same closed
-    loop and battery (% of waypoints reached). The bound every planner is measured by."""
+def known_route_m(env: int, density_pct: float, seed: int) -> float:
+    """Length of the coverage flight planned with the barrels on the map: what a drone
+    that knew them would have to fly at least (against ``battery_s`` x 1 m/s)."""
     import warnings
 
     from vinescout.planning.coverage import CoverageBudgetWarning, plan_coverage
-    from vinescout.sim.episode import run_episode
 
     sc = _scenario(env, density_pct, seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CoverageBudgetWarning)
-        plan = plan_coverage(sc.world, sc.plan.spec, known_barrels=True)
-    res = run_episode(sc.world, plan, "B", seed=seed, config=episode)
-    return round(plan.length, 2), round(100.0 * res.waypoints_reached / max(1, res.waypoints_total), 2)
+        return round(plan_coverage(sc.world, sc.plan.spec, known_barrels=True).length, 2)
 
 
 def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
@@ -153,8 +148,7 @@ def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
                                       "flight_time_s", "distance_m", "replans", "no_plans")})
         row["collision_with"] = m["collision_with"] or ""
         row["barrels"] = len(sc.world.barrels)
-        row["known_route_m"], row["known_reached_pct"] = known_barrels_flight(
-            task["env"], task["density_pct"], task["seed"], episode)
+        row["known_route_m"] = known_route_m(task["env"], task["density_pct"], task["seed"])
     except Exception as exc:  # recorded, the sweep goes on
         last = traceback.extract_tb(exc.__traceback__)[-1]
         row["error"] = f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})"
@@ -432,18 +426,16 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
                     txt += f" ({pv:.0f})"
                 cells.append(txt)
         lines.append(f"| **{d:g}** | " + " | ".join(cells) + " |")
-    lines += ["", "A drone that knew the barrels (the coverage flight planned with them on the map, flown in "
-              f"the same loop and battery, {spec.episode.battery_s:g} s): its route length and % of waypoints "
-              "reached, mean over the seeds — the bound for every planner above:", "",
+    lines += ["", "Coverage flight planned with the barrels on the map (mean over the seeds): what a drone that "
+              f"knew them would fly at least, against the {spec.episode.battery_s:g} s battery at 1 m/s:", "",
               "| area occupied [%] | " + " | ".join(f"Env {e}" for e in spec.envs) + " |",
               "|" + "---|" * (len(spec.envs) + 1)]
     for d in spec.densities:
         vals = []
         for e in spec.envs:
-            rs = [r for r in rows if int(r["env"]) == e and float(r["density_pct"]) == float(d) and not r["error"]
-                  and r.get("known_route_m") not in ("", None)]
-            vals.append(f"{np.mean([float(r['known_route_m']) for r in rs]):.0f} m, "
-                        f"{np.mean([float(r['known_reached_pct']) for r in rs]):.0f} %" if rs else "–")
+            ks = [float(r["known_route_m"]) for r in rows if int(r["env"]) == e and float(r["density_pct"]) == float(d)
+                  and not r["error"] and r.get("known_route_m") not in ("", None)]
+            vals.append(f"{np.mean(ks):.0f} m (max {max(ks):.0f} m)" if ks else "–")
         lines.append(f"| **{d:g}** | " + " | ".join(vals) + " |")
     lines += ["", "Collisions / blockages (stuck) / failed episodes per cell, out of the seeds:", ""]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
