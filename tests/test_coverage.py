@@ -13,6 +13,7 @@ from vinescout.planning.coverage import (
 )
 from vinescout.world.raster import rasterize, world_grid
 from vinescout.world.vineyard import PRESETS, VineyardSpec, generate_vineyard
+from shapely.geometry import LineString
 
 
 @pytest.fixture(scope="module")
@@ -145,3 +146,108 @@ def test_canopies_that_leave_no_aisle_are_refused_and_unseen_rows_are_said():
 def test_non_finite_or_runaway_options_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         CoverageSpec(**{field: value})
+
+
+# --- real field shapes: concave, trapezoid, with holes -------------------------------------
+
+import shapely  # noqa: E402
+from shapely.geometry import MultiPolygon, Polygon, box  # noqa: E402
+
+from vinescout.planning.coverage import CoverageError, CoveragePlan  # noqa: E402
+from vinescout.world.model import VineRow, World  # noqa: E402
+from vinescout.world.vineyard import vineyard_in_field  # noqa: E402
+
+SQUARE = [(0, 0), (40, 0), (40, 40), (0, 40)]
+FIELDS = {
+    "L": (Polygon([(0, 0), (40, 0), (40, 20), (20, 20), (20, 40), (0, 40)]), 0.0),
+    "trapezoid": (Polygon([(0, 0), (40, 0), (30, 30), (8, 30)]), 0.0),
+    "holed": (Polygon(SQUARE, [[(14, 14), (26, 14), (26, 24), (14, 24)]]), 0.0),
+    "holed, rows at 23 deg": (Polygon(SQUARE, [[(14, 14), (26, 14), (26, 24), (14, 24)]]), 0.4),
+    "U": (Polygon([(0, 0), (40, 0), (40, 40), (28, 40), (28, 15), (12, 15), (12, 40), (0, 40)]), 0.0),
+}
+
+
+def field_plan(name: str, k: int) -> tuple[World, CoveragePlan]:
+    field, theta = FIELDS[name]
+    world = vineyard_in_field(field, VineyardSpec(orientation=theta), name=name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CoverageBudgetWarning)
+        return world, plan_coverage(world, CoverageSpec(aisles_per_pass=k))
+
+
+@pytest.mark.parametrize("k", [1, 2])
+@pytest.mark.parametrize("name", sorted(FIELDS))
+def test_coverage_of_a_real_field_shape_stays_inside_and_sees_every_row(name: str, k: int) -> None:
+    world, plan = field_plan(name, k)
+    pts = shapely.points(plan.path[:, :2])
+    assert shapely.contains(world.boundary, pts).all()  # inside the outline, in no hole
+    for hole in world.boundary.interiors:
+        assert not shapely.intersects(Polygon(hole), pts).any()
+    grid = world_grid(world)
+    occ = rasterize(world, grid, include_barrels=False)  # cells not wholly inside the field are occupied
+    cells = grid.to_cell(plan.path[:, :2])
+    assert not occ[cells[:, 0], cells[:, 1]].any()
+    steps = np.linalg.norm(np.diff(plan.path[:, :2], axis=0), axis=1)
+    assert steps.max() <= math.sqrt(2) * 0.1 + 0.06
+    assert plan.rows_total == len(world.rows) and plan.rows_seen_once == plan.rows_total
+    assert plan.unseen_rows == () and not any("not seen" in n or "part of" in n for n in plan.notes)
+    if k == 1:  # only rows at the outline miss their second side
+        assert plan.rows_seen_twice >= plan.rows_total // 2
+
+
+def test_a_hole_cuts_an_aisle_into_pieces_flown_one_after_the_other() -> None:
+    world, plan = field_plan("holed", 2)
+    by_index: dict[int, int] = {}
+    for a in plan.aisles:
+        by_index[a.index] = by_index.get(a.index, 0) + 1
+    assert max(by_index.values()) == 2  # a midline crossing the hole is flown in two pieces
+    hole = Polygon(world.boundary.interiors[0])
+    for a in plan.aisles:
+        assert not LineString([a.start, a.end]).intersects(hole.buffer(0.3 - 1e-9))
+
+
+def test_the_bounding_box_is_not_flown_any_more() -> None:
+    """The case of the issue: an L-shaped field read from a file gave 84 path points outside it."""
+    from vinescout.world.geojson import world_from_geojson, world_to_geojson
+
+    world, _ = field_plan("L", 2)
+    back = world_from_geojson(world_to_geojson(world))
+    assert not back.is_box and back.boundary.equals(FIELDS["L"][0])
+    plan = plan_coverage(back)
+    assert shapely.contains(back.boundary, shapely.points(plan.path[:, :2])).all()
+    assert not shapely.intersects(box(20.3, 20.3, 40, 40), shapely.points(plan.path[:, :2])).any()
+
+
+def test_rows_seen_in_part_are_counted_and_named() -> None:
+    field = Polygon(SQUARE, [[(14, 14), (26, 14), (26, 24), (14, 24)]])
+    rows = tuple(VineRow((2.0, y), (38.0, y), 0.6) for y in np.arange(2.0, 39.0, 2.8))  # some cross the hole
+    with pytest.warns(CoverageBudgetWarning):  # the aisles cut by the hole are flown from both sides
+        plan = plan_coverage(World((0, 0, 40, 40), rows=rows, boundary=field, name="through"))
+    crossing = tuple(i for i, r in enumerate(rows) if 14 - 0.3 < r.start[1] < 24 + 0.3)
+    assert plan.unseen_rows == crossing and plan.rows_seen_once == len(rows) - len(crossing)
+    note = next(n for n in plan.notes if "part of their length" in n)
+    assert note.startswith(f"{len(crossing)} of {len(rows)} rows") and all(f"{r} (" in note for r in crossing)
+    assert shapely.contains(field, shapely.points(plan.path[:, :2])).all()
+
+
+def test_a_field_that_cannot_be_flown_inside_is_refused_with_the_reason() -> None:
+    tri = vineyard_in_field(Polygon([(0, 0), (40, 0), (20, 30)]), VineyardSpec(headland=0.0), name="tri")
+    with pytest.raises(CoverageError, match=r"cannot be reached .* without crossing a row, a post or the field's "
+                                            r"outline.*no headland to turn in"):
+        plan_coverage(tri)
+    two = vineyard_in_field(MultiPolygon([box(0, 0, 20, 20), box(30, 0, 50, 20)]), name="two")
+    with pytest.raises(CoverageError, match=r"'two': the field is in 2 separate parts"):
+        plan_coverage(two)
+    with pytest.raises(CoverageError, match=r"no aisle lies inside the field|too small"):
+        plan_coverage(vineyard_in_field(box(0, 0, 8, 8), VineyardSpec(headland=0.5)),
+                      CoverageSpec(boundary_margin=4.5))
+
+
+def test_plans_compare_by_identity_and_options_are_keywords() -> None:
+    world = generate_vineyard("env1")
+    a, b = plan_coverage(world), plan_coverage(world)
+    assert a == a and a != b  # arrays inside: no element-wise comparison raising
+    with pytest.raises(TypeError):
+        plan_coverage(world, CoverageSpec(), (0.0, 0.0))  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        vineyard_aisles(world, 1.0, 0.3)  # type: ignore[misc]

@@ -100,3 +100,53 @@ def test_invalid_spec_errors(kwargs: dict, field: str) -> None:
 def test_block_too_narrow_for_a_row() -> None:
     with pytest.raises(ValueError, match="holds no row"):
         generate_vineyard(VineyardSpec(width=10.0, height=2.0, row_spacing=2.8))
+
+
+# --- rows filling a field polygon ----------------------------------------------------------
+
+import shapely  # noqa: E402
+from shapely.geometry import Polygon  # noqa: E402
+
+from vinescout.world.model import WorldError  # noqa: E402
+from vinescout.world.vineyard import MAX_OBJECTS, MIN_ROW_LENGTH, vineyard_in_field  # noqa: E402
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.4])
+def test_rows_fill_a_holed_concave_field_with_their_headland(theta: float) -> None:
+    field = Polygon([(0, 0), (40, 0), (40, 20), (20, 20), (20, 40), (0, 40)], [[(8, 6), (14, 6), (14, 12), (8, 12)]])
+    spec = VineyardSpec(orientation=theta, headland=1.5)
+    w = vineyard_in_field(field, spec, name="plot")
+    assert w.boundary.equals(field) and w.bounds == (0.0, 0.0, 40.0, 40.0) and not w.is_box
+    canopies = shapely.union_all([r.footprint for r in w.rows])
+    assert canopies.distance(field.exterior) >= spec.headland - 1e-6
+    assert canopies.distance(field.interiors[0]) >= spec.headland - 1e-6
+    d = np.array([math.cos(theta), math.sin(theta)])
+    for r in w.rows:
+        v = np.subtract(r.end, r.start)
+        assert np.linalg.norm(v) >= MIN_ROW_LENGTH and np.allclose(v / np.linalg.norm(v), d)
+    offsets = np.unique(np.round([np.dot(r.start, (-d[1], d[0])) for r in w.rows], 6))
+    assert np.allclose(np.diff(offsets), spec.row_spacing)
+    assert len(w.rows) > len(offsets)  # the hole and the notch cut some lines in two
+    assert all(field.covers(shapely.Point(p.x, p.y)) for p in w.posts)
+
+
+def test_a_field_too_small_for_a_row_is_refused() -> None:
+    with pytest.raises(WorldError, match="holds no row"):
+        vineyard_in_field(Polygon([(0, 0), (0.5, 0), (0.5, 0.5), (0, 0.5)]))
+    with pytest.raises(WorldError, match="not a valid polygon"):
+        vineyard_in_field(Polygon([(0, 0), (4, 4), (4, 0), (0, 4)]))
+
+
+def test_runaway_layouts_are_refused_before_generating() -> None:
+    with pytest.raises(WorldError, match=r"MAX_OBJECTS \(200,000\)"):
+        generate_vineyard(VineyardSpec(width=2000.0, height=2000.0, post_spacing=1.0))
+    with pytest.raises(WorldError, match="more than MAX_OBJECTS"):
+        generate_vineyard(VineyardSpec(width=10.0, height=1e7, row_spacing=0.7, canopy_width=0.1, headland=1.0))
+    assert MAX_OBJECTS >= 10 * len(generate_vineyard("field").posts)
+
+
+@pytest.mark.parametrize("field, value", [("width", math.inf), ("height", math.nan), ("orientation", math.inf),
+                                          ("canopy_height", 0.0), ("post_spacing", math.nan), ("width", True)])
+def test_non_finite_spec_values_are_refused(field: str, value: float) -> None:
+    with pytest.raises(WorldError, match=rf"invalid .*{field}"):
+        VineyardSpec(**{field: value})

@@ -208,3 +208,47 @@ def test_local_shortcut_never_hides_a_split(seed: int) -> None:
         pairs = np.unique(np.stack([before_l[keep], after_l[keep]], axis=1), axis=0)
         assert len(np.unique(pairs[:, 0])) == len(pairs), "an old component was split"
     assert harmless > 20
+
+
+# --- fields that are not their bounding box ------------------------------------------------
+
+from shapely.geometry import Polygon  # noqa: E402
+
+from vinescout.errors import VinescoutError  # noqa: E402
+from vinescout.world.vineyard import vineyard_in_field  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def holed_l() -> World:
+    shell = [(0, 0), (30, 0), (30, 15), (15, 15), (15, 30), (0, 30)]
+    return vineyard_in_field(Polygon(shell, [[(4, 4), (10, 4), (10, 9.5), (4, 9.5)]]), name="holed-L")
+
+
+def test_barrels_stay_inside_a_concave_holed_field(holed_l: World) -> None:
+    from vinescout.planning.coverage import plan_coverage
+
+    wps = plan_coverage(holed_l).waypoints[:, :2]
+    assert barrel_count(holed_l, 10) == round(0.1 * holed_l.boundary.area)  # the field's area, holes excluded
+    result = place_barrels(holed_l, 10, wps, np.random.default_rng(3))
+    n = barrel_count(holed_l, 10)
+    disks = shapely.buffer(shapely.points([(b.x, b.y) for b in result.barrels]), BARREL_RADIUS - 1e-9)
+    assert len(result.barrels) == n
+    assert shapely.within(disks, holed_l.boundary).all()  # off the notch and out of the hole
+    assert_valid(holed_l, result, wps, n)
+    assert result.boundary.equals(holed_l.boundary)
+
+
+def test_a_waypoint_in_a_hole_is_named(holed_l: World) -> None:
+    with pytest.raises(BarrelPlacementError, match=r"waypoint 1 at \(7\.000, 7\.000\) is outside the field polygon"):
+        place_barrels(holed_l, 1, np.array([[2.0, 2.0], [7.0, 7.0]]), np.random.default_rng(0))
+
+
+def test_barrel_errors_are_the_projects_clear_error(env3: World) -> None:
+    wps = boustrophedon(env3)
+    for kwargs, word in (({"count": 2.5}, "count"), ({"count": True}, "count"), ({"radius": 0.0}, "radius"),
+                         ({"clearance": -1.0}, "clearance"), ({"height": float("inf")}, "height"),
+                         ({"max_attempts": -1}, "max_attempts")):
+        args = {"count": 3, **kwargs}
+        with pytest.raises(BarrelPlacementError, match=word) as info:
+            place_barrels(env3, None, wps, np.random.default_rng(0), **args)
+        assert isinstance(info.value, VinescoutError)

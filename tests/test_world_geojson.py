@@ -249,3 +249,52 @@ def test_missing_or_binary_file_is_named(tmp_path) -> None:
     blob.write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(GeoJSONError, match=r"blob\.geojson: cannot read the file"):
         read_geojson(blob)
+
+
+# --- field outlines that are not boxes -----------------------------------------------------
+
+from shapely.geometry import MultiPolygon, Polygon, box  # noqa: E402
+
+from vinescout.errors import VinescoutError  # noqa: E402
+from vinescout.world.vineyard import vineyard_in_field  # noqa: E402
+
+HOLED_L = Polygon([(0, 0), (30, 0), (30, 15), (15, 15), (15, 30), (0, 30)], [[(4, 4), (10, 4), (10, 9.5), (4, 9.5)]])
+
+
+@pytest.mark.parametrize("field", [HOLED_L, MultiPolygon([box(0, 0, 20, 20), box(25, 0, 45, 12)])],
+                         ids=["holed L", "two parts"])
+def test_a_field_polygon_round_trips_with_its_holes_and_parts(field: Polygon, tmp_path: Path) -> None:
+    world = vineyard_in_field(field, name="real")
+    obj = world_to_geojson(world)
+    geom = obj["features"][0]["geometry"]
+    assert geom["type"] == field.geom_type
+    rings = geom["coordinates"] if geom["type"] == "Polygon" else geom["coordinates"][0]
+    assert len(rings) == 1 + len(getattr(field, "interiors", []))
+    shell = Polygon(rings[0])
+    assert shell.exterior.is_ccw and all(not Polygon(r).exterior.is_ccw for r in rings[1:])  # RFC 7946 winding
+    back = read_geojson(write_geojson(world, tmp_path / "real.geojson"))
+    assert back == world and not back.is_box and back.boundary.equals(field)
+    assert back.bounds == tuple(float(v) for v in field.bounds)
+
+
+def test_a_clockwise_hand_drawn_field_is_read_and_normalised() -> None:
+    ring = [[0, 0], [0, 10], [6, 10], [6, 4], [12, 4], [12, 0], [0, 0]]  # clockwise L
+    obj = {"type": "FeatureCollection", "properties": {"frame": FRAME}, "features": [
+        {"type": "Feature", "properties": {"kind": "boundary"}, "geometry": {"type": "Polygon", "coordinates": [ring]}},
+        {"type": "Feature", "properties": {"kind": "post", "radius": 0.05, "height": 1.8},
+         "geometry": {"type": "Point", "coordinates": [3, 8]}},
+    ]}
+    w = world_from_geojson(obj)
+    assert w.bounds == (0.0, 0.0, 12.0, 10.0) and w.boundary.exterior.is_ccw and w.area == 6 * 10 + 6 * 4
+    obj["features"][1]["geometry"]["coordinates"] = [9, 8]  # in the notch
+    with pytest.raises(GeoJSONError, match=r"features\[1\] \(kind 'post'\): point \(9, 8\) lies outside the boundary"):
+        world_from_geojson(obj, "a")
+
+
+def test_reader_errors_are_the_projects_clear_error() -> None:
+    with pytest.raises(VinescoutError):
+        world_from_geojson({"type": "Feature"}, "a")
+    with pytest.raises(GeoJSONError, match="not a LineString feature"):
+        path_from_feature({"geometry": {"type": "Point", "coordinates": [0, 0]}})
+    with pytest.raises(GeoJSONError, match=r"coordinates\[1\] x must be a finite number"):
+        path_from_feature({"geometry": {"type": "LineString", "coordinates": [[0, 0], ["a", 1]]}})

@@ -172,3 +172,72 @@ def test_single_circle_property(x: float, y: float, r: float, ox: float, cell: f
     grid = GridSpec((ox, -ox), (14, 14), cell)
     world = World((0.0, 0.0, 1.0, 1.0), barrels=(Circle(x, y, r, 1.2),))
     assert np.array_equal(rasterize(world, grid), brute_force(world, grid))
+
+
+# --- fields that are not their bounding box ------------------------------------------------
+
+from shapely.geometry import Polygon  # noqa: E402
+
+from vinescout.world.raster import GridTooLargeError, MAX_RASTER_CELLS, outside_cells  # noqa: E402
+
+
+def star_field(rng: np.random.Generator) -> Polygon:
+    """A random star-shaped (so simple, mostly concave) polygon, with a square hole when one fits."""
+    k = int(rng.integers(5, 11))
+    ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+    rad = rng.uniform(0.8, 2.0, k)
+    shell = np.column_stack([2.0 + rad * np.cos(ang), 2.0 + rad * np.sin(ang)])
+    hole = 2.0 + np.array([[-0.3, -0.3], [0.33, -0.3], [0.33, 0.27], [-0.3, 0.27]])
+    poly = Polygon(shell, [hole])
+    return poly if poly.is_valid else Polygon(shell)
+
+
+def outside_brute_force(field: Polygon, grid: GridSpec) -> np.ndarray:
+    """Per cell: is the closed square (shrunk by the tolerance) not wholly inside the field?"""
+    r, c = np.mgrid[0 : grid.shape[0], 0 : grid.shape[1]]
+    x0, y0 = grid.origin
+    h, e = grid.cell, TOUCH_EPS
+    boxes = shapely.box(x0 + c * h + e, y0 + r * h + e, x0 + (c + 1) * h - e, y0 + (r + 1) * h - e)
+    return ~shapely.within(boxes, field)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_cells_outside_a_concave_holed_field_are_exact(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    field = star_field(rng)
+    world = World(tuple(field.bounds), boundary=field)
+    assert not world.is_box
+    for grid in (world_grid(world), GridSpec((float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-0.5, 0.5))),
+                                             (37, 43), float(rng.uniform(0.07, 0.13)))):
+        want = outside_brute_force(field, grid)
+        assert np.array_equal(outside_cells(world, grid), want)
+        assert np.array_equal(rasterize(world, grid), want)  # no obstacles: only the outside is marked
+        assert not rasterize(world, grid, include_outside=False).any()
+
+
+def test_field_edges_on_grid_lines_leave_the_inside_cells_free() -> None:
+    L = Polygon([(0, 0), (4, 0), (4, 2), (2, 2), (2, 4), (0, 4)])
+    world = World((0.0, 0.0, 4.0, 4.0), boundary=L)
+    out = outside_cells(world)
+    assert out.shape == (40, 40)
+    assert out[20:, 20:].all() and not out[:20, :].any() and not out[:, :20].any()
+    assert out.sum() == 400
+
+
+def test_a_box_field_marks_nothing_outside_and_a_rotated_box_is_not_a_box() -> None:
+    world = generate_vineyard("env1")
+    assert world.is_box and not outside_cells(world).any()
+    diamond = Polygon([(2, 0), (4, 2), (2, 4), (0, 2)])
+    out = outside_cells(World((0.0, 0.0, 4.0, 4.0), boundary=diamond))
+    assert out[0, 0] and out[-1, -1] and not out[20, 20]
+
+
+def test_a_grid_past_the_limit_is_refused_before_allocating() -> None:
+    side = int(np.sqrt(MAX_RASTER_CELLS)) + 1
+    huge = World((0.0, 0.0, side * 0.1, side * 0.1))
+    with pytest.raises(GridTooLargeError, match=rf"{side} x {side} grid .* exceeds MAX_RASTER_CELLS"):
+        rasterize(huge)
+    with pytest.raises(GridTooLargeError, match="vinescout.world.raster.MAX_RASTER_CELLS"):
+        world_grid(huge)
+    with pytest.raises(GridTooLargeError):
+        rasterize(generate_vineyard("env1"), GridSpec((0.0, 0.0), (side, side), 0.1))

@@ -4,39 +4,77 @@ The drone flies along aisle midlines (between two vine rows), turning in the hea
 With ``aisles_per_pass = k`` it flies every k-th aisle: k = 1 sees every row from both
 sides; k = 2 (the default) sees every row from one side, which is what lets a 40x40 m
 area fit the ~5 min exploration budget at 1 m/s (every aisle would need ~9-10 min at
-2.8 m spacing; see DESIGN.md). Between consecutive waypoints the path is routed with
-A* on the global occupancy grid of the static obstacles (rows, posts), keeping off the
-safety ring where it can.
+2.8 m spacing; see docs/architecture.md). Between consecutive waypoints the path is
+routed with A* on the global occupancy grid of the static obstacles (rows, posts),
+keeping off the safety ring where it can.
+
+Real blocks are not rectangles. Each aisle midline is clipped to the field polygon
+shrunk by ``boundary_margin`` (holes grown by it), so an aisle that a hole or a notch
+cuts becomes several pieces, flown one after the other; the legs between them and the
+headland turns are routed by A* on a grid where every cell not wholly inside the field
+is an obstacle. So every path point stays inside the field, or the plan is refused with
+``CoverageError`` saying why. A row counts as seen when flown aisle pieces run beside
+its whole length (up to ``ROW_VIEW_REACH`` past their ends); rows that are not are
+listed in the plan's notes and ``unseen_rows``.
+
+Sizes are bounded before anything is allocated: the grid by
+``vinescout.world.raster.MAX_RASTER_CELLS``, the waypoints by ``MAX_WAYPOINTS`` and the
+dense path by ``MAX_PATH_POINTS``.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
+from shapely.geometry import LineString, box
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import lookahead_yaw
-from vinescout.grid import CellClass, GridSpec, polyline_cells, safety_ring
+from vinescout.grid import L_CELL, CellClass, GridSpec, polyline_cells, safety_ring
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import CostScheme, cell_costs
 from vinescout.world.model import World
 from vinescout.world.raster import rasterize, world_grid
 
-
 MIN_WAYPOINT_SPACING = 0.1
 """Metres: waypoints closer than one 0.1 m cell say nothing more, and their number grows
 without bound (``--spacing 1e-6`` asked for billions)."""
-
 
 MIN_AISLE_WIDTH = 0.5
 """Metres of free width between two canopies below which there is no aisle to fly (the
 drone is 0.13 m across and the local planner keeps 0.2 m off each side)."""
 
+MIN_PIECE_LENGTH = L_CELL
+"""Metres: a piece of an aisle shorter than one cell (a sliver where the outline grazes
+the midline) is not flown."""
+
+ROW_VIEW_REACH = 1.0
+"""Metres along a row that the camera still sees past the end of an aisle piece beside it."""
+
+MAX_WAYPOINTS = 1_000_000
+"""Most inspection waypoints one plan may hold (the 200 x 200 m field has about 2500).
+Raise ``vinescout.planning.coverage.MAX_WAYPOINTS`` for more."""
+
+MAX_PATH_POINTS = 5_000_000
+"""Most points of the dense path (one per 0.1 m cell: 500 km of flight; the 200 x 200 m
+field needs about 75 000). Raise ``vinescout.planning.coverage.MAX_PATH_POINTS`` for more."""
+
+_MAX_SAFETY_CELLS = 100
+_FULL = 1.0 - 1e-9
+"""A row seen along this fraction of its length is seen whole (floating-point slack)."""
+
 
 class CoverageBudgetWarning(UserWarning):
     """The planned coverage flight does not fit the exploration battery budget."""
+
+
+class CoverageError(VinescoutError):
+    """Coverage cannot be planned as asked: a bad option, or a field it cannot fly (the reason is said)."""
 
 
 @dataclass(frozen=True)
@@ -55,43 +93,64 @@ class CoverageSpec:
     yaw_lookahead: int = 5
 
     def __post_init__(self) -> None:
-        problems = []
-        if self.aisles_per_pass < 1:
-            problems.append(f"aisles_per_pass must be >= 1, got {self.aisles_per_pass}")
-        for name in ("waypoint_spacing", "speed", "exploring_budget"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                problems.append(f"{name} must be a finite number > 0, got {v}")
-        for name in ("altitude", "turn_margin", "boundary_margin", "safety_cost"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                problems.append(f"{name} must be a finite number >= 0, got {v}")
-        if self.waypoint_spacing < MIN_WAYPOINT_SPACING:
-            problems.append(f"waypoint_spacing must be at least {MIN_WAYPOINT_SPACING} m (one grid cell), "
-                            f"got {self.waypoint_spacing}")
+        problems = [p for p in (*self._integer_problems(), *self._number_problems()) if p]
         if problems:
-            raise ValueError("CoverageSpec: " + "; ".join(problems))
+            raise CoverageError("CoverageSpec: " + "; ".join(problems))
+
+    def _integer_problems(self) -> list[str]:
+        out = []
+        for name, lo, hi in (("aisles_per_pass", 1, None), ("safety_cells", 0, _MAX_SAFETY_CELLS),
+                             ("yaw_lookahead", 1, None)):
+            v = getattr(self, name)
+            if not (isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= lo and (hi is None or v <= hi)):
+                want = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+                out.append(f"{name} must be an integer {want}, got {v!r}")
+        return out
+
+    def _number_problems(self) -> list[str]:
+        out = []
+        for name, positive in (("waypoint_spacing", True), ("speed", True), ("exploring_budget", True),
+                               ("altitude", False), ("turn_margin", False), ("boundary_margin", False),
+                               ("safety_cost", False)):
+            v = getattr(self, name)
+            ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+            if not (ok and (v > 0 if positive else v >= 0)):
+                out.append(f"{name} must be a finite number {'> 0' if positive else '>= 0'}, got {v!r}")
+            elif name == "waypoint_spacing" and v < MIN_WAYPOINT_SPACING:
+                out.append(f"waypoint_spacing must be at least {MIN_WAYPOINT_SPACING} m (one grid cell), got {v}")
+        return out
 
 
 @dataclass(frozen=True)
 class Aisle:
-    """A straight aisle midline between rows ``left_row`` and ``right_row`` (indices in offset order)."""
+    """A straight piece of an aisle midline, flown from ``start`` to ``end``.
+
+    ``rows`` are the indices (into ``World.rows``) of the rows it runs beside; ``index``
+    is its midline's place across the block (0 = the lowest offset), shared by the
+    pieces of one midline that a hole or a notch cuts.
+    """
 
     start: tuple[float, float]
     end: tuple[float, float]
     rows: tuple[int, ...]
+    index: int = 0
 
     @property
     def length(self) -> float:
         return math.dist(self.start, self.end)
 
+    def reversed(self) -> "Aisle":
+        return Aisle(self.end, self.start, self.rows, self.index)
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)
 class CoveragePlan:
     """A coverage flight: inspection waypoints and the dense routed path through them.
 
     ``waypoints`` and ``path`` are (N, 4) arrays of (x, y, z, yaw); ``waypoint_index[i]``
-    is the index in ``path`` of waypoint i.
+    is the index in ``path`` of waypoint i. ``unseen_rows`` lists the rows (indices into
+    ``World.rows``) not seen along their whole length. Compared by identity (it holds
+    arrays).
     """
 
     waypoints: np.ndarray
@@ -103,6 +162,7 @@ class CoveragePlan:
     rows_seen_twice: int
     spec: CoverageSpec
     notes: tuple[str, ...] = field(default=())
+    unseen_rows: tuple[int, ...] = field(default=())
 
     @property
     def length(self) -> float:
@@ -136,61 +196,182 @@ class CoveragePlan:
         }
 
 
-def vineyard_aisles(world: World, turn_margin: float = 1.0, boundary_margin: float = 0.3) -> list[Aisle]:
-    """Aisle midlines between consecutive (parallel) rows, extended into the headland.
+# --- the block of rows -----------------------------------------------------------------
 
-    Rows are ordered by their offset across the row direction. A single-row world gets
-    one aisle beside the row.
-    """
+
+@dataclass(frozen=True, eq=False)
+class _Block:
+    """The rows in the block's frame: ``u`` along them, ``n`` across. Rows at the same
+    offset (a row cut by a hole) form one line; ``lines`` hold row indices by offset."""
+
+    u: np.ndarray
+    n: np.ndarray
+    starts: np.ndarray
+    ends: np.ndarray
+    s0: np.ndarray
+    s1: np.ndarray
+    lines: tuple[np.ndarray, ...]
+    line_of: np.ndarray
+
+
+def _block(world: World) -> _Block:
     if not world.rows:
-        raise ValueError(f"world {world.name!r} has no vine rows: nothing to cover")
-    r0 = world.rows[0]
-    u = np.subtract(r0.end, r0.start).astype(float)
-    if not np.linalg.norm(u) > 0:
-        raise ValueError("world.rows[0] has zero length")
-    u /= np.linalg.norm(u)
-    n = np.array([-u[1], u[0]])
+        raise CoverageError(f"world {world.name!r} has no vine rows: nothing to cover")
     starts = np.array([r.start for r in world.rows], dtype=float)
     ends = np.array([r.end for r in world.rows], dtype=float)
     d = ends - starts
     lengths = np.linalg.norm(d, axis=1)
-    sin_off = np.abs(d[:, 0] * u[1] - d[:, 1] * u[0]) / np.maximum(lengths, 1e-12)
-    skew = np.flatnonzero((sin_off > math.sin(math.radians(2.0))) | (lengths == 0))
+    if not lengths.min() > 0:
+        raise CoverageError(f"world {world.name!r}: rows[{int(np.argmin(lengths))}] has zero length")
+    u = d[0] / lengths[0]
+    n = np.array([-u[1], u[0]])
+    sin_off = np.abs(d[:, 0] * u[1] - d[:, 1] * u[0]) / lengths
+    skew = np.flatnonzero(sin_off > math.sin(math.radians(2.0)))
     if len(skew):
         i = int(skew[0])
-        raise ValueError(
+        raise CoverageError(
             f"world {world.name!r}: rows[{i}] is not parallel to rows[0] (off by "
             f"{math.degrees(math.asin(min(1.0, sin_off[i]))):.1f} deg); the coverage planner "
             "needs a block of parallel rows: split the field into blocks"
         )
-    flip = (ends - starts) @ u < 0  # make every row point along u
+    flip = d @ u < 0  # make every row point along u
     starts[flip], ends[flip] = ends[flip].copy(), starts[flip].copy()
-    order = np.argsort(starts @ n)
-    starts, ends = starts[order], ends[order]
-    widths = np.array([world.rows[i].canopy_width for i in order], dtype=float)
-    gaps = np.diff(starts @ n) - (widths[:-1] + widths[1:]) / 2.0
+    widths = np.array([r.canopy_width for r in world.rows], dtype=float)
+    lines = _lines(starts @ n, widths, starts @ u, ends @ u)
+    line_of = np.empty(len(world.rows), dtype=np.int64)
+    for j, members in enumerate(lines):
+        line_of[members] = j
+    _check_gaps(world, lines, starts @ n, widths)
+    return _Block(u, n, starts, ends, starts @ u, ends @ u, lines, line_of)
+
+
+def _lines(offset: np.ndarray, widths: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Rows grouped by offset: a row joins the line before it when it is less than half a
+    canopy across from it and does not overlap it along the rows."""
+    order = np.argsort(offset, kind="stable")
+    lines: list[list[int]] = []
+    for i in order:
+        last = lines[-1] if lines else None
+        if last is not None and abs(offset[i] - offset[last[0]]) < max(widths[i], widths[last[0]]) / 2 \
+                and all(s1[j] <= s0[i] or s1[i] <= s0[j] for j in last):
+            last.append(int(i))
+        else:
+            lines.append([int(i)])
+    return tuple(np.array(sorted(m, key=lambda k: s0[k]), dtype=np.int64) for m in lines)
+
+
+def _check_gaps(world: World, lines: tuple[np.ndarray, ...], offset: np.ndarray, widths: np.ndarray) -> None:
+    """Refuse neighbouring lines whose canopies leave no aisle between them."""
+    off = np.array([offset[m].mean() for m in lines])
+    w = np.array([widths[m].max() for m in lines])
+    gaps = np.diff(off) - (w[:-1] + w[1:]) / 2.0
     tight = np.flatnonzero(gaps < MIN_AISLE_WIDTH)
     if len(tight):
         i = int(tight[0])
-        raise ValueError(
-            f"world {world.name!r}: rows[{int(order[i])}] and rows[{int(order[i + 1])}] leave "
+        raise CoverageError(
+            f"world {world.name!r}: rows[{int(lines[i][0])}] and rows[{int(lines[i + 1][0])}] leave "
             f"{max(gaps[i], 0.0):.2f} m between their canopies (less than {MIN_AISLE_WIDTH} m): no aisle to "
             f"fly; {len(tight)} of {len(gaps)} row pairs are that close"
         )
-    if len(order) == 1:
-        shift = n * world.row_spacing / 2.0
-        mids = [(starts[0] + shift, ends[0] + shift, (0,))]
-    else:
-        mids = [((starts[i] + starts[i + 1]) / 2, (ends[i] + ends[i + 1]) / 2, (i, i + 1)) for i in range(len(order) - 1)]
-    xmin, ymin, xmax, ymax = world.bounds
-    lo = np.array([xmin, ymin]) + boundary_margin
-    hi = np.array([xmax, ymax]) - boundary_margin
-    aisles = []
-    for a, b, rows in mids:
-        a = _extend_inside(a, -u, turn_margin, lo, hi)
-        b = _extend_inside(b, u, turn_margin, lo, hi)
-        aisles.append(Aisle(tuple(map(float, a)), tuple(map(float, b)), rows))
+
+
+# --- aisles ----------------------------------------------------------------------------
+
+
+def vineyard_aisles(world: World, *, turn_margin: float = 1.0, boundary_margin: float = 0.3) -> list[Aisle]:
+    """Aisle midlines between consecutive lines of (parallel) rows, extended into the
+    headland by ``turn_margin`` and clipped to the field shrunk by ``boundary_margin``.
+
+    A midline spans both its lines' rows. A single-row world gets one aisle beside the
+    row. A midline cut by a hole or a notch gives several pieces (same ``index``), in
+    order along the rows. Raises ``CoverageError`` when no piece is left.
+    """
+    for name, v in (("turn_margin", turn_margin), ("boundary_margin", boundary_margin)):
+        if not (isinstance(v, numbers.Real) and math.isfinite(v) and v >= 0):
+            raise CoverageError(f"{name} must be a finite number >= 0, got {v!r}")
+    return _aisles(world, _block(world), turn_margin, boundary_margin)
+
+
+def _aisles(world: World, blk: _Block, turn_margin: float, boundary_margin: float) -> list[Aisle]:
+    inner, lo, hi = _inner_field(world, boundary_margin)
+    aisles: list[Aisle] = []
+    for k, (a, b) in enumerate(_midlines(world, blk, inner)):
+        a = _extend_inside(a, -blk.u, turn_margin, lo, hi)
+        b = _extend_inside(b, blk.u, turn_margin, lo, hi)
+        for p, q in _clip(inner, a, b, blk.u):
+            aisles.append(Aisle(tuple(map(float, p)), tuple(map(float, q)), _rows_beside(blk, k, p, q), k))
+    _check_clear(world, aisles)
+    if not aisles:
+        raise CoverageError(
+            f"world {world.name!r}: no aisle lies inside the field once {boundary_margin:g} m "
+            f"(boundary_margin) are kept from its outline and holes: the field is too small or too narrow "
+            "for its rows"
+        )
     return aisles
+
+
+def _check_clear(world: World, aisles: list[Aisle]) -> None:
+    """Refuse aisles that run under canopies for more than half their length: the canopies
+    cover the aisles, and flying around them would not be coverage."""
+    canopies = shapely.union_all([r.footprint for r in world.rows if r.canopy_width > 0])
+    for a in aisles:
+        under = canopies.intersection(LineString([a.start, a.end])).length
+        if under > 0.5 * a.length:
+            raise CoverageError(
+                f"world {world.name!r}: aisle {a.index} runs under the canopies of rows "
+                f"{', '.join(map(str, a.rows))} for {under:.1f} of its {a.length:.1f} m: the canopies cover the "
+                "aisles (canopy_width too large for row_spacing)"
+            )
+
+
+def _inner_field(world: World, margin: float) -> tuple[shapely.Geometry, np.ndarray, np.ndarray]:
+    """Where waypoints may lie: the field shrunk by ``margin`` (holes grown by it), and the
+    box ``[lo, hi]`` of the shrunk bounds."""
+    xmin, ymin, xmax, ymax = world.bounds
+    lo = np.array([xmin, ymin]) + margin
+    hi = np.array([xmax, ymax]) - margin
+    if not np.all(lo < hi):
+        inner: shapely.Geometry = shapely.Polygon()
+    elif world.is_box:
+        inner = box(lo[0], lo[1], hi[0], hi[1])
+    else:
+        inner = world.boundary.buffer(-margin) if margin > 0 else world.boundary
+    if inner.is_empty:
+        raise CoverageError(
+            f"world {world.name!r}: nothing of the {world.width:g} x {world.height:g} m field lies "
+            f"{margin:g} m (boundary_margin) inside its outline: too small to fly"
+        )
+    shapely.prepare(inner)
+    return inner, lo, hi
+
+
+def _midlines(world: World, blk: _Block, inner: shapely.Geometry) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(start, end) of each midline, spanning the rows of the two lines it lies between."""
+    if len(blk.lines) == 1:
+        return [_single_line_aisle(world, blk, inner)]
+    out = []
+    for m0, m1 in zip(blk.lines[:-1], blk.lines[1:]):
+        out.append((_mid_end(blk.starts, blk.s0, m0, m1, np.argmin, blk.u),
+                    _mid_end(blk.ends, blk.s1, m0, m1, np.argmax, blk.u)))
+    return out
+
+
+def _mid_end(pts: np.ndarray, s: np.ndarray, m0: np.ndarray, m1: np.ndarray, pick, u: np.ndarray) -> np.ndarray:
+    """Midway between the extreme row ends of two lines, moved along ``u`` to the outer one."""
+    i, j = int(m0[pick(s[m0])]), int(m1[pick(s[m1])])
+    mid = (pts[i] + pts[j]) / 2
+    shift = (min(s[i], s[j]) if pick is np.argmin else max(s[i], s[j])) - (s[i] + s[j]) / 2
+    return mid + shift * u if abs(shift) > 1e-9 else mid
+
+
+def _single_line_aisle(world: World, blk: _Block, inner: shapely.Geometry) -> tuple[np.ndarray, np.ndarray]:
+    """The aisle beside a lone line of rows: on the +n side, or on the -n side when more of it fits there."""
+    m = blk.lines[0]
+    a, b = blk.starts[m[np.argmin(blk.s0[m])]], blk.ends[m[np.argmax(blk.s1[m])]]
+    shift = blk.n * world.row_spacing / 2.0
+    fits = [inner.intersection(LineString([a + sg * shift, b + sg * shift])).length for sg in (1.0, -1.0)]
+    sign = -1.0 if fits[1] > fits[0] else 1.0
+    return a + sign * shift, b + sign * shift
 
 
 def _extend_inside(p: np.ndarray, d: np.ndarray, dist: float, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -204,85 +385,176 @@ def _extend_inside(p: np.ndarray, d: np.ndarray, dist: float, lo: np.ndarray, hi
     return p + max(t, 0.0) * d
 
 
+def _clip(inner: shapely.Geometry, a: np.ndarray, b: np.ndarray, u: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The pieces of segment a-b inside ``inner``, in order along ``u`` (the segment itself
+    when it lies wholly inside, so a box field's aisles are exactly as drawn)."""
+    seg = LineString([a, b])
+    if inner.covers(seg):
+        return [(a, b)]
+    pieces = []
+    for g in shapely.get_parts(inner.intersection(seg)):
+        if isinstance(g, LineString) and g.length >= MIN_PIECE_LENGTH:
+            xy = np.asarray(g.coords)[:, :2]
+            s = xy @ u
+            pieces.append((xy[np.argmin(s)], xy[np.argmax(s)]))
+    return sorted(pieces, key=lambda pq: float(pq[0] @ u))
+
+
+def _rows_beside(blk: _Block, k: int, p: np.ndarray, q: np.ndarray) -> tuple[int, ...]:
+    """Rows of the lines on both sides of midline ``k`` that the piece p-q runs beside."""
+    lines = blk.lines[k: k + 2]
+    sp, sq = float(p @ blk.u) - ROW_VIEW_REACH, float(q @ blk.u) + ROW_VIEW_REACH
+    return tuple(int(r) for m in lines for r in m if blk.s0[r] <= sq and blk.s1[r] >= sp)
+
+
 def select_aisles(aisles: list[Aisle], aisles_per_pass: int, n_rows: int) -> list[Aisle]:
-    """Every k-th aisle from the first, plus the last one if a row would stay unseen."""
-    picked = list(range(0, len(aisles), aisles_per_pass))
-    seen = {r for i in picked for r in aisles[i].rows}
-    if picked[-1] != len(aisles) - 1 and (n_rows - 1) not in seen:
-        picked.append(len(aisles) - 1)
-    return [aisles[i] for i in picked]
+    """The pieces of every k-th midline from the first, plus the last midline if a row
+    beside it would stay unseen."""
+    if not aisles:
+        return []
+    picked = {a.index for a in aisles if a.index % aisles_per_pass == 0}
+    last = max(a.index for a in aisles)
+    seen = {r for a in aisles if a.index in picked for r in a.rows}
+    if last not in picked and any(r not in seen and 0 <= r < n_rows for a in aisles if a.index == last for r in a.rows):
+        picked.add(last)
+    return [a for a in aisles if a.index in picked]
 
 
-def _aisle_waypoints(a: np.ndarray, b: np.ndarray, spacing: float) -> np.ndarray:
-    n = max(1, int(math.ceil(math.dist(a, b) / spacing - 1e-9)))
-    t = np.linspace(0.0, 1.0, n + 1)[:, None]
-    return a + t * (b - a)
+# --- which rows are seen ---------------------------------------------------------------
 
 
-def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), start_xy: tuple[float, float] | None = None,
-                  *, known_barrels: bool = False) -> CoveragePlan:
+def _row_cover(blk: _Block, flown: list[Aisle]) -> list[list[list[tuple[float, float]]]]:
+    """Per row and side (0: the midline below its line, 1: above), the along-intervals
+    that flown pieces see of it."""
+    cover: list[list[list[tuple[float, float]]]] = [[[], []] for _ in range(len(blk.s0))]
+    for a in flown:
+        s = sorted((float(np.dot(a.start, blk.u)), float(np.dot(a.end, blk.u))))
+        for r in a.rows:
+            side = 0 if blk.line_of[r] == a.index + 1 else 1
+            cover[r][side].append((s[0] - ROW_VIEW_REACH, s[1] + ROW_VIEW_REACH))
+    return cover
+
+
+def _covered(intervals: list[tuple[float, float]], lo: float, hi: float) -> float:
+    """Length of [lo, hi] inside the union of ``intervals``."""
+    total, reach = 0.0, lo
+    for a, b in sorted(intervals):
+        a, b = max(a, reach), min(b, hi)
+        if b > a:
+            total += b - a
+            reach = b
+    return total
+
+
+def _seen_fraction(blk: _Block, cover: list, r: int, sides: tuple[int, ...] = (0, 1)) -> float:
+    lo, hi = float(blk.s0[r]), float(blk.s1[r])
+    got = _covered([iv for sd in sides for iv in cover[r][sd]], lo, hi)
+    return min(1.0, got / (hi - lo))
+
+
+def _repair(blk: _Block, aisles: list[Aisle], flown: list[Aisle]) -> list[Aisle]:
+    """Add pieces of the other aisle beside rows that the chosen midlines should see but,
+    cut by the field's outline or a hole, see only in part."""
+    picked = {a.index for a in flown}
+    cover = _row_cover(blk, flown)
+    wanted: set[int] = set()
+    for r in range(len(blk.s0)):
+        j = int(blk.line_of[r])
+        if (j - 1 in picked or j in picked) and _seen_fraction(blk, cover, r) < _FULL:
+            wanted.add(r)
+    extra = [a for a in aisles if a not in flown and wanted.intersection(a.rows)]
+    if not extra:
+        return flown
+    return sorted(flown + extra, key=lambda a: (a.index, float(np.dot(a.start, blk.u))))
+
+
+def _seen(blk: _Block, flown: list[Aisle]) -> tuple[np.ndarray, np.ndarray]:
+    """Per row, the fraction of its length seen from either side, and from both sides."""
+    cover = _row_cover(blk, flown)
+    rows = range(len(blk.s0))
+    once = np.array([_seen_fraction(blk, cover, r) for r in rows])
+    both = np.array([min(_seen_fraction(blk, cover, r, (0,)), _seen_fraction(blk, cover, r, (1,))) for r in rows])
+    return once, both
+
+
+def _seen_notes(once: np.ndarray, spec: CoverageSpec, n_aisles: int) -> list[str]:
+    """Counted notes naming the rows not seen at all and those seen only in part."""
+    notes = []
+    unseen = np.flatnonzero(once <= 0.0)
+    partial = np.flatnonzero((once > 0.0) & (once < _FULL))
+    if len(unseen):
+        notes.append(f"{len(unseen)} of {len(once)} rows are not seen from any flown aisle "
+                     f"(aisles_per_pass {spec.aisles_per_pass} over {n_aisles} aisles): rows {_listed(unseen)}")
+    if len(partial):
+        notes.append(f"{len(partial)} of {len(once)} rows are seen along only part of their length (the field's "
+                     f"outline or a hole keeps the aisles beside them short): rows "
+                     f"{_listed(partial, [f' ({100 * once[r]:.0f} %)' for r in partial])}")
+    return notes
+
+
+def _listed(rows: np.ndarray, suffix: list[str] | None = None, limit: int = 20) -> str:
+    parts = [f"{int(r)}{suffix[k] if suffix else ''}" for k, r in enumerate(rows[:limit])]
+    return ", ".join(parts) + (f" and {len(rows) - limit} more" if len(rows) > limit else "")
+
+
+# --- the plan --------------------------------------------------------------------------
+
+
+def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy: tuple[float, float] | None = None,
+                  known_barrels: bool = False) -> CoveragePlan:
     """Plan the coverage flight of ``world``'s static layout (barrels are not known a priori).
 
-    ``known_barrels=True`` plans as if the barrels were on the map too: the flight a
-    drone with perfect knowledge would need (a bound for the closed-loop experiments).
-    Warns with ``CoverageBudgetWarning`` when the flight exceeds ``spec.exploring_budget``.
+    ``start_xy`` (the take-off point) picks the end of the first or last aisle nearest to
+    it as the start. ``known_barrels=True`` plans as if the barrels were on the map too:
+    the flight a drone with perfect knowledge would need (a bound for the closed-loop
+    experiments). Warns with ``CoverageBudgetWarning`` when the flight exceeds
+    ``spec.exploring_budget``. Raises ``CoverageError`` (a ``VinescoutError``) when the
+    field cannot be covered from inside it, saying why, and
+    ``vinescout.world.raster.GridTooLargeError`` for a field past the grid limit.
     """
-    aisles = vineyard_aisles(world, spec.turn_margin, spec.boundary_margin)
-    flown = select_aisles(aisles, spec.aisles_per_pass, len(world.rows))
-    if start_xy is not None:  # start from the end of the first/last aisle nearest the take-off point
-        ends = [flown[0].start, flown[0].end, flown[-1].start, flown[-1].end]
-        best = int(np.argmin([math.dist(start_xy, e) for e in ends]))
-        if best >= 2:
-            flown = flown[::-1]
-        first_reversed = best in (1, 3)
-    else:
-        first_reversed = False
-    ordered: list[Aisle] = []
-    wps: list[np.ndarray] = []
-    for i, aisle in enumerate(flown):
-        rev = (i % 2 == 1) != first_reversed
-        a, b = (aisle.end, aisle.start) if rev else (aisle.start, aisle.end)
-        ordered.append(Aisle(a, b, aisle.rows))
-        wps.append(_aisle_waypoints(np.array(a), np.array(b), spec.waypoint_spacing))
-    waypoints_xy = np.concatenate(wps)
+    if not isinstance(spec, CoverageSpec):
+        raise CoverageError(f"spec must be a CoverageSpec, got {type(spec).__name__}")
+    start = _check_start(start_xy)
+    blk = _block(world)
+    aisles = _aisles(world, blk, spec.turn_margin, spec.boundary_margin)
+    flown = _repair(blk, aisles, select_aisles(aisles, spec.aisles_per_pass, len(world.rows)))
+    _check_one_part(world, flown)
+    ordered = _boustrophedon(flown, start)
+    waypoints_xy = _waypoints(ordered, spec.waypoint_spacing)
 
     grid = world_grid(world)
     occupied = rasterize(world, grid, include_barrels=known_barrels)
-    classes = np.full(occupied.shape, CellClass.FREE, dtype=np.uint8)
-    classes[safety_ring(occupied, spec.safety_cells)] = CellClass.SAFETY
-    classes[occupied] = CellClass.OBSTACLE
-    scheme = CostScheme(global_path=0.0, free=0.0, unknown=0.0, safety=spec.safety_cost)
-    costs = cell_costs(classes, "W", scheme)
+    costs = _costs(occupied, spec)
 
     notes: list[str] = []
     cells = grid.to_cell(waypoints_xy)
     keep = np.array([bool(grid.contains(c)) and np.isfinite(costs[c[0], c[1]]) for c in cells])
+    if not keep.any():
+        raise CoverageError(f"world {world.name!r}: every one of the {len(keep)} waypoints lies on a row, a post "
+                            "or outside the field: the canopies or posts cover the aisles")
     if not keep.all():
         notes.append(f"{int((~keep).sum())} waypoint(s) fell on static obstacles and were dropped")
         waypoints_xy, cells = waypoints_xy[keep], cells[keep]
 
-    dense, index = _route_through(costs, grid, waypoints_xy, cells, notes)
+    dense, index = _route_through(costs, grid, waypoints_xy, cells)
     yaw = lookahead_yaw(dense, spec.yaw_lookahead)
     z = np.full(len(dense), spec.altitude)
     path = np.column_stack([dense, z, yaw])
     waypoints = path[index]
 
-    seen = [r for a in ordered for r in a.rows]
-    counts = np.bincount(np.array(seen, dtype=int), minlength=len(world.rows)) if seen else np.zeros(len(world.rows), int)
-    unseen = int((counts == 0).sum())
-    if unseen:
-        notes.append(f"{unseen} of {len(world.rows)} rows are not seen from any flown aisle "
-                     f"(aisles_per_pass {spec.aisles_per_pass} over {len(aisles)} aisles)")
+    once, both = _seen(blk, flown)
+    notes += _seen_notes(once, spec, 1 + max(a.index for a in aisles))
     plan = CoveragePlan(
         waypoints=waypoints,
         path=path,
         waypoint_index=index,
         aisles=tuple(ordered),
         rows_total=len(world.rows),
-        rows_seen_once=int((counts >= 1).sum()),
-        rows_seen_twice=int((counts >= 2).sum()),
+        rows_seen_once=int((once >= _FULL).sum()),
+        rows_seen_twice=int((both >= _FULL).sum()),
         spec=spec,
         notes=tuple(notes),
+        unseen_rows=tuple(int(r) for r in np.flatnonzero(once < _FULL)),
     )
     if not plan.within_budget:
         warnings.warn(
@@ -295,34 +567,131 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), start_xy: t
     return plan
 
 
+def _check_one_part(world: World, flown: list[Aisle]) -> None:
+    """Refuse a field of separate parts whose aisles lie in more than one of them: no path
+    joins them inside the field."""
+    parts = getattr(world.boundary, "geoms", ())
+    if len(parts) < 2:
+        return
+    mids = shapely.points([np.add(a.start, a.end) / 2 for a in flown])
+    used = [k for k, g in enumerate(parts) if shapely.dwithin(g, mids, 1e-6).any()]
+    if len(used) > 1:
+        raise CoverageError(
+            f"world {world.name!r}: the field is in {len(parts)} separate parts and its aisles lie in "
+            f"{len(used)} of them (parts {', '.join(map(str, used))}); no flight joins them inside the field: "
+            "plan each part as its own world"
+        )
+
+
+def _check_start(start_xy: tuple[float, float] | None) -> np.ndarray | None:
+    if start_xy is None:
+        return None
+    try:
+        p = np.asarray(start_xy, dtype=float).reshape(2)
+    except (TypeError, ValueError):
+        raise CoverageError(f"start_xy must be an (x, y) pair of numbers, got {start_xy!r}") from None
+    if not np.all(np.isfinite(p)):
+        raise CoverageError(f"start_xy must be finite, got {start_xy!r}")
+    return p
+
+
+def _boustrophedon(flown: list[Aisle], start: np.ndarray | None) -> list[Aisle]:
+    """The pieces in flying order: midline by midline, every other one reversed, starting
+    at the end of the first or last midline nearest ``start``."""
+    groups: list[list[Aisle]] = []
+    for a in flown:
+        if groups and groups[-1][0].index == a.index:
+            groups[-1].append(a)
+        else:
+            groups.append([a])
+    first_reversed = False
+    if start is not None:
+        ends = [groups[0][0].start, groups[0][-1].end, groups[-1][0].start, groups[-1][-1].end]
+        best = int(np.argmin([math.dist(start, e) for e in ends]))
+        if best >= 2:
+            groups = groups[::-1]
+        first_reversed = best in (1, 3)
+    ordered: list[Aisle] = []
+    for i, g in enumerate(groups):
+        rev = (i % 2 == 1) != first_reversed
+        ordered += [a.reversed() for a in reversed(g)] if rev else g
+    return ordered
+
+
+def _waypoints(ordered: list[Aisle], spacing: float) -> np.ndarray:
+    """Waypoints along every piece at most ``spacing`` apart, both ends included; the
+    count is checked against ``MAX_WAYPOINTS`` before any array is made."""
+    counts = [max(1, int(math.ceil(a.length / spacing - 1e-9))) + 1 for a in ordered]
+    total = sum(counts)
+    if total > MAX_WAYPOINTS:
+        raise CoverageError(f"waypoint_spacing {spacing:g} m gives {total:,} waypoints, more than MAX_WAYPOINTS "
+                            f"({MAX_WAYPOINTS:,}); widen the spacing, split the field, or raise "
+                            "vinescout.planning.coverage.MAX_WAYPOINTS")
+    return np.concatenate([_aisle_waypoints(np.array(a.start), np.array(a.end), spacing) for a in ordered])
+
+
+def _aisle_waypoints(a: np.ndarray, b: np.ndarray, spacing: float) -> np.ndarray:
+    n = max(1, int(math.ceil(math.dist(a, b) / spacing - 1e-9)))
+    t = np.linspace(0.0, 1.0, n + 1)[:, None]
+    return a + t * (b - a)
+
+
+def _costs(occupied: np.ndarray, spec: CoverageSpec) -> np.ndarray:
+    """Metric-W cell costs: obstacles (and cells outside the field) inf, the safety ring priced."""
+    classes = np.full(occupied.shape, CellClass.FREE, dtype=np.uint8)
+    classes[safety_ring(occupied, spec.safety_cells)] = CellClass.SAFETY
+    classes[occupied] = CellClass.OBSTACLE
+    scheme = CostScheme(global_path=0.0, free=0.0, unknown=0.0, safety=spec.safety_cost)
+    return cell_costs(classes, "W", scheme)
+
+
 def _route_through(
-    costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray, notes: list[str], window: int = 20
+    costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray, window: int = 20
 ) -> tuple[np.ndarray, np.ndarray]:
     """Dense metric path through the waypoints, and each waypoint's index in it.
 
     A leg whose straight segment crosses only zero-cost cells is flown straight (sampled
     at the cell size); any other leg is routed with A* in a window around its two ends
     (cheap on a 2000x2000 field), and on the whole grid only if the window has no route.
+    A leg with no route at all is refused: flying it straight would cross a row or leave
+    the field. The dense path is held to ``MAX_PATH_POINTS``.
     """
+    straight = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) / grid.cell + len(xy)
+    _check_path_points(straight, "at least")
     points: list[np.ndarray] = [xy[:1]]
     index = [0]
     for i in range(1, len(xy)):
-        a, b = xy[i - 1], xy[i]
-        line = polyline_cells(grid, np.stack([a, b]))
-        if len(line) and np.all(costs[line[:, 0], line[:, 1]] == 0.0):
-            n = max(1, int(np.ceil(np.linalg.norm(b - a) / grid.cell - 1e-9)))
-            metric = a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a)
-        else:
-            leg = _astar_windowed(costs, tuple(cells[i - 1]), tuple(cells[i]), window)
-            if leg is None:
-                notes.append(f"waypoint {i} is unreachable from waypoint {i - 1}; flown as a straight leg")
-                metric = xy[i : i + 1]
-            else:
-                metric = grid.to_metric(leg[1:]) if len(leg) > 1 else xy[i : i + 1]
-                metric[-1] = b  # end exactly on the waypoint, not its cell centre
+        metric = _leg(costs, grid, xy, cells, i, window)
         points.append(metric)
         index.append(index[-1] + len(metric))
+        _check_path_points(index[-1] + 1, "more than")
     return np.concatenate(points), np.array(index, dtype=np.int64)
+
+
+def _leg(costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray, i: int, window: int) -> np.ndarray:
+    """The points after waypoint ``i - 1`` up to waypoint ``i`` (exactly), straight or by A*."""
+    a, b = xy[i - 1], xy[i]
+    line = polyline_cells(grid, np.stack([a, b]))
+    if len(line) and np.all(costs[line[:, 0], line[:, 1]] == 0.0):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / grid.cell - 1e-9)))
+        return a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a)
+    leg = _astar_windowed(costs, tuple(cells[i - 1]), tuple(cells[i]), window)
+    if leg is None:
+        raise CoverageError(
+            f"waypoint {i} at ({b[0]:.2f}, {b[1]:.2f}) cannot be reached from waypoint {i - 1} at "
+            f"({a[0]:.2f}, {a[1]:.2f}) without crossing a row, a post or the field's outline: the field is in "
+            "separate parts, or rows reach its outline with no headland to turn in; split it into blocks"
+        )
+    metric = grid.to_metric(leg[1:]) if len(leg) > 1 else xy[i: i + 1].copy()
+    metric[-1] = b  # end exactly on the waypoint, not its cell centre
+    return metric
+
+
+def _check_path_points(n: float, how: str) -> None:
+    if n > MAX_PATH_POINTS:
+        raise CoverageError(f"the coverage path needs {how} {n:,.0f} points (one per {L_CELL:g} m cell), more than "
+                            f"MAX_PATH_POINTS ({MAX_PATH_POINTS:,}); split the field into blocks, or raise "
+                            "vinescout.planning.coverage.MAX_PATH_POINTS")
 
 
 def _astar_windowed(costs: np.ndarray, a: tuple[int, int], b: tuple[int, int], margin: int) -> np.ndarray | None:

@@ -1,9 +1,11 @@
 """Vineyard geometry: the world model, its generator, GeoJSON IO and rasterization."""
 
-from vinescout.world.model import BARREL_AREA, BARREL_HEIGHT, BARREL_RADIUS, Circle, Hotspot, VineRow, World
-from vinescout.world.vineyard import PRESETS, VineyardSpec, generate_vineyard, preset
+from vinescout.world.model import (
+    BARREL_AREA, BARREL_HEIGHT, BARREL_RADIUS, MAX_COORDINATE, Circle, Field, Hotspot, VineRow, World, WorldError,
+)
+from vinescout.world.vineyard import PRESETS, VineyardSpec, generate_vineyard, preset, vineyard_in_field
 
 __all__ = [
-    "BARREL_AREA", "BARREL_HEIGHT", "BARREL_RADIUS", "Circle", "Hotspot", "VineRow", "World",
-    "PRESETS", "VineyardSpec", "generate_vineyard", "preset",
+    "BARREL_AREA", "BARREL_HEIGHT", "BARREL_RADIUS", "MAX_COORDINATE", "Circle", "Field", "Hotspot", "VineRow", "World",
+    "WorldError", "PRESETS", "VineyardSpec", "generate_vineyard", "preset", "vineyard_in_field",
 ]

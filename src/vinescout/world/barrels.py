@@ -9,11 +9,14 @@ rasterized grid the planners use.
 from __future__ import annotations
 
 import math
+import numbers
+from typing import Any
 
 import numpy as np
 import shapely
 from scipy import ndimage
 
+from vinescout.errors import VinescoutError
 from vinescout.grid import L_CELL, GridSpec
 from vinescout.world.model import BARREL_AREA, BARREL_HEIGHT, BARREL_RADIUS, Circle, World
 from vinescout.world.raster import circle_cells, rasterize, world_grid
@@ -25,24 +28,40 @@ WAYPOINT_CLEARANCE = 0.15
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
 
-class BarrelPlacementError(ValueError):
-    """The requested barrels could not be placed (too many, or attempts exhausted)."""
+class BarrelPlacementError(VinescoutError):
+    """The requested barrels could not be placed (a bad option, too many, or attempts exhausted)."""
 
-    def __init__(self, message: str, placed: int, requested: int) -> None:
+    def __init__(self, message: str, placed: int = 0, requested: int = 0) -> None:
         super().__init__(message)
         self.placed = placed
         self.requested = requested
 
 
 def barrel_count(world: World, percent: float) -> int:
-    """Barrels covering ``percent`` of the world's bounds area: round(p/100 * A / 1 m^2).
+    """Barrels covering ``percent`` of the field's area: round(p/100 * A / 1 m^2).
 
-    Rounds half up (not to even), so counts do not jump oddly between nearby percents.
-    10 % of Env 3 (1600 m^2) is 160 barrels, as in the paper.
+    ``A`` is the field polygon's area (holes excluded), the bounds' width x height for a
+    box field. Rounds half up (not to even), so counts do not jump oddly between nearby
+    percents. 10 % of Env 3 (1600 m^2) is 160 barrels, as in the paper.
     """
-    if not (math.isfinite(percent) and 0.0 <= percent <= 100.0):
-        raise ValueError(f"percent must be in [0, 100], got {percent}")
-    return int(math.floor(percent / 100.0 * world.width * world.height / BARREL_AREA + 0.5))
+    if not (_is_real(percent) and math.isfinite(percent) and 0.0 <= percent <= 100.0):
+        raise BarrelPlacementError(f"percent must be a number in [0, 100], got {percent!r}")
+    return int(math.floor(percent / 100.0 * world.area / BARREL_AREA + 0.5))
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _check_options(count: Any, radius: float, height: float, clearance: float, max_attempts: Any) -> None:
+    """``BarrelPlacementError`` naming the first option that is not a usable value."""
+    if count is not None and not (isinstance(count, numbers.Integral) and not isinstance(count, bool) and count >= 0):
+        raise BarrelPlacementError(f"count must be an integer >= 0, got {count!r}")
+    for name, v, positive in (("radius", radius, True), ("height", height, True), ("clearance", clearance, False)):
+        if not (_is_real(v) and math.isfinite(v) and (v > 0 if positive else v >= 0)):
+            raise BarrelPlacementError(f"{name} must be a finite number {'> 0' if positive else '>= 0'}, got {v!r}")
+    if max_attempts is not None and not (isinstance(max_attempts, numbers.Integral) and max_attempts >= 0):
+        raise BarrelPlacementError(f"max_attempts must be an integer >= 0, got {max_attempts!r}")
 
 
 def place_barrels(
@@ -66,6 +85,8 @@ def place_barrels(
     circle of ``radius`` whose centre is drawn uniformly so that it lies fully inside
     the bounds, and it is kept only if
 
+    - it lies wholly inside the field polygon (off its holes), when the field is not a box;
+
     - it does not overlap the rows, the posts or the barrels placed before it;
     - its footprint stays ``clearance`` metres away from every waypoint;
     - on the conservative raster (``cell``) of all obstacles, every waypoint ``i + 1``
@@ -83,20 +104,16 @@ def place_barrels(
     new cells are 4-connected to each other within a small window around the barrel.
     Only when that local test fails is the whole grid relabelled (exact either way).
 
-    Deterministic for a given ``rng`` state. Raises ``BarrelPlacementError`` when the
-    barrels cannot fit the free area, or after ``max_attempts`` draws (default
-    ``1000 + 100 * count``); ``ValueError`` when a waypoint is outside the bounds, on an
-    obstacle, or not reachable from the previous one even without barrels.
+    Deterministic for a given ``rng`` state. Raises ``BarrelPlacementError`` (a
+    ``VinescoutError``) naming the option for a bad option; when the barrels cannot fit
+    the free area, or after ``max_attempts`` draws (default ``1000 + 100 * count``); when
+    a waypoint is outside the field, on an obstacle, or not reachable from the previous
+    one even without barrels.
     """
     if (percent is None) == (count is None):
-        raise ValueError("give exactly one of percent or count")
+        raise BarrelPlacementError("give exactly one of percent or count")
+    _check_options(count, radius, height, clearance, max_attempts)
     n = barrel_count(world, percent) if count is None else int(count)
-    if n < 0:
-        raise ValueError(f"count must be >= 0, got {count}")
-    if not radius > 0:
-        raise ValueError(f"radius must be positive, got {radius}")
-    if clearance < 0:
-        raise ValueError(f"clearance must be >= 0, got {clearance}")
     wp = _waypoints_xy(waypoints)
     base_world = world.with_barrels(())
     grid = world_grid(base_world, cell)
@@ -113,12 +130,13 @@ def place_barrels(
     if need > free_area:
         raise BarrelPlacementError(
             f"placed 0 of {n} barrels: they need {need:.1f} m^2 but only {free_area:.1f} m^2 "
-            f"of the {world.width * world.height:.1f} m^2 map is free of rows and posts",
+            f"of the {world.area:.1f} m^2 field is free of rows and posts",
             0,
             n,
         )
     budget = 1000 + 100 * n if max_attempts is None else int(max_attempts)
 
+    inside = _barrel_centres(world, radius)
     rows = [r.footprint for r in world.rows if r.canopy_width > 0]
     tree = shapely.STRtree(rows) if rows else None
     posts = np.array([[p.x, p.y, p.radius] for p in world.posts], dtype=float).reshape(-1, 3)
@@ -138,6 +156,8 @@ def place_barrels(
         attempts += 1
         x = float(rng.uniform(xmin + radius, xmax - radius))
         y = float(rng.uniform(ymin + radius, ymax - radius))
+        if inside is not None and not shapely.contains_xy(inside, x, y):
+            continue
         if k and np.any(np.hypot(placed[:k, 0] - x, placed[:k, 1] - y) < 2 * radius):
             continue
         if len(wp) and np.any(np.hypot(wp[:, 0] - x, wp[:, 1] - y) < radius + clearance):
@@ -161,33 +181,53 @@ def place_barrels(
     return base_world.with_barrels(barrels)
 
 
+def _barrel_centres(world: World, radius: float) -> shapely.Geometry | None:
+    """Where a barrel's centre may lie so that its disk stays inside the field (None: a
+    box field, whose draw range already keeps it inside)."""
+    if world.is_box:
+        return None
+    inner = world.boundary.buffer(-radius)
+    if inner.is_empty:
+        raise BarrelPlacementError(f"the field of {world.name!r} is nowhere wide enough for a barrel of radius "
+                                   f"{radius:g} m")
+    shapely.prepare(inner)
+    return inner
+
+
 def _waypoints_xy(waypoints: np.ndarray) -> np.ndarray:
     """(N, 2) x, y of waypoints given as (N, >= 2) rows (extra columns such as z and yaw
     are ignored) or as one (2,) point."""
-    a = np.asarray(waypoints, dtype=float)
+    try:
+        a = np.asarray(waypoints, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise BarrelPlacementError(f"waypoints must be an (N, 2) array of metric x, y: {e}") from None
     if a.size == 0:
         return np.zeros((0, 2))
     if a.ndim == 1 and a.shape[0] >= 2:
         a = a[None, :]
     if a.ndim != 2 or a.shape[1] < 2:
-        raise ValueError(f"waypoints must be an (N, 2) array of metric x, y, got shape {a.shape}")
+        raise BarrelPlacementError(f"waypoints must be an (N, 2) array of metric x, y, got shape {a.shape}")
     return np.ascontiguousarray(a[:, :2])
 
 
 def _check_waypoints(world: World, grid: GridSpec, occ: np.ndarray, wp: np.ndarray) -> np.ndarray:
-    """Waypoint cells (N, 2); ValueError naming the first waypoint that cannot work."""
+    """Waypoint cells (N, 2); ``BarrelPlacementError`` naming the first waypoint that cannot work."""
     if not np.all(np.isfinite(wp)):
         i = int(np.nonzero(~np.all(np.isfinite(wp), axis=1))[0][0])
-        raise ValueError(f"waypoint {i} is not finite: {wp[i].tolist()}")
+        raise BarrelPlacementError(f"waypoint {i} is not finite: {wp[i].tolist()}")
     xmin, ymin, xmax, ymax = world.bounds
     cells = grid.to_cell(wp) if len(wp) else np.zeros((0, 2), dtype=np.int64)
+    in_field = shapely.covers(world.boundary, shapely.points(wp)) if len(wp) else np.zeros(0, bool)
     for i, ((x, y), rc) in enumerate(zip(wp, cells)):
         if not (xmin <= x <= xmax and ymin <= y <= ymax) or not grid.contains(rc):
-            raise ValueError(f"waypoint {i} at ({x:.3f}, {y:.3f}) is outside the world bounds {world.bounds}")
+            raise BarrelPlacementError(f"waypoint {i} at ({x:.3f}, {y:.3f}) is outside the world bounds {world.bounds}")
+        if not in_field[i]:
+            raise BarrelPlacementError(f"waypoint {i} at ({x:.3f}, {y:.3f}) is outside the field polygon "
+                                       "(beyond its outline or in a hole)")
         if occ[rc[0], rc[1]]:
-            raise ValueError(
+            raise BarrelPlacementError(
                 f"waypoint {i} at ({x:.3f}, {y:.3f}) is on an obstacle: its cell {tuple(int(v) for v in rc)} "
-                "is occupied by a row or a post"
+                "is occupied by a row or a post, or sticks out of the field"
             )
     if len(cells) > 1:
         labels, _ = ndimage.label(~occ, structure=_FOUR)
@@ -195,7 +235,7 @@ def _check_waypoints(world: World, grid: GridSpec, occ: np.ndarray, wp: np.ndarr
         bad = np.nonzero(lab[1:] != lab[:-1])[0]
         if len(bad):
             i = int(bad[0])
-            raise ValueError(f"waypoint {i + 1} is not reachable from waypoint {i} even without barrels")
+            raise BarrelPlacementError(f"waypoint {i + 1} is not reachable from waypoint {i} even without barrels")
     return cells
 
 

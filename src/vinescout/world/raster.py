@@ -16,24 +16,74 @@ cells) rasterizes in well under a second.
 A tolerance of ``TOUCH_EPS`` (1 nm) is applied in favour of occupancy, so that a canopy
 edge lying on a grid line marks the cells on both sides regardless of floating-point
 noise in ``x0 + k * cell``.
+
+A field that is not its bounding box (concave, with holes, in parts) marks every cell
+that does not lie wholly inside it, band by band as well: each strip minus the field is
+a set of pieces whose x-extents are the runs of cells that stick out (here the tolerance
+goes the other way, so a field edge on a grid line leaves the cell inside it free).
+
+Sizes are checked before anything is allocated: a grid of more than ``MAX_RASTER_CELLS``
+cells is refused with ``GridTooLargeError``.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 
 import numpy as np
+import shapely
 
 from vinescout.grid import L_CELL, GridSpec
-from vinescout.world.model import Circle, World
+from vinescout.world.model import Circle, World, WorldError
 
 TOUCH_EPS = 1e-9
 """Metres: a cell this close to a footprint (per axis) counts as touching it."""
 
+MAX_RASTER_CELLS = 16_000_000
+"""Largest grid rasterized or planned on: 4000 x 4000 cells, a 400 x 400 m field at
+0.1 m (four times the paper's 200 x 200 m vineyard). Raise it (``vinescout.world.raster.
+MAX_RASTER_CELLS = ...``) only with the memory for it: about ``PLANNING_BYTES_PER_CELL``
+bytes a cell while planning."""
+
+PLANNING_BYTES_PER_CELL = 100
+"""Peak bytes per cell of a coverage plan (occupancy, costs, safety ring, a whole-grid A*)."""
+
+
+class GridTooLargeError(WorldError):
+    """A grid past ``MAX_RASTER_CELLS``: refused before anything is allocated."""
+
+
+def check_grid_size(shape: tuple[int, int], cell: float, what: str = "world") -> None:
+    """Refuse a grid of more than ``MAX_RASTER_CELLS`` cells, naming the limit and how to raise it."""
+    rows, cols = (int(v) for v in shape)
+    n = rows * cols
+    if n > MAX_RASTER_CELLS:
+        gib = n * PLANNING_BYTES_PER_CELL / 2**30
+        raise GridTooLargeError(
+            f"{what}: a {rows} x {cols} grid of {cell:g} m cells ({n:.3g} cells, about {gib:.1f} GiB to plan on) "
+            f"exceeds MAX_RASTER_CELLS = {MAX_RASTER_CELLS:,}; split the field into blocks, or raise "
+            "vinescout.world.raster.MAX_RASTER_CELLS if the memory is there"
+        )
+
 
 def world_grid(world: World, cell: float = L_CELL) -> GridSpec:
     """The grid of ``cell``-sided cells whose lower-left corner is the world's (xmin, ymin)
-    and that covers ``world.bounds`` (the last row/column may stick out by < one cell)."""
+    and that covers ``world.bounds`` (the last row/column may stick out by < one cell).
+
+    Raises ``WorldError`` for a cell that is not a finite size > 0 and
+    ``GridTooLargeError`` past ``MAX_RASTER_CELLS``.
+    """
+    if isinstance(cell, bool) or not (isinstance(cell, (int, float, np.floating)) and math.isfinite(cell) and cell > 0):
+        raise WorldError(f"cell must be a finite size > 0 m, got {cell!r}")
+    xmin, ymin, xmax, ymax = world.bounds
+    what = f"world {world.name!r} ({xmax - xmin:g} x {ymax - ymin:g} m)"
+    rows, cols = (ymax - ymin) / cell, (xmax - xmin) / cell
+    if not rows * cols < 1e15:  # a cell so small that the counts overflow, or nearly
+        raise GridTooLargeError(f"{what}: cells of {cell:g} m make some {rows * cols:.3g} cells, more than "
+                                f"MAX_RASTER_CELLS = {MAX_RASTER_CELLS:,}; use a coarser cell, split the field "
+                                "into blocks, or raise vinescout.world.raster.MAX_RASTER_CELLS")
+    check_grid_size((math.ceil(rows - 1e-9), math.ceil(cols - 1e-9)), cell, what)
     return GridSpec.covering(*world.bounds, cell=cell)
 
 
@@ -42,6 +92,7 @@ def rasterize(
     grid: GridSpec | None = None,
     *,
     include_barrels: bool = True,
+    include_outside: bool = True,
     cell: float = L_CELL,
 ) -> np.ndarray:
     """Boolean occupancy ``[row, col]`` of ``grid`` (default ``world_grid(world, cell)``).
@@ -49,16 +100,32 @@ def rasterize(
     Vine-row canopies, posts and (with ``include_barrels``) barrels are marked; the
     global planner rasterizes without barrels, since it only knows the static map.
     ``grid`` may be any placement (a window, another cell size); footprints outside it
-    are clipped, and ``cell`` is used only when ``grid`` is None. Cells outside
-    ``world.bounds`` are not marked: the grid's extent is the limit of travel.
+    are clipped, and ``cell`` is used only when ``grid`` is None. With
+    ``include_outside``, a field that is not its bounding box also marks every cell not
+    wholly inside it (holes included): out of bounds for planning. A box field marks
+    nothing outside ``world.bounds``: the grid's extent is the limit of travel.
     """
     if grid is None:
         grid = world_grid(world, cell)
+    check_grid_size(grid.shape, grid.cell, f"world {world.name!r}")
     circles: list[Circle] = list(world.posts)
     if include_barrels:
         circles += list(world.barrels)
     polygons = [np.asarray(r.footprint.exterior.coords, dtype=float) for r in world.rows if r.canopy_width > 0]
-    return occupancy(grid, circles=circles, polygons=polygons)
+    runs = [_circle_runs(grid, _circle_array(circles))] + [_polygon_runs(grid, p) for p in polygons]
+    if include_outside and not world.is_box:
+        runs.append(_outside_runs(grid, world.boundary))
+    return _paint(grid, runs)
+
+
+def outside_cells(world: World, grid: GridSpec | None = None) -> np.ndarray:
+    """Boolean ``[row, col]``: the cells of ``grid`` not wholly inside the field (none for a box field)."""
+    if grid is None:
+        grid = world_grid(world)
+    check_grid_size(grid.shape, grid.cell, f"world {world.name!r}")
+    if world.is_box:
+        return np.zeros(grid.shape, dtype=bool)
+    return _paint(grid, [_outside_runs(grid, world.boundary)])
 
 
 def occupancy(
@@ -73,9 +140,14 @@ def occupancy(
     exterior coordinates of a vine-row footprint; a non-convex polygon would be filled
     to its per-row x-extent (still conservative, no longer exact).
     """
-    runs = [_circle_runs(grid, np.array([[c.x, c.y, c.radius] for c in circles], dtype=float).reshape(-1, 3))]
+    check_grid_size(grid.shape, grid.cell, "occupancy grid")
+    runs = [_circle_runs(grid, _circle_array(circles))]
     runs += [_polygon_runs(grid, np.asarray(p, dtype=float)) for p in polygons]
     return _paint(grid, runs)
+
+
+def _circle_array(circles: Iterable[Circle]) -> np.ndarray:
+    return np.array([[c.x, c.y, c.radius] for c in circles], dtype=float).reshape(-1, 3)
 
 
 def circle_cells(grid: GridSpec, x: float, y: float, radius: float) -> tuple[slice, slice, np.ndarray]:
@@ -184,6 +256,24 @@ def _polygon_runs(grid: GridSpec, xy: np.ndarray) -> Runs:
     hi = np.where(hit, np.maximum(xa, xb), -np.inf).max(axis=1)
     ok = lo <= hi
     return rows[ok], lo[ok], hi[ok]
+
+
+def _outside_runs(grid: GridSpec, field: shapely.Geometry) -> Runs:
+    """Runs of the cells not wholly inside ``field``: per grid row, the x-extent of each
+    piece of (strip minus field), the strip shrunk by the tolerance so that field edges
+    on grid lines leave the cells inside free."""
+    rows_n, cols_n = grid.shape
+    rows = np.arange(rows_n)
+    (x0, y0), h = grid.origin, grid.cell
+    ya = y0 + rows * h + TOUCH_EPS
+    yb = y0 + (rows + 1) * h - TOUCH_EPS
+    strips = shapely.box(x0 - h, ya, x0 + (cols_n + 1) * h, yb)
+    parts, idx = shapely.get_parts(shapely.difference(strips, field), return_index=True)
+    b = shapely.bounds(parts)
+    keep = (shapely.get_type_id(parts) == 3) & (b[:, 2] - b[:, 0] > 4 * TOUCH_EPS)
+    b = b[keep]
+    # the outside runs touch cells through their open interior only: shrink by the tolerance
+    return idx[keep].astype(np.int64), b[:, 0] + 2 * TOUCH_EPS, b[:, 2] - 2 * TOUCH_EPS
 
 
 def _no_runs() -> Runs:
