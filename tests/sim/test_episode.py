@@ -182,3 +182,25 @@ def test_a_closed_tour_does_not_end_at_its_start():
     assert r.end_reason is EndReason.COMPLETE and r.waypoints_reached == len(idx) == 9
     assert r.flight_time_s > 15.0  # the 16 m square, not t = 0
     assert r.reached_t[-1] == r.flight_time_s
+
+
+def test_the_geofence_follows_a_concave_field():
+    """An L-shaped field: flying across its notch leaves the field although it stays in
+    the bounding box."""
+    from shapely.geometry import Polygon
+
+    from vinescout.geometry import lookahead_yaw
+    from vinescout.planning.coverage import CoveragePlan, CoverageSpec
+    from vinescout.world.model import World
+
+    field = Polygon([(0, 0), (10, 0), (10, 3), (3, 3), (3, 10), (0, 10)])
+    xy = np.column_stack([np.linspace(1.0, 9.0, 81), np.linspace(1.0, 9.0, 81)])  # the diagonal cuts the notch
+    path = np.column_stack([xy, np.ones(len(xy)), lookahead_yaw(xy)])
+    idx = np.array([0, 40, 80])
+    plan = CoveragePlan(path[idx].copy(), path, idx, (), 0, 0, 0, CoverageSpec())
+    r = run_episode(World((0.0, 0.0, 10.0, 10.0), boundary=field), plan, "B", seed=0)
+    assert r.end_reason is EndReason.GEOFENCE
+    x, y = r.trajectory[-1, 1:3]
+    assert field.buffer(1.0).exterior.distance(__import__("shapely").Point(x, y)) < 0.05
+    box = run_episode(World((0.0, 0.0, 10.0, 10.0)), plan, "B", seed=0)
+    assert box.end_reason is EndReason.COMPLETE

@@ -94,6 +94,12 @@ def run_episode(
     bx0, by0, bx1, by1 = world.bounds
     m = config.geofence_margin
     fx0, fy0, fx1, fy1 = bx0 - m, by0 - m, bx1 + m, by1 + m
+    fence = None
+    if not world.is_box:  # a concave or holed field: its own outline, grown by the margin
+        import shapely
+
+        fence = world.boundary.buffer(m)
+        shapely.prepare(fence)
     reached_t = np.full(len(wps), np.nan)
     wx, wy = wps[:, 0].copy(), wps[:, 1].copy()
     r2 = config.reach_radius ** 2
@@ -130,7 +136,8 @@ def run_episode(
         if next_wp >= len(wps) and targets:
             end = EndReason.PATH_END
             break
-        if not (fx0 <= state.x <= fx1 and fy0 <= state.y <= fy1):
+        if not (fx0 <= state.x <= fx1 and fy0 <= state.y <= fy1) or \
+                (fence is not None and not shapely.contains_xy(fence, state.x, state.y)):
             end = EndReason.GEOFENCE
             events.append(Event(t, "geofence", state.x, state.y, {}))
             break
