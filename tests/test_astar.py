@@ -423,3 +423,154 @@ def test_costs_that_could_overflow_are_refused_not_reported_unreachable() -> Non
     ok = np.full((5, 5), 1e290)
     r = astar(ok, (0, 0), (4, 4))
     assert r.found and np.isfinite(r.cost) and r.cost == pytest.approx(4 * (1e290 + math.sqrt(2)))
+
+
+# ---------------------------------------------------------------- kernel structure
+# The kernel keeps its open list in f-buckets in front of a small heap, reuses a workspace
+# across calls, validates the grid in its first pass and retries with more room when the
+# open list outgrows its first allocation. None of that may change a result.
+
+
+def summed_as_searched(cost: np.ndarray, path: np.ndarray) -> float:
+    """Path cost summed in the search's order, g = (g + step) + cost: equal to its cost exactly."""
+    total = 0.0
+    for (r0, c0), (r1, c1) in zip(path[:-1].tolist(), path[1:].tolist()):
+        total = total + (1.0 if r0 == r1 or c0 == c1 else math.sqrt(2.0)) + float(cost[r1, c1])
+    return total
+
+
+def _random_grid(rng: np.random.Generator, rows: int, cols: int, mode: str, p_obs: float) -> np.ndarray:
+    if mode in ("S", "W"):
+        classes = rng.integers(0, 4, size=(rows, cols)).astype(np.uint8)
+        classes[rng.random((rows, cols)) < p_obs] = CellClass.OBSTACLE
+        return cell_costs(classes, mode)
+    if mode == "integer":
+        cost = rng.integers(0, 4, size=(rows, cols)).astype(np.float64)
+    elif mode == "tiny":
+        cost = rng.uniform(0.0, 1e-3, size=(rows, cols))
+    elif mode == "huge":
+        cost = rng.uniform(0.5, 1.0, size=(rows, cols)) * (1e300 / (4 * rows * cols))
+    else:
+        cost = rng.uniform(0.0, 100.0, size=(rows, cols))
+    cost[rng.random((rows, cols)) < p_obs] = INF
+    return cost
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_matches_dijkstra_and_the_documented_order_on_larger_grids(seed) -> None:
+    """60-90 cells a side, random obstacles and costs: optimal cost (Dijkstra), and the very
+    path, cost and expansion count of the plain A* with the documented order."""
+    rng = np.random.default_rng(1000 + seed)
+    rows, cols = (int(x) for x in rng.integers(60, 91, size=2))
+    mode = ["S", "W", "uniform", "integer", "tiny", "huge"][seed % 6]
+    cost = _random_grid(rng, rows, cols, mode, [0.0, 0.15, 0.3][seed % 3])
+    start = (int(rng.integers(rows)), int(rng.integers(cols)))
+    goal = (int(rng.integers(rows)), int(rng.integers(cols)))
+    cost[start] = cost[goal] = 1.0
+    res = astar(cost, start, goal)
+    ref = reference_cost(cost, start, goal)
+    path, expanded = ordered_astar(cost, start, goal)
+    assert res.expanded == expanded
+    if ref == INF:
+        assert res.path is None and path is None
+        return
+    assert res.cost == pytest.approx(ref, rel=1e-9)
+    assert res.path.tolist() == path
+    assert res.cost == summed_as_searched(cost, res.path)
+    check_valid(cost, res, start, goal)
+
+
+@pytest.mark.parametrize("metric", ["W", "S"])
+def test_fixtures_follow_the_documented_order(fx, metric) -> None:
+    cost = cell_costs(fx.classes, metric)
+    res = astar(cost, fx.start, fx.goal)
+    path, expanded = ordered_astar(cost, fx.start, fx.goal)
+    assert res.expanded == expanded and res.path.tolist() == path
+    assert res.cost == summed_as_searched(cost, res.path)
+
+
+def test_full_open_list_is_retried_with_room(monkeypatch) -> None:
+    """An open list that outgrows the first workspace restarts with room for every entry."""
+    import importlib
+
+    from vinescout.planning import _astar_kernel
+
+    astar_module = importlib.import_module("vinescout.planning.astar")  # the package exports the function
+    cost = cell_costs(fixture("C").classes, "W")
+    expected = astar(cost, START, (20, 39))
+    n, _ = astar_module._sizes[cost.shape]
+    # the kernel itself reports it ...
+    ws = np.empty(n)
+    assert _astar_kernel.search(cost, START[0] * 40, 20 * 40 + 39, ws, 8)[0] == _astar_kernel.FULL
+    # ... and astar starts again with room
+    monkeypatch.setitem(astar_module._sizes, cost.shape, (n, 8))
+    res = astar(cost, START, (20, 39))
+    assert (res.cost, res.expanded, res.generated) == (expected.cost, expected.expanded, expected.generated)
+    np.testing.assert_array_equal(res.path, expected.path)
+
+
+def test_workspace_reuse_across_shapes_does_not_leak() -> None:
+    """Grids of other shapes in between (so the workspace is reused, stale) change nothing."""
+    rng = np.random.default_rng(5)
+    grids = [(_random_grid(rng, r, c, "uniform", 0.2), (0, 0), (r - 1, c - 1)) for r, c in
+             [(50, 70), (3, 4), (70, 50), (1, 9), (40, 40)]]
+    for cost, s, g in grids:
+        cost[s] = cost[g] = 0.0
+    first = [astar(*x) for x in grids]
+    with pytest.raises(ValueError):
+        astar(_with(np.nan), (0, 0), (3, 3))  # an error in between leaves nothing behind
+    again = [astar(*x) for x in reversed(grids)][::-1]
+    for a, b in zip(first, again):
+        assert (a.cost, a.expanded, a.generated) == (b.cost, b.expanded, b.generated)
+        assert (a.path is None and b.path is None) or a.path.tolist() == b.path.tolist()
+
+
+def test_threads_get_their_own_workspace() -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(9)
+    jobs = []
+    for _ in range(16):
+        cost = _random_grid(rng, 60, 60, "W", 0.1)
+        cost[0, 0] = cost[59, 59] = 0.0
+        jobs.append(cost)
+    serial = [astar(c, (0, 0), (59, 59)) for c in jobs]
+    with ThreadPoolExecutor(4) as pool:
+        parallel = list(pool.map(lambda c: astar(c, (0, 0), (59, 59)), jobs))
+    for a, b in zip(serial, parallel):
+        assert (a.cost, a.expanded) == (b.cost, b.expanded)
+
+
+@pytest.mark.parametrize(
+    ("cost", "start", "goal", "match"),
+    [
+        # the grid's values are reported before a bad start or goal, the start before the goal
+        (_with(np.nan), (9, 9), (3, 3), r"cell_cost contains NaN"),
+        (_with(-2.0), "x", (3, 3), r"cell_cost must be >= 0 \(or inf\), found -2.0"),
+        (_with(-np.nan), (0, 0), (3, 3), r"cell_cost contains NaN"),  # a NaN with its sign bit set
+        (_with(-np.nan, (0, 0)), (0, 0), (3, 3), r"cell_cost contains NaN"),
+        (_with(-1e-300), (0, 0), (3, 3), r"found -1e-300"),
+        (_with(INF, (0, 0)), (0, 0), (3, 9), r"astar: start \(0, 0\) is on a non-traversable"),
+        (_with(INF, (3, 3)), (0, 9), (3, 3), r"astar: start \(0, 9\) is outside"),
+    ],
+)
+def test_error_order(cost, start, goal, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        astar(cost, start, goal)
+
+
+def test_negative_zero_is_a_valid_cost() -> None:
+    cost = np.zeros((5, 5))
+    cost[2, :4] = -0.0
+    res = astar(cost, (0, 0), (4, 4))
+    assert res.cost == astar(np.zeros((5, 5)), (0, 0), (4, 4)).cost == 4 * math.sqrt(2)
+
+
+def test_non_contiguous_and_big_endian_grids() -> None:
+    base = cell_costs(fixture("D").classes, "W")
+    expected = astar(base, START, (20, 39))
+    wide = np.zeros((40, 80))
+    wide[:, ::2] = base
+    for variant in (np.asfortranarray(base), wide[:, ::2], base.astype(">f8")):
+        res = astar(variant, START, (20, 39))
+        assert (res.cost, res.expanded) == (expected.cost, expected.expanded)

@@ -13,14 +13,15 @@ the search loop must be compiled, but a C/C++/Cython extension would add a build
 a compiler to every install, while numba is already a dependency. NOTES ("Planning and
 simulation") measured an array-heap numba A* at about 0.09 ms per 40x40 plan and 22 ms
 on 400x400, against 3.3 ms / 500 ms for plain-Python heapq and 0.10-0.13 ms / 19 ms for
-the C++ pyastar2d. This kernel plans the five 40x40 fixtures in 0.02-0.07 ms (median,
-validation included: on par with pyastar2d) and a 400x400 vineyard in 8-11 ms (pyastar2d
-is 1.2-1.7x faster there). pyastar2d solves an easier problem, though (diagonals priced
-without sqrt(2), corners cut, no tie order), so its paths are not optimal, nor always
-legal, under this metric (``python benchmarks/bench_astar.py`` shows both, on a machine
-shared with other work, so take the numbers as indicative). The price of numba is the
-first call: JIT compilation takes about 1.3-1.6 s, or about 0.2-0.3 s to load the on-disk
-cache (``cache=True``) in a fresh process. Call ``warmup()`` at start-up to pay it before
+the C++ pyastar2d. This kernel (a bucket queue in front of a small heap, see
+``_astar_kernel``) plans the five 40x40 fixtures in 0.013-0.035 ms (median, validation
+included) and a 400x400 vineyard in 4-7 ms: 0.46-0.80x the time of pyastar2d in the same
+run. pyastar2d solves an easier problem, though (diagonals priced without sqrt(2),
+corners cut, no tie order), so its paths are not optimal, nor always legal, under this
+metric (``python benchmarks/bench_astar.py`` shows both, on a machine shared with other
+work, so take the numbers as indicative). The price of numba is the first call: JIT
+compilation takes about 3.5 s, or about 0.2 s to load the on-disk cache (``cache=True``)
+in a fresh process. Call ``warmup()`` at start-up to pay it before
 a control loop with a deadline; the benchmark reports it next to the per-plan times.
 """
 
@@ -63,26 +64,43 @@ class AStarResult:
         return None if self.path is None else len(self.path) - 1
 
 
-_SUM_LIMIT = 1e300
+_SUM_LIMIT = _astar_kernel.SUM_LIMIT
 """Largest worst-case path cost accepted (float64 overflows at 1.8e308)."""
 
 
-def _check_cell(name: str, p: object, shape: tuple[int, int], cost: np.ndarray) -> tuple[int, int]:
-    try:
-        r, c = p  # type: ignore[misc]
-        if isinstance(r, (bool, np.bool_)) or isinstance(c, (bool, np.bool_)):
-            raise TypeError
-        r, c = operator.index(r), operator.index(c)
-    except (TypeError, ValueError):
-        raise ValueError(f"astar: {name} must be a (row, col) pair of integers, got {p!r}") from None
+def _cell_index(name: str, p: object, shape: tuple[int, int]) -> tuple[int, int]:
+    if type(p) is tuple and len(p) == 2 and type(p[0]) is int and type(p[1]) is int:
+        r, c = p  # the common case, without the general conversions below
+    else:
+        try:
+            r, c = p  # type: ignore[misc]
+            if isinstance(r, (bool, np.bool_)) or isinstance(c, (bool, np.bool_)):
+                raise TypeError
+            r, c = operator.index(r), operator.index(c)
+        except (TypeError, ValueError):
+            raise ValueError(f"astar: {name} must be a (row, col) pair of integers, got {p!r}") from None
     if not (0 <= r < shape[0] and 0 <= c < shape[1]):
         raise ValueError(f"astar: {name} ({r}, {c}) is outside the {shape[0]}x{shape[1]} grid")
-    if cost[r, c] == np.inf:
-        raise ValueError(f"astar: {name} ({r}, {c}) is on a non-traversable (inf) cell")
     return r, c
 
 
-def _check_grid(cell_cost: object) -> tuple[np.ndarray, float]:
+def _inf_cell_message(name: str, r: int, c: int) -> str:
+    return f"astar: {name} ({r}, {c}) is on a non-traversable (inf) cell"
+
+
+def _check_cell(name: str, p: object, shape: tuple[int, int], cost: np.ndarray) -> tuple[int, int]:
+    r, c = _cell_index(name, p, shape)
+    if cost[r, c] == np.inf:
+        raise ValueError(_inf_cell_message(name, r, c))
+    return r, c
+
+
+def _as_grid(cell_cost: object) -> np.ndarray:
+    """The grid as a C-contiguous float64 array, after the checks that need no pass over it."""
+    a = cell_cost
+    if type(a) is np.ndarray and a.dtype is _F64 and a.ndim == 2 and a.size and a.flags.c_contiguous:
+        if (a.shape[0] + 2) * (a.shape[1] + 2) < 2**31:
+            return a  # the common case, without the conversions below
     a = cell_cost if isinstance(cell_cost, np.ndarray) else np.asarray(cell_cost)
     if a.dtype.kind != "f":
         raise ValueError(f"astar: cell_cost must be a real floating-point array, got dtype {a.dtype}")
@@ -92,20 +110,75 @@ def _check_grid(cell_cost: object) -> tuple[np.ndarray, float]:
         raise ValueError(f"astar: cell_cost is empty (shape {a.shape})")
     if (a.shape[0] + 2) * (a.shape[1] + 2) >= 2**31:
         raise ValueError(f"astar: cell_cost of shape {a.shape} is too large (the kernel indexes cells with int32)")
-    a = np.ascontiguousarray(a, dtype=np.float64)
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+_F64 = np.dtype(np.float64)
+
+_NAN_MESSAGE = "astar: cell_cost contains NaN"
+
+
+def _negative_message(cmin: float) -> str:
+    return f"astar: cell_cost must be >= 0 (or inf), found {cmin}"
+
+
+def _overflow_message(fmax: float, size: int) -> str:
+    return (f"astar: cell costs up to {fmax:.3g} over {size} cells can sum past the floating-point "
+            f"range (limit {_SUM_LIMIT:.0e}); scale the costs down")
+
+
+def _check_values(a: np.ndarray) -> float:
+    """Raise on NaN, negative costs, or costs that could sum past the float range; return the minimum."""
     cmin = float(a.min())  # one pass: NaN propagates, -inf and negatives show as < 0
     if math.isnan(cmin):
-        raise ValueError("astar: cell_cost contains NaN")
+        raise ValueError(_NAN_MESSAGE)
     if cmin < 0:
-        raise ValueError(f"astar: cell_cost must be >= 0 (or inf), found {cmin}")
+        raise ValueError(_negative_message(cmin))
     # a path enters at most every cell once, paying its cost plus a step of <= sqrt 2:
     # refuse grids whose costs could sum past the float range (the sum would read as
     # inf, i.e. "unreachable", for a goal that is reachable)
     fmax = float(np.max(a, where=np.isfinite(a), initial=0.0))
     if (fmax + math.sqrt(2.0)) * a.size > _SUM_LIMIT:
-        raise ValueError(f"astar: cell costs up to {fmax:.3g} over {a.size} cells can sum past the floating-point "
-                         f"range (limit {_SUM_LIMIT:.0e}); scale the costs down")
-    return a, cmin
+        raise ValueError(_overflow_message(fmax, a.size))
+    return cmin
+
+
+_spare: list[np.ndarray] = []
+"""Kernel workspaces kept between calls: allocating fresh pages and touching them for the
+first time costs more than the search itself on a small grid (and about a tenth of it
+on 400x400). A call takes one (``list.pop`` and ``append`` are atomic, so two threads
+never share one) and puts it back if it is at most ``_KEEP_BYTES`` (about 64 bytes a
+cell: grids up to about 1000x1000)."""
+_KEEP_BYTES = 64 * 2**20
+
+
+_sizes: dict[tuple[int, int], tuple[int, int]] = {}
+"""First try per grid shape (at most 64 shapes): (workspace length, ``cap`` = cells + 1)."""
+
+
+def _search_again(a: np.ndarray, start: int, goal: int) -> tuple:
+    """The kernel with room for every entry the search can make (after a ``FULL``)."""
+    nrows, ncols = a.shape
+    cap = 8 * nrows * ncols + 1  # every entry relaxes one of the 8 edges out of an expanded cell
+    ws = np.empty(_astar_kernel.workspace_size(nrows, ncols, cap))
+    return _astar_kernel.search(a, start, goal, ws, cap), ws
+
+
+def _raise_for(status: int, stats: tuple[float, float], size: int, start: tuple[int, int],
+               goal: tuple[int, int]) -> None:
+    k = _astar_kernel
+    cmin, fmax = stats
+    if status == k.NAN:
+        raise ValueError(_NAN_MESSAGE)
+    if status == k.NEGATIVE:
+        raise ValueError(_negative_message(cmin))
+    if status == k.OVERFLOW:
+        raise ValueError(_overflow_message(fmax, size))
+    if status == k.START_INF:
+        raise ValueError(_inf_cell_message("start", *start))
+    if status == k.GOAL_INF:
+        raise ValueError(_inf_cell_message("goal", *goal))
+    raise RuntimeError(f"astar: kernel status {status}")  # pragma: no cover
 
 
 def astar(cell_cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> AStarResult:
@@ -117,18 +190,44 @@ def astar(cell_cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) 
     start/goal that is not a pair of integers, is outside the grid or is on an inf cell.
     An unreachable goal is not an error: the result has ``path=None``, ``cost=inf``.
     """
-    a, cmin = _check_grid(cell_cost)
+    a = _as_grid(cell_cost)
     shape = a.shape
-    sr, sc = _check_cell("start", start, shape, a)
-    gr, gc = _check_cell("goal", goal, shape, a)
-    ncols = shape[1]
-    # cmin is also the lower bound the heuristic needs; it is finite since start is.
-    path, cost, expanded, generated = _astar_kernel.search(
-        a.reshape(-1), shape[0], ncols, sr * ncols + sc, gr * ncols + gc, cmin
-    )
-    if path.shape[0] == 0:
-        return AStarResult(None, math.inf, int(expanded), int(generated))
-    return AStarResult(path, float(cost), int(expanded), int(generated))
+    try:
+        sr, sc = _cell_index("start", start, shape)
+        gr, gc = _cell_index("goal", goal, shape)
+    except ValueError:
+        # report the first error in the documented order: the grid's values, then the
+        # start, then the goal
+        _check_values(a)
+        _check_cell("start", start, shape, a)
+        _check_cell("goal", goal, shape, a)
+        raise
+    # the kernel checks the values in its first pass over the grid, in the same order
+    k = _astar_kernel
+    nrows, ncols = shape
+    s, t = sr * ncols + sc, gr * ncols + gc
+    sizes = _sizes.get(shape)
+    if sizes is None:
+        if len(_sizes) >= 64:
+            _sizes.clear()
+        cap = nrows * ncols + 1  # entries on the open list: enough unless many are superseded
+        sizes = _sizes[shape] = (k.workspace_size(nrows, ncols, cap), cap)
+    n, cap = sizes
+    try:
+        ws = _spare.pop()
+        if ws.size < n:
+            ws = np.empty(n)
+    except IndexError:
+        ws = np.empty(n)
+    status, path, cost, expanded, generated = k.search(a, s, t, ws, cap)
+    if status == k.FULL:  # more entries than cap (superseded ones included)
+        (status, path, cost, expanded, generated), ws = _search_again(a, s, t)
+    if ws.nbytes <= _KEEP_BYTES:
+        _spare.append(ws)
+    if status != k.OK:
+        _raise_for(status, (float(ws[0]), float(ws[1])), a.size, (sr, sc), (gr, gc))
+    # (the kernel's numbers come back as Python int and float already)
+    return AStarResult(path if path.shape[0] else None, cost, expanded, generated)
 
 
 def _geometric_sum(b: float, d: int) -> float:
