@@ -1,6 +1,9 @@
 import json
+import math
 
+import numpy as np
 import pytest
+from PIL import Image
 from typer.testing import CliRunner
 
 from vinescout.cli import app
@@ -24,58 +27,117 @@ def test_info_json_contract():
 def test_synth_and_eval_json_contract(tmp_path, onnx_dir):
     res = runner.invoke(app, ["detect", "synth", "--n", "3", "--seed", "77", "--out", str(tmp_path / "d")])
     assert res.exit_code == 0, res.output
-    assert (tmp_path / "d" / "annotations.json").exists()
+    coco = json.loads((tmp_path / "d" / "annotations.json").read_text())
+    assert len(coco["images"]) == 3 and all((tmp_path / "d" / im["file_name"]).is_file() for im in coco["images"])
     r = _json(runner.invoke(app, ["detect", "eval", "--model", str(onnx_dir / "detector_int8.onnx"),
                                   "--data", str(tmp_path / "d"), "--json", "--out", str(tmp_path / "ev")]))
-    assert {"map50", "per_class", "per_size"} <= set(r)
+    assert {"map50", "per_class", "per_size", "no_ground_truth", "demo"} <= set(r) and r["demo"] is False
     assert set(r["per_size"]) == {"small", "medium", "large"}
     assert set(r["per_class"]) == {"popillia_japonica", "cetonia_aurata", "phyllopertha_horticola"}
-    for f in ("eval.json", "table4.txt", "pr_curves.png", "confusion.png"):
-        assert (tmp_path / "ev" / f).exists()
+    assert all(v is None or 0 <= v <= 1 for v in [r["map50"], *r["per_class"].values(), *r["per_size"].values()])
+    assert [c for c, v in r["per_class"].items() if v is None] == r["no_ground_truth"]  # undefined exactly where no GT
     meta = json.loads((tmp_path / "ev" / "eval.json").read_text())
-    assert "versions" in meta and "config" in meta
+    assert "versions" in meta and "config" in meta and meta["result"]["map50"] == r["map50"]
+    cm = np.asarray(meta["confusion"])
+    assert cm.shape == (4, 4) and cm[:3].sum() == len(coco["annotations"])  # every GT box: found, confused or missed
+    table = (tmp_path / "ev" / "table4.txt").read_text().splitlines()
+    assert table[0].split() == ["Configuration", "small", "medium", "large", "all"] and len(table) == 7
+    for f in ("pr_curves.png", "confusion.png"):
+        with Image.open(tmp_path / "ev" / f) as im:
+            assert im.format == "PNG" and min(im.size) > 100
 
 
-def test_predict_draws(tmp_path, onnx_dir, synth_dir):
+def test_predict_draws_and_names_the_model(tmp_path, onnx_dir, synth_dir):
     img = sorted((synth_dir / "images").glob("*.jpg"))[0]
-    res = runner.invoke(app, ["detect", "predict", str(img), "--out", str(tmp_path), "--model",
-                              str(onnx_dir / "detector_fp32.onnx"), "--score", "0.05"])
+    model = onnx_dir / "detector_fp32.onnx"
+    res = runner.invoke(app, ["detect", "predict", str(img), "--out", str(tmp_path), "--model", str(model),
+                              "--score", "0.05"])
     assert res.exit_code == 0, res.output
-    assert (tmp_path / f"{img.stem}_det.png").exists() and (tmp_path / "detections.json").exists()
+    assert res.stdout.splitlines()[0] == f"model: {model} (fp32)"
+    saved = json.loads((tmp_path / "detections.json").read_text())
+    assert saved["model"] == str(model) and saved["precision"] == "fp32" and saved["demo_model"] is False
+    dets = saved["detections"][str(img)]
+    assert dets and all(d["score"] >= 0.05 for d in dets)
+    with Image.open(img) as src, Image.open(tmp_path / f"{img.stem}_det.png") as drawn:
+        a, b = np.asarray(src.convert("RGB")), np.asarray(drawn.convert("RGB"))
+    assert a.shape == b.shape
+    x1, y1, x2, y2 = (int(round(v)) for v in dets[0]["box"])
+    x1, y1 = min(max(x1, 0), a.shape[1] - 1), min(max(y1, 0), a.shape[0] - 1)
+    assert (a[y1, x1:x2] != b[y1, x1:x2]).any()  # the top edge of the first box is drawn
 
 
-def test_eval_errors_name_the_file(tmp_path):
+def test_eval_errors_name_the_file(tmp_path, onnx_dir):
     res = runner.invoke(app, ["detect", "eval", "--model", str(tmp_path / "nope.onnx"), "--data", str(tmp_path)])
     assert res.exit_code == 2 and "nope.onnx" in res.output
     empty = tmp_path / "empty"
     empty.mkdir()
     (empty / "annotations.json").write_text('{"images": [], "annotations": [], "categories": []}')
-    res = runner.invoke(app, ["detect", "eval", "--model", "demo", "--data", str(empty)])
-    if "demo model is not installed" not in res.output:
-        assert res.exit_code == 2 and "annotations.json" in res.output and "empty" in res.output
+    res = runner.invoke(app, ["detect", "eval", "--model", str(onnx_dir / "detector_int8.onnx"), "--data", str(empty)])
+    assert res.exit_code == 2, res.output
+    assert "annotations.json" in res.output and "empty dataset" in res.output and "lists no image" in res.output
 
 
 def test_demo_model_eval_contract(tmp_path):
     from vinescout.detection.runtime import demo_model_path
 
-    try:
-        demo_model_path()
-    except ValueError:
-        pytest.skip("demo model not installed")
+    demo_model_path()  # shipped with the package: its absence is a failure, not a skip
     runner.invoke(app, ["detect", "synth", "--n", "4", "--seed", "5", "--out", str(tmp_path)])
     r = _json(runner.invoke(app, ["detect", "eval", "--model", "demo", "--data", str(tmp_path), "--json"]))
-    assert {"map50", "per_class", "per_size"} <= set(r)
+    assert {"map50", "per_class", "per_size"} <= set(r) and r["demo"] is True
+    assert r["map50"] > 0.5  # synthetic images like the ones it was trained on
+    text = runner.invoke(app, ["detect", "eval", "--model", "demo", "--data", str(tmp_path)])
+    assert "synthetic-data weights, not for real fields" in text.stdout.splitlines()[0]
 
 
-def test_bench_json_contract():
-    r = _json(runner.invoke(app, ["detect", "bench", "--json", "--runs", "3", "--warmup", "1"]))
+@pytest.fixture(scope="module")
+def bench_dir(tmp_path_factory, random_model, onnx_dir):
+    """A `detect export`-like folder (model.pt + ONNX files) for the random model, built once."""
+    import shutil
+
+    import torch
+
+    d = tmp_path_factory.mktemp("bench")
+    torch.save({"model": random_model.state_dict()}, d / "model.pt")
+    for f in onnx_dir.glob("detector_*.onnx"):
+        shutil.copyfile(f, d / f.name)
+    return d
+
+
+def _ratio_line(output: str) -> float:
+    line = next(l for l in output.splitlines() if l.startswith("int8 / fp32"))
+    return float(line.split("=")[1].split("x")[0])
+
+
+def test_bench_json_contract(bench_dir):
+    r = _json(runner.invoke(app, ["detect", "bench", "--model-dir", str(bench_dir), "--json", "--runs", "3",
+                                  "--warmup", "1"]))
     assert set(r) == {"torch_fp32", "ort_fp32", "ort_fp16", "ort_int8"}
-    assert all(v > 0 for v in r.values())
+    assert all(isinstance(v, float) and math.isfinite(v) and v > 0 for v in r.values())
 
 
-def test_bench_throughput_mode_and_bad_mode():
-    r = _json(runner.invoke(app, ["detect", "bench", "--mode", "throughput", "--json", "--runs", "2", "--warmup", "1"]))
-    assert set(r) == {"torch_fp32", "ort_fp32", "ort_fp16", "ort_int8"} and all(v > 0 for v in r.values())
+def test_benchmark_records_what_it_timed(bench_dir):
+    """The numbers are derived from the timings they claim: fps = 1 / median, the requested run
+    count, p90 >= median, and the int8/fp32 ratio from the same two measurements."""
+    from vinescout.detection.bench import BACKENDS, benchmark
+
+    res = benchmark(bench_dir, threads=1, runs=3, warmup=0, rounds=1)
+    for k in BACKENDS:
+        d = res["detail"][k]
+        assert d["runs"] == 3 and d["p90_ms"] >= d["median_ms"] > 0
+        assert math.isclose(d["fps"], 1000.0 / d["median_ms"], rel_tol=1e-9)
+        assert res["fps"][k] == round(d["fps"], 2)
+    assert math.isclose(res["int8_over_fp32"], res["detail"]["ort_int8"]["fps"] / res["detail"]["ort_fp32"]["fps"])
+    assert res["threads"] == 1 and res["mode"] == "latency" and res["input_wh"] == [320, 240]
+
+
+def test_bench_throughput_mode_and_bad_mode(bench_dir):
+    res = runner.invoke(app, ["detect", "bench", "--model-dir", str(bench_dir), "--mode", "throughput", "--threads", "2",
+                              "--runs", "2", "--warmup", "1"])
+    assert res.exit_code == 0, res.output
+    fps = {l.split()[0]: float(l.split()[1]) for l in res.stdout.splitlines() if " fps " in l}
+    assert set(fps) >= {"torch_fp32", "ort_fp32", "ort_fp16", "ort_int8"}
+    assert "[throughput, 2 threads" in res.stdout
+    assert math.isclose(_ratio_line(res.stdout), fps["ort_int8"] / fps["ort_fp32"], abs_tol=0.011)
     bad = runner.invoke(app, ["detect", "bench", "--mode", "fastest"])
     assert bad.exit_code == 2 and "--mode" in bad.output
 
@@ -87,8 +149,11 @@ def test_report_table6(tmp_path, onnx_dir, synth_dir):
     w = {row["precision"]: row["weights_kb"] for row in r}
     assert w["fp16"] < 0.6 * w["fp32"] and w["int8"] < 0.4 * w["fp32"]
     assert all(row["peak_kb"] > 320 * 240 * 3 / 1024 for row in r)
+    assert all(math.isclose(row["fps"], 1000.0 / row["latency_ms"]) for row in r)
     text = (tmp_path / "table6.txt").read_text()
     assert "Memory [kB]" in text and "int8" in text
+    saved = json.loads((tmp_path / "deploy.json").read_text())
+    assert [row["precision"] for row in saved["rows"]] == ["fp32", "fp16", "int8", "int8-all"]
 
 
 def test_demo_model_metadata():
@@ -96,12 +161,11 @@ def test_demo_model_metadata():
 
     from vinescout.detection.runtime import DEMO_METADATA, Detector, demo_model_path
 
-    try:
-        p = demo_model_path()
-    except ValueError:
-        pytest.skip("demo model not installed")
+    p = demo_model_path()  # shipped with the package: its absence is a failure, not a skip
     meta = _json_mod.loads((p.parent / DEMO_METADATA).read_text())
-    assert "synthetic" in meta["note"] and meta["classes"] == list(Detector("demo").classes)
+    det = Detector("demo")
+    assert "synthetic" in meta["note"] and meta["classes"] == list(det.classes)
+    assert det.is_demo and "not for real fields" in det.describe() and "demo=True" in repr(det)
     assert {"recipe", "seed", "evaluation", "versions", "input_wh"} <= set(meta)
     assert p.stat().st_size < 5e6
     # the shipped file is the CPU int8 model, and its recorded evaluation keeps the issue's bounds

@@ -7,6 +7,7 @@ from PIL import Image
 
 from vinescout.detection.datasets import (
     DatasetError,
+    DatasetWarning,
     Sample,
     read_coco,
     read_dataset,
@@ -86,48 +87,138 @@ def test_coco_validation_reports_file_and_line(tmp_path):
         {"id": 100, "image_id": 1, "category_id": 1, "bbox": [300, 200, 50, 50]},  # out of image
         {"id": 101, "image_id": 1, "category_id": 1, "bbox": [10, 10, 0, 20]},  # zero area
         {"id": 102, "image_id": 1, "category_id": 9, "bbox": [10, 10, 20, 20]},  # unknown class
+        {"id": 103, "image_id": 1, "category_id": 1, "bbox": [50, 10, -20, 20]},  # negative width
     ]
     extra_images = [{"id": 10, "file_name": "images/missing.jpg", "width": 320, "height": 240},
                     {"id": 11, "file_name": "images/broken.jpg", "width": 320, "height": 240}]
     p = _write_coco(tmp_path, bad, extra_images)
-    ds = read_coco(p)
+    with pytest.warns(DatasetWarning, match="skipped 4 annotation") as rec:
+        ds = read_coco(p, skip_invalid=True)
+    assert "1 missing_image" in str(rec[0].message) and "1 negative_size" in str(rec[0].message)
     kinds = {i.kind for i in ds.issues}
-    assert kinds == {"out_of_image", "zero_area", "unknown_class", "missing_image", "unreadable_image"}
+    assert kinds == {"out_of_image", "zero_area", "unknown_class", "negative_size", "missing_image", "unreadable_image"}
     lines = p.read_text().splitlines()
     for issue in ds.issues:
         assert issue.file == p and issue.line >= 1
         assert lines[issue.line - 1].strip() == "{"  # points at the opening of the offending entry
         assert str(p) in str(issue)
     out = next(i for i in ds.issues if i.kind == "out_of_image")
-    assert '"id": 100' in "\n".join(lines[out.line - 1:out.line + 3])
+    assert '"id": 100' in "\n".join(lines[out.line - 1:out.line + 3]) and "annotation id 100" in out.message
     assert len(ds.samples) == 3 and len(ds.samples[0].boxes) == 2  # skipped, the rest kept
     with pytest.raises(DatasetError) as exc:
-        read_coco(p, on_error="fail")
-    assert len(exc.value.issues) == 5 and "missing.jpg" in str(exc.value)
+        read_coco(p)  # the default refuses
+    assert len(exc.value.issues) == 6 and any("missing.jpg" in str(i) for i in exc.value.issues)
+    msg = str(exc.value)
+    assert "\n" not in msg and "--skip-invalid" in msg and "6 invalid" in msg
+    first = min(exc.value.issues, key=lambda i: i.line)
+    assert f"first: {first}" in msg and "missing.jpg" in str(first)  # the first in file order is named
+
+
+def test_coco_line_numbers_ignore_nested_keys_of_the_same_name(tmp_path):
+    _images(tmp_path / "images")
+    doc = {"info": {"annotations": [{"decoy": 1}]},  # same key and length as the real list, nested
+           "images": [{"id": 1, "file_name": "images/a.jpg", "width": 320, "height": 240}],
+           "annotations": [{"id": 5, "image_id": 1, "category_id": 1, "bbox": [10, 10, -5, 5]}],
+           "categories": [{"id": 1, "name": CLASSES[0]}]}
+    p = tmp_path / "annotations.json"
+    p.write_text(json.dumps(doc, indent=2))
+    with pytest.raises(DatasetError) as exc:
+        read_coco(p)
+    (issue,) = exc.value.issues
+    assert p.read_text().splitlines()[issue.line - 1].strip() == "{" and '"id": 5' in p.read_text().splitlines()[issue.line]
 
 
 def test_yolo_and_voc_validation_lines(tmp_path):
     root = _write_yolo(tmp_path / "y")
-    (root / "labels" / "a.txt").write_text("0 0.5 0.5 0.2 0.2\n7 0.5 0.5 0.2 0.2\n0 0.95 0.5 0.3 0.2\nnonsense\n")
-    ds = read_yolo(root)
+    (root / "labels" / "a.txt").write_text("0 0.5 0.5 0.2 0.2\n7 0.5 0.5 0.2 0.2\n0 0.95 0.5 0.3 0.2\nnonsense\n"
+                                           "0 0.5 0.5 -0.1 0.2\n0 160 120 32 24\nx 0.5 0.5 0.2 0.2\n")
+    with pytest.raises(DatasetError, match=r"a\.txt:2: unknown_class: class id 7 is outside 0\.\.2"):
+        read_yolo(root)
+    with pytest.warns(DatasetWarning):
+        ds = read_yolo(root, skip_invalid=True)
     got = sorted((i.line, i.kind) for i in ds.issues)
-    assert got == [(2, "unknown_class"), (3, "out_of_image"), (4, "bad_format")]
+    assert got == [(2, "unknown_class"), (3, "out_of_image"), (4, "bad_format"), (5, "negative_size"),
+                   (6, "bad_format"), (7, "bad_format")]
     assert all(i.file.name == "a.txt" for i in ds.issues)
+    assert "fractions of the image size" in next(i.message for i in ds.issues if i.line == 6)
+    assert "not a whole number" in next(i.message for i in ds.issues if i.line == 7)
     voc = _write_voc(tmp_path / "v")
     xml = voc / "Annotations" / "a.xml"
     xml.write_text(xml.read_text().replace("<name>popillia_japonica</name>", "<name>ladybird</name>"))
-    ds = read_voc(voc)
+    with pytest.warns(DatasetWarning):
+        ds = read_voc(voc, skip_invalid=True)
     (issue,) = ds.issues
-    assert issue.kind == "unknown_class" and issue.line == 4 and issue.file == xml
+    assert issue.kind == "unknown_class" and issue.line == 4 and issue.file == xml and "ladybird" in issue.message
+
+
+def test_yolo_class_ids_follow_classes_txt_by_name(tmp_path):
+    """classes.txt in another order than the model's classes: ids are mapped by name, not by position."""
+    root = _write_yolo(tmp_path / "y")
+    order = [CLASSES[2], CLASSES[0], CLASSES[1]]
+    (root / "classes.txt").write_text("\n".join(order) + "\n")
+    (root / "labels" / "a.txt").write_text("1 0.5 0.5 0.2 0.2\n0 0.5 0.5 0.4 0.4\n")
+    ds = read_yolo(root, classes=CLASSES)
+    a = next(s for s in ds.samples if s.image.stem == "a")
+    assert a.labels.tolist() == [0, 2]
+    assert ds.classes == CLASSES
+
+
+def test_missing_images_are_refused_or_counted(tmp_path):
+    p = _write_coco(tmp_path, extra_images=[{"id": 10 + k, "file_name": f"images/gone_{k}.jpg"} for k in range(38)])
+    with pytest.raises(DatasetError, match="38 missing_image"):
+        read_coco(p)
+    with pytest.warns(DatasetWarning, match=r"skipped 0 annotation\(s\) and 38 image\(s\)"):
+        ds = read_coco(p, skip_invalid=True)
+    assert len(ds.samples) == 3 and len(ds.issues) == 38
+
+
+def test_exif_orientation_is_applied_to_sizes_and_pixels(tmp_path):
+    """A portrait phone photo stored as landscape pixels + orientation 6: the reader reports the
+    upright size, and the runtime's pixels are upright, so a box drawn on the upright photo fits."""
+    from vinescout.detection.images import image_size, load_image
+
+    arr = np.zeros((240, 320, 3), np.uint8)
+    arr[:40, :60] = 255  # white block top-left of the stored pixels
+    im = Image.fromarray(arr)
+    exif = im.getexif()
+    exif[0x0112] = 6  # rotate 90 degrees clockwise to display
+    (tmp_path / "images").mkdir()
+    im.save(tmp_path / "images" / "phone.jpg", exif=exif.tobytes(), quality=95)
+    assert image_size(tmp_path / "images" / "phone.jpg") == (240, 320)
+    up = load_image(tmp_path / "images" / "phone.jpg")
+    assert up.shape == (320, 240, 3)
+    assert up[5:55, 205:235].mean() > 250 and up[:, :180].mean() < 5  # the block is now top-right, 40 x 60
+    ann = {"images": [{"id": 1, "file_name": "images/phone.jpg", "width": 240, "height": 320}],
+           "annotations": [{"id": 1, "image_id": 1, "category_id": 1, "bbox": [200, 0, 40, 60]}],
+           "categories": [{"id": 1, "name": CLASSES[0]}]}
+    (tmp_path / "annotations.json").write_text(json.dumps(ann))
+    (s,) = read_coco(tmp_path / "annotations.json").samples
+    assert (s.width, s.height) == (240, 320) and s.boxes.tolist() == [[200, 0, 240, 60]]
+    ann["images"][0].update(width=320, height=240)  # the stored (sideways) size
+    (tmp_path / "annotations.json").write_text(json.dumps(ann))
+    with pytest.raises(DatasetError, match="EXIF orientation"):
+        read_coco(tmp_path / "annotations.json")
 
 
 def test_empty_dataset_is_an_error(tmp_path):
     p = tmp_path / "annotations.json"
     p.write_text(json.dumps({"images": [], "annotations": [], "categories": []}))
-    with pytest.raises(DatasetError, match="empty"):
+    with pytest.raises(DatasetError, match="empty dataset: 'images' lists no image"):
         read_coco(p)
     with pytest.raises(DatasetError, match="not found"):
         read_coco(tmp_path / "nothing.json")
+
+
+def test_select_split_refuses_unknown_names():
+    from vinescout.detection.datasets import select_split
+    from vinescout.detection.errors import OptionError
+
+    samples = [Sample(Path(f"img_{i}.jpg"), 320, 240, np.zeros((0, 4), np.float32), np.zeros(0, np.int64)) for i in range(50)]
+    train, test = select_split(samples, "train"), select_split(samples, "test")
+    assert sorted(s.image.name for s in train + test) == sorted(s.image.name for s in samples) and train and test
+    assert select_split(samples, "all") == samples
+    with pytest.raises(OptionError, match="split must be one of all, train, test, got 'bogus'"):
+        select_split(samples, "bogus")
 
 
 def test_split_is_deterministic_and_order_free():

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from vinescout.detection.datasets import Sample
+from vinescout.detection.errors import DatasetError
 from vinescout.detection.evaluate import (
     Prediction,
     coco_dicts,
@@ -32,10 +33,15 @@ def test_map_hand_computed():
     expected = (51 * 1.0 + 50 * 2 / 3) / 101
     assert r["map50"] == pytest.approx(expected, abs=1e-6)
     assert r["per_class"]["popillia_japonica"] == pytest.approx(expected, abs=1e-6)
-    assert r["per_class"]["cetonia_aurata"] == -1  # no GT of that class
+    assert r["per_class"]["cetonia_aurata"] is None  # no GT of that class: undefined, not pycocotools' -1
+    assert r["no_ground_truth"] == ["cetonia_aurata", "phyllopertha_horticola"]
     # GT areas: 9 % (small) and 16 % (medium) of the 100x100 image
     assert r["per_size"]["small"] == pytest.approx(1.0)
-    assert r["per_size"]["large"] == -1
+    assert r["per_size"]["large"] is None
+    # small bucket: GT a, TP 0.9 and FP 0.8 (6 %); medium: GT b, TP 0.7 (the rest is out of range, ignored)
+    assert r["per_class_size"]["popillia_japonica"] == {"small": pytest.approx(1.0), "medium": pytest.approx(1.0),
+                                                        "large": None}
+    assert -1 not in _all_cells(r)
 
 
 def test_wrong_class_is_a_miss_and_a_confusion():
@@ -94,11 +100,19 @@ def test_size_buckets_equal_a_direct_pycocotools_run():
     assert 0 < ours["map50"] < 1
 
 
+def _all_cells(r):
+    cells = [r["map50"], *r["per_class"].values(), *r["per_size"].values()]
+    return cells + [v for row in r["per_class_size"].values() for v in row.values()]
+
+
 def test_empty_inputs():
-    with pytest.raises(ValueError, match="empty"):
+    with pytest.raises(DatasetError, match="empty"):
         coco_map([], [], CLASSES)
     r = coco_map([_s("a.jpg", [[1, 1, 20, 20]], [0])], [_p([], [], [])], CLASSES)
-    assert r["map50"] == 0.0
+    assert r["map50"] == 0.0 and r["per_class"]["popillia_japonica"] == 0.0  # GT and nothing found: 0
+    assert r["per_class"]["cetonia_aurata"] is None and r["per_size"]["large"] is None  # no GT: undefined
+    none = coco_map([_s("a.jpg", [], [])], [_p([[1, 1, 9, 9]], [0.9], [0])], CLASSES)
+    assert none["map50"] is None and none["no_ground_truth"] == list(CLASSES) and -1 not in _all_cells(none)
 
 
 def test_table4_layout():

@@ -1,6 +1,7 @@
 import pytest
 import torch
 
+from vinescout.detection.errors import ModelError
 from vinescout.detection.model import RawSSD, build_model, count_macs, count_params
 
 
@@ -48,11 +49,11 @@ def test_bad_checkpoint_names_file(tmp_path):
     bad.write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="junk.pth"):
         build_model(pretrained=bad)
-    with pytest.raises(FileNotFoundError, match="nope.pth"):
+    with pytest.raises(ModelError, match="checkpoint not found: .*nope.pth"):
         build_model(pretrained=tmp_path / "nope.pth")
     other = tmp_path / "other.pth"
     torch.save({"conv.weight": torch.zeros(1)}, other)
-    with pytest.raises(ValueError, match="other.pth"):
+    with pytest.raises(ModelError, match="other.pth: not a torchvision SSDLite-MobileNetV3 COCO checkpoint"):
         build_model(pretrained=other)
 
 

@@ -16,7 +16,7 @@ def test_generator_is_deterministic_and_valid(tmp_path):
     img_a = np.asarray(__import__("PIL.Image", fromlist=["Image"]).open(tmp_path / "a" / ja["images"][0]["file_name"]))
     img_b = np.asarray(__import__("PIL.Image", fromlist=["Image"]).open(tmp_path / "b" / jb["images"][0]["file_name"]))
     assert np.array_equal(img_a, img_b)
-    ds = read_coco(a, on_error="fail")
+    ds = read_coco(a)  # refuses any invalid annotation
     assert len(ds.samples) == 5
 
 

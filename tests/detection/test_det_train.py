@@ -24,8 +24,19 @@ def test_resume_equals_uninterrupted_run(synth_dir, tmp_path):
     rows = list(csv.DictReader((tmp_path / "part" / "log.csv").open()))
     assert [r["epoch"] for r in rows] == ["1", "2"]
     assert {"loss", "lr", "bbox_regression", "classification", "val_map50"} <= set(rows[0])
-    for f in ("config.json", "result.json", "model.pt"):
-        assert (tmp_path / "part" / f).exists()
+    import json
+
+    from vinescout.detection.train import load_trained
+
+    result = json.loads((tmp_path / "part" / "result.json").read_text())
+    assert result["epochs_done"] == 2 and result["final"]["epoch"] == 2
+    assert result["final"]["loss"] == pytest.approx(float(rows[-1]["loss"]))
+    config = json.loads((tmp_path / "part" / "config.json").read_text())
+    assert config["num_train"] + config["num_val"] == 6 and config["config"]["epochs"] == 2
+    model, classes, wh = load_trained(tmp_path / "part" / "model.pt")  # the final weights, loadable on their own
+    assert classes == cfg.classes and wh == (320, 240)
+    for k, v in model.state_dict().items():
+        torch.testing.assert_close(v, b["model"][k], msg=k)
 
 
 def test_paper_recipe_is_the_default():
@@ -46,9 +57,52 @@ def test_lr_schedule_warmup_then_cosine_to_min():
     assert all(a >= b for a, b in zip(lrs[40:], lrs[41:]))
 
 
-def test_unknown_recipe():
-    with pytest.raises(KeyError, match="unknown recipe"):
+def test_unknown_recipe_and_setting():
+    from vinescout.errors import VinescoutError
+
+    with pytest.raises(VinescoutError, match="unknown recipe 'fast'; known: paper, demo"):
         recipe("fast")
+    with pytest.raises(VinescoutError, match="unknown training setting 'epoch'"):
+        recipe("demo", epoch=3)  # a typo must not be ignored
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("epochs", 0, "epochs must be a whole number >= 1"),
+    ("batch_size", 1, "batch_size must be a whole number >= 2"),
+    ("lr", float("nan"), "lr must be a finite number > 0"),
+    ("lr", float("inf"), "lr must be a finite number > 0"),
+    ("min_lr", 1.0, "min_lr must be a finite number >= 0 and <= 0.002"),
+    ("momentum", -0.1, "momentum must be a finite number >= 0"),
+    ("train_frac", 0.0, "train_frac must be a finite number > 0"),
+    ("input_wh", (100000, 100000), "input_wh 100000x100000 is outside the supported range"),
+    ("optimizer", "adam", "optimizer must be 'sgd' or 'adamw'"),
+])
+def test_bad_settings_are_refused_before_any_work(tmp_path, synth_dir, field, value, words):
+    from vinescout.detection.errors import OptionError
+
+    cfg = recipe("demo", data=str(synth_dir), out=str(tmp_path / "run"), **{field: value})
+    with pytest.raises(OptionError, match=__import__("re").escape(words)):
+        train(cfg, progress=False)
+    assert not (tmp_path / "run").exists()  # nothing written, no untrained model
+
+
+def test_a_dataset_without_boxes_is_not_trained_on(tmp_path):
+    import json
+
+    from PIL import Image
+
+    from vinescout.detection.errors import DatasetError
+
+    (tmp_path / "d" / "images").mkdir(parents=True)
+    images = []
+    for i in range(6):
+        Image.new("RGB", (64, 48), (90, 140, 60)).save(tmp_path / "d" / "images" / f"{i}.jpg")
+        images.append({"id": i + 1, "file_name": f"images/{i}.jpg"})
+    (tmp_path / "d" / "annotations.json").write_text(json.dumps(
+        {"images": images, "annotations": [], "categories": [{"id": 1, "name": "popillia_japonica"}]}))
+    with pytest.raises(DatasetError, match="holds no annotated box"):
+        train(_cfg(tmp_path / "d", tmp_path / "run", 1), progress=False)
+    assert not (tmp_path / "run").exists()
 
 
 def test_cli_eval_and_export_of_a_trained_model(synth_dir, tmp_path):
@@ -67,7 +121,13 @@ def test_cli_eval_and_export_of_a_trained_model(synth_dir, tmp_path):
                             "--out", str(tmp_path / "exp"), "--calib-n", "2"])
     assert r.exit_code == 0, r.output
     meta = json.loads((tmp_path / "exp" / "export.json").read_text())
-    assert set(meta["files"]) == {"fp32", "fp16", "int8", "int8_all"} and (tmp_path / "exp" / "model.pt").exists()
+    assert set(meta["files"]) == {"fp32", "fp16", "int8", "int8_all"}
+    for k, f in meta["files"].items():
+        assert __import__("pathlib").Path(f["path"]).stat().st_size == f["bytes"]
+    assert (tmp_path / "exp" / "model.pt").read_bytes() == (tmp_path / "run" / "model.pt").read_bytes()
+    from vinescout.detection.runtime import Detector
+
+    assert Detector(tmp_path / "exp" / "detector_int8.onnx", threads=1).precision == "int8"
 
 
 def test_bad_or_missing_device_is_a_clear_error_before_any_work(synth_dir, tmp_path):

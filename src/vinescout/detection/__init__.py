@@ -5,6 +5,7 @@ onnxruntime (no torch); training, evaluation and export import torch when called
 """
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
-from vinescout.detection.runtime import Detections, Detector, ModelError
+from vinescout.detection.errors import DatasetError, ImageError, ModelError, OptionError
+from vinescout.detection.runtime import Detections, Detector
 
-__all__ = ["CLASSES", "INPUT_WH", "Detections", "Detector", "ModelError"]
+__all__ = ["CLASSES", "INPUT_WH", "DatasetError", "Detections", "Detector", "ImageError", "ModelError", "OptionError"]

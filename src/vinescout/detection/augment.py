@@ -5,14 +5,14 @@ from __future__ import annotations
 
 from typing import Callable, Sequence
 
-import numpy as np
 import torch
-from PIL import Image, UnidentifiedImageError
 from torchvision import tv_tensors
 from torchvision.transforms import v2
 
 from vinescout.detection.classes import INPUT_WH
 from vinescout.detection.datasets import Sample
+from vinescout.detection.errors import DatasetError
+from vinescout.detection.images import load_image
 
 
 def train_transforms(input_wh: tuple[int, int] = INPUT_WH) -> v2.Compose:
@@ -37,15 +37,6 @@ def eval_transforms(input_wh: tuple[int, int] = INPUT_WH) -> v2.Compose:
     return v2.Compose([v2.Resize((h, w), antialias=True), v2.ToDtype(torch.float32, scale=True)])
 
 
-def load_rgb(path) -> Image.Image:
-    """Open an image as RGB, with an error that names the file."""
-    try:
-        with Image.open(path) as im:
-            return im.convert("RGB")
-    except (OSError, UnidentifiedImageError) as exc:
-        raise ValueError(f"{path}: not a readable image ({exc})") from exc
-
-
 class DetectionDataset(torch.utils.data.Dataset):
     """Samples -> (image tensor in [0, 1], target) with torch labels ``class + 1``."""
 
@@ -58,7 +49,10 @@ class DetectionDataset(torch.utils.data.Dataset):
 
     def __getitem__(self, i: int):
         s = self.samples[i]
-        img = tv_tensors.Image(torch.from_numpy(np.array(load_rgb(s.image))).permute(2, 0, 1).contiguous())
+        rgb = load_image(s.image)  # upright (EXIF) and 8-bit, as the dataset reader measured it
+        if rgb.shape[:2] != (s.height, s.width):
+            raise DatasetError(f"{s.image}: is now {rgb.shape[1]}x{rgb.shape[0]}, was {s.width}x{s.height} when read")
+        img = tv_tensors.Image(torch.from_numpy(rgb.copy()).permute(2, 0, 1).contiguous())
         boxes = tv_tensors.BoundingBoxes(torch.from_numpy(s.boxes.copy()), format="XYXY", canvas_size=img.shape[-2:])
         target = {"boxes": boxes, "labels": torch.from_numpy(s.labels.copy()) + 1}
         if self.transforms is not None:

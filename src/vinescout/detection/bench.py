@@ -15,6 +15,7 @@ from typing import Callable
 import numpy as np
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
+from vinescout.detection.errors import OptionError
 
 BACKENDS = ("torch_fp32", "ort_fp32", "ort_fp16", "ort_int8")
 
@@ -111,7 +112,10 @@ def benchmark(model_dir: str | Path | None = None, threads: int = 2, runs: int =
     from vinescout.detection.runtime import Detector
 
     if mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        raise OptionError(f"mode must be one of {MODES}, got {mode!r}")
+    for name, v, lo in (("threads", threads, 1), ("runs", runs, 1), ("warmup", warmup, 0), ("rounds", rounds, 1)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            raise OptionError(f"{name} must be a whole number >= {lo}, got {v!r}")
     torch.set_num_threads(threads if mode == "latency" else 1)
     w, h = INPUT_WH
     with tempfile.TemporaryDirectory() as tmp:

@@ -1,43 +1,120 @@
-"""``vinescout detect ...`` commands (heavy imports happen inside the commands)."""
+"""``vinescout detect ...`` commands (heavy imports happen inside the commands).
+
+Bad input ends as one ``error: ...`` line and exit code 2 (:func:`_friendly`); skipped
+annotations (``--skip-invalid``) as one counted ``warning: ...`` line each.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import json
+import math
+import warnings
+from enum import Enum
 from pathlib import Path
-from typing import List, Optional
+from typing import Any, Callable, Iterator, List, Optional
 
 import typer
+
+from vinescout.errors import VinescoutError
 
 app = typer.Typer(help="Pest detector: synthesize data, train, evaluate, export, run.", no_args_is_help=True)
 
 
-def _friendly(fn):
-    """Known input errors (bad model, bad data, bad image) end with one clear line, exit 2."""
-    import functools
+class Split(str, Enum):
+    all = "all"
+    train = "train"
+    test = "test"
+
+
+class Recipe(str, Enum):
+    paper = "paper"
+    demo = "demo"
+
+
+def _one_line(exc: BaseException) -> str:
+    """An error as one line: an OSError by file and reason, others by their message."""
+    if isinstance(exc, OSError) and exc.filename and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    text = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+    return text or type(exc).__name__
+
+
+@contextlib.contextmanager
+def _echo_dataset_warnings() -> Iterator[None]:
+    """Skipped-annotation warnings as ``warning: ...`` lines on stderr, when they happen (before
+    the results they qualify); other warnings as usual."""
+    from vinescout.detection.errors import DatasetWarning
+
+    with warnings.catch_warnings():  # restores the filters and ``showwarning`` afterwards
+        warnings.simplefilter("always", DatasetWarning)
+        previous = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None) -> None:
+            if issubclass(category, DatasetWarning):
+                typer.echo(f"warning: {message}", err=True)
+            else:
+                previous(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
+
+
+def _friendly(fn: Callable) -> Callable:
+    """Known input errors (bad model, data, image or option) end with one clear line, exit 2."""
 
     @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
-            return fn(*args, **kwargs)
-        except (FileNotFoundError, ValueError, KeyError) as exc:
-            typer.echo(f"error: {exc}", err=True)
+            with _echo_dataset_warnings():
+                return fn(*args, **kwargs)
+        except (VinescoutError, OSError, ValueError) as exc:
+            typer.echo(f"error: {_one_line(exc)}", err=True)
             raise typer.Exit(2) from exc
 
     return wrapper
 
 
+def _number_in(lo: float, hi: float = math.inf, lo_open: bool = False) -> Callable:
+    """An option callback refusing NaN, infinities and values outside [lo, hi] (or (lo, hi])."""
+
+    def check(ctx: Any, param: Any, value: Optional[float]) -> Optional[float]:
+        if value is None:
+            return value
+        if not math.isfinite(value) or value < lo or value > hi or (lo_open and value == lo):
+            rng = f"{'above' if lo_open else 'at least'} {lo:g}" + (f" and at most {hi:g}" if hi < math.inf else "")
+            raise typer.BadParameter(f"must be a finite number {rng}, got {value}", ctx=ctx, param=param)
+        return value
+
+    return check
+
+
+def _check_wh(width: int, height: int) -> tuple[int, int]:
+    from vinescout.detection.errors import ModelError, OptionError
+    from vinescout.detection.model_format import check_input_wh
+
+    try:
+        return check_input_wh([width, height], "--width/--height")
+    except ModelError as exc:
+        raise OptionError(str(exc)) from None
+
+
 def _echo_json(obj) -> None:
-    typer.echo(json.dumps(obj, indent=2))
+    typer.echo(json.dumps(obj, indent=2, allow_nan=False))
+
+
+SKIP_HELP = "skip invalid annotations and images (counted per reason) instead of refusing the dataset"
 
 
 @app.command()
 @_friendly
 def synth(
-    n: int = typer.Option(100, "--n", help="number of images"),
-    seed: int = typer.Option(0, "--seed"),
+    n: int = typer.Option(100, "--n", min=1, help="number of images"),
+    seed: int = typer.Option(0, "--seed", min=0),
     out: Path = typer.Option(..., "--out", help="output folder (images/ + annotations.json)"),
-    width: int = typer.Option(320, "--width"),
-    height: int = typer.Option(240, "--height"),
+    width: int = typer.Option(320, "--width", min=32, max=4096),
+    height: int = typer.Option(240, "--height", min=32, max=4096),
 ) -> None:
     """Synthetic beetles on vine leaves (test/demo data, not field images); COCO JSON."""
     from vinescout.detection.synth import SynthConfig, generate
@@ -51,26 +128,27 @@ def synth(
 def train(
     data: Path = typer.Option(..., "--data", help="COCO JSON / folder with annotations.json, YOLO or VOC folder"),
     out: Path = typer.Option(Path("runs/detector"), "--out"),
-    recipe: str = typer.Option("paper", "--recipe", help="paper (default: fine-tuning recipe) or demo (from scratch)"),
-    epochs: Optional[int] = typer.Option(None, "--epochs"),
-    batch_size: Optional[int] = typer.Option(None, "--batch-size"),
-    lr: Optional[float] = typer.Option(None, "--lr"),
-    seed: Optional[int] = typer.Option(None, "--seed"),
+    recipe: Recipe = typer.Option(Recipe.paper, "--recipe", help="paper (default: fine-tuning recipe) or demo (from scratch)"),
+    epochs: Optional[int] = typer.Option(None, "--epochs", min=1),
+    batch_size: Optional[int] = typer.Option(None, "--batch-size", min=2, help="images per step (at least 2: BatchNorm)"),
+    lr: Optional[float] = typer.Option(None, "--lr", callback=_number_in(0.0, lo_open=True)),
+    seed: Optional[int] = typer.Option(None, "--seed", min=0),
     device: Optional[str] = typer.Option(None, "--device", help="cpu or cuda"),
-    threads: Optional[int] = typer.Option(None, "--threads"),
+    threads: Optional[int] = typer.Option(None, "--threads", min=1),
     pretrained: Optional[Path] = typer.Option(None, "--pretrained", help="local torchvision SSDLite COCO checkpoint"),
-    val_every: Optional[int] = typer.Option(None, "--val-every"),
-    max_steps_per_epoch: Optional[int] = typer.Option(None, "--max-steps-per-epoch"),
+    val_every: Optional[int] = typer.Option(None, "--val-every", min=0),
+    max_steps_per_epoch: Optional[int] = typer.Option(None, "--max-steps-per-epoch", min=1),
     resume: bool = typer.Option(False, "--resume", help="continue from OUT/last.pt"),
+    skip_invalid: bool = typer.Option(False, "--skip-invalid", help=SKIP_HELP),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Train the detector; checkpoint each epoch, CSV log, --resume after an interruption."""
     from vinescout.detection.train import recipe as make_recipe
     from vinescout.detection.train import train as run_train
 
-    cfg = make_recipe(recipe, data=str(data), out=str(out), epochs=epochs, batch_size=batch_size, lr=lr, seed=seed,
-                      device=device, threads=threads, pretrained=str(pretrained) if pretrained else None,
-                      val_every=val_every, max_steps_per_epoch=max_steps_per_epoch)
+    cfg = make_recipe(recipe.value, data=str(data), out=str(out), epochs=epochs, batch_size=batch_size, lr=lr,
+                      seed=seed, device=device, threads=threads, pretrained=str(pretrained) if pretrained else None,
+                      val_every=val_every, max_steps_per_epoch=max_steps_per_epoch, skip_invalid=skip_invalid)
     res = run_train(cfg, resume=resume, progress=progress)
     typer.echo(json.dumps(res["final"]))
 
@@ -88,7 +166,7 @@ def info(
     """
     from vinescout.detection.model import model_info
 
-    res = model_info((width, height))
+    res = model_info(_check_wh(width, height))
     if json_out:
         _echo_json(res)
         return
@@ -102,7 +180,7 @@ def info(
 
 def _load_predictor(model: str, threads: int):
     """(predict(samples) -> predictions, classes, description) for an ONNX file, a torch
-    checkpoint or 'demo'."""
+    checkpoint or 'demo'; the description says which model runs."""
     from vinescout.detection.evaluate import predict_detector, predict_torch
     from vinescout.detection.runtime import Detector, resolve_model
 
@@ -114,19 +192,34 @@ def _load_predictor(model: str, threads: int):
 
         torch.set_num_threads(threads)
         m, classes, _ = load_trained(path)
-        return (lambda s: predict_torch(m, s)), classes, {"model": str(path), "backend": "torch_fp32"}
+        desc = {"model": str(path), "backend": "torch_fp32", "demo": False, "describe": f"{path} (torch fp32)"}
+        return (lambda s: predict_torch(m, s)), classes, desc
     det = Detector(path, threads=threads)
-    return (lambda s: predict_detector(det, s)), det.classes, {"model": str(path), "backend": f"ort_{det.precision}"}
+    desc = {"model": str(path), "backend": f"ort_{det.precision}", "demo": det.is_demo, "describe": det.describe()}
+    return (lambda s: predict_detector(det, s)), det.classes, desc
 
 
-def _samples(data: Path, split_name: str, seed: int, classes):
-    from vinescout.detection.datasets import read_dataset, split
+def _samples(data: Path, split_name: str, seed: int, classes, skip_invalid: bool):
+    from vinescout.detection.datasets import read_dataset, select_split
 
-    ds = read_dataset(data, classes=classes)
-    if split_name == "all":
-        return ds.samples, ds
-    tr, te = split(ds.samples, 0.8, seed)
-    return (tr if split_name == "train" else te), ds
+    ds = read_dataset(data, classes=classes, skip_invalid=skip_invalid)
+    return select_split(ds.samples, split_name, seed), ds
+
+
+def _require_ground_truth(samples, data: Path, split_name: str) -> None:
+    """mAP needs ground truth: without a single box it is undefined, so say so instead of printing -1."""
+    from vinescout.detection.errors import DatasetError
+
+    if not samples:
+        raise DatasetError(f"{data}: the {split_name!r} split holds no image (try --split all)")
+    if not any(len(s.boxes) for s in samples):
+        raise DatasetError(f"{data}: no ground-truth box in the {split_name!r} split ({len(samples)} images): "
+                           "mAP@0.5 is undefined; evaluate on annotated images")
+
+
+def _no_gt_notes(res: dict, data: Path) -> None:
+    for c in res.get("no_ground_truth", []):
+        typer.echo(f"note: no ground truth for class {c} in {data}: its AP is undefined (n/a, null in JSON)", err=True)
 
 
 @app.command("eval")
@@ -134,38 +227,48 @@ def _samples(data: Path, split_name: str, seed: int, classes):
 def eval_cmd(
     model: str = typer.Option("demo", "--model", help="ONNX file, torch model.pt, or 'demo' (the shipped model)"),
     data: Path = typer.Option(..., "--data", help="dataset folder or COCO JSON"),
-    split_name: str = typer.Option("all", "--split", help="all | train | test (the deterministic 80/20 split)"),
-    seed: int = typer.Option(0, "--seed", help="split seed"),
+    split_name: Split = typer.Option(Split.all, "--split", help="all | train | test (the deterministic 80/20 split)"),
+    seed: int = typer.Option(0, "--seed", min=0, help="split seed"),
     out: Optional[Path] = typer.Option(None, "--out", help="folder for eval.json, table4.txt, PR and confusion plots"),
-    threads: int = typer.Option(2, "--threads"),
+    threads: int = typer.Option(2, "--threads", min=1),
+    skip_invalid: bool = typer.Option(False, "--skip-invalid", help=SKIP_HELP),
     json_out: bool = typer.Option(False, "--json"),
 ) -> None:
     """COCO mAP@0.5 overall, per class and per relative box size (paper Table 4 layout)."""
     from vinescout.detection.classes import CLASSES
+    from vinescout.detection.datasets import summarize
     from vinescout.detection.evaluate import coco_map, confusion_matrix
     from vinescout.detection.report import table4
     from vinescout.detection.train import run_metadata
 
     predict, classes, desc = _load_predictor(model, threads)
-    samples, _ = _samples(data, split_name, seed, classes or CLASSES)
+    samples, ds = _samples(data, split_name.value, seed, classes or CLASSES, skip_invalid)
+    _require_ground_truth(samples, data, split_name.value)
     preds = predict(samples)
     res = coco_map(samples, preds, classes)
     cm = confusion_matrix(samples, preds, len(classes))
+    issues = {"skipped": summarize(ds.issues), "count": len(ds.issues)}
     if out is not None:
         from vinescout.detection.plots import plot_confusion, plot_pr_curves
         from vinescout.io import atomic_write_json, atomic_write_text
 
-        meta = run_metadata({"model": desc["model"], "backend": desc["backend"], "data": str(data), "split": split_name,
-                             "seed": seed, "threads": threads})
-        atomic_write_json(out / "eval.json", {**meta, "result": res, "confusion": cm.tolist(), "classes": list(classes)})
+        meta = run_metadata({"model": desc["model"], "backend": desc["backend"], "demo_model": desc["demo"],
+                             "data": str(data), "split": split_name.value, "seed": seed, "threads": threads,
+                             "skip_invalid": skip_invalid})
+        atomic_write_json(out / "eval.json", {**meta, "result": res, "confusion": cm.tolist(), "classes": list(classes),
+                                              "data_issues": issues})
         atomic_write_text(out / "table4.txt", table4(res) + "\n")
         plot_pr_curves(res, out / "pr_curves.png")
         plot_confusion(cm, classes, out / "confusion.png")
+    _no_gt_notes(res, data)
     if json_out:
         _echo_json({"map50": res["map50"], "per_class": res["per_class"], "per_size": res["per_size"],
-                    "per_class_size": res["per_class_size"], "num_images": res["num_images"], **desc})
+                    "per_class_size": res["per_class_size"], "num_images": res["num_images"],
+                    "no_ground_truth": res["no_ground_truth"], "data_issues": issues,
+                    **{k: desc[k] for k in ("model", "backend", "demo")}})
     else:
-        typer.echo(f"{desc['backend']} {desc['model']} on {len(samples)} images: mAP@0.5 = {res['map50']:.3f}")
+        typer.echo(f"model: {desc['describe']}")
+        typer.echo(f"{desc['backend']} on {len(samples)} images of {data}: mAP@0.5 = {res['map50']:.3f}")
         typer.echo(table4(res))
 
 
@@ -175,8 +278,8 @@ def export(
     model: Path = typer.Option(..., "--model", help="trained model.pt (or last.pt)"),
     calib: Path = typer.Option(..., "--calib", help="dataset whose training split calibrates int8"),
     out: Path = typer.Option(..., "--out", help="folder for detector_{fp32,fp16,int8}.onnx"),
-    calib_n: int = typer.Option(128, "--calib-n", help="number of calibration images"),
-    seed: int = typer.Option(0, "--seed"),
+    calib_n: int = typer.Option(128, "--calib-n", min=1, help="number of calibration images"),
+    seed: int = typer.Option(0, "--seed", min=0),
     per_channel: bool = typer.Option(True, "--per-channel/--per-tensor"),
     decompose_hardswish: bool = typer.Option(True, "--decompose-hardswish/--keep-hardswish"),
     pad_depthwise: bool = typer.Option(True, "--pad-depthwise/--no-pad-depthwise",
@@ -185,19 +288,22 @@ def export(
                                           help="leading backbone blocks kept float32 in detector_int8.onnx"),
     int8_all: bool = typer.Option(True, "--int8-all/--no-int8-all",
                                   help="also write detector_int8_all.onnx (every layer int8, no padding)"),
+    skip_invalid: bool = typer.Option(False, "--skip-invalid", help=SKIP_HELP),
 ) -> None:
     """Export backbone + head to ONNX (float32), then float16 and static int8."""
     import shutil
 
     import numpy as np
 
-    from vinescout.detection.datasets import read_dataset, split
+    from vinescout.detection.errors import DatasetError
     from vinescout.detection.export import export_all
     from vinescout.detection.train import load_trained, run_metadata
     from vinescout.io import atomic_write_json
 
     m, classes, wh = load_trained(model)
-    train_s, _ = split(read_dataset(calib, classes=classes).samples, 0.8, seed)
+    train_s, _ = _samples(calib, "train", seed, classes, skip_invalid)
+    if not train_s:
+        raise DatasetError(f"{calib}: the training split holds no image to calibrate int8 with")
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(train_s), size=min(calib_n, len(train_s)), replace=False)
     images = [train_s[i].image for i in sorted(pick)]
@@ -219,16 +325,21 @@ def export(
 def predict(
     images: List[Path] = typer.Argument(..., help="image files"),
     out: Path = typer.Option(..., "--out", help="folder for the drawn images and detections.json"),
-    model: str = typer.Option("demo", "--model"),
-    score: float = typer.Option(0.4, "--score", help="score threshold"),
-    threads: int = typer.Option(2, "--threads"),
+    model: str = typer.Option("demo", "--model", help="ONNX file or 'demo' (synthetic-data weights, not for real fields)"),
+    score: float = typer.Option(0.4, "--score", callback=_number_in(0.0, 1.0), help="score threshold"),
+    threads: int = typer.Option(2, "--threads", min=1),
 ) -> None:
     """Detect beetles and draw the boxes; also writes detections.json."""
     from vinescout.detection.plots import draw_detections
     from vinescout.detection.runtime import Detector, load_image
     from vinescout.io import atomic_write_json
 
+    from vinescout.detection.images import image_size
+
     det = Detector(model, threads=threads, score_thresh=score)
+    for p in images:
+        image_size(p)  # every file is checked (exists, an image, within the pixel limit) before any output
+    typer.echo(f"model: {det.describe()}")
     results = {}
     for p in images:
         rgb = load_image(p)
@@ -236,16 +347,18 @@ def predict(
         draw_detections(rgb, d, out / f"{p.stem}_det.png")
         results[str(p)] = d.to_list()
         typer.echo(f"{p}: " + (", ".join(f"{x['class']} {x['score']:.2f}" for x in d.to_list()) or "nothing"))
-    atomic_write_json(out / "detections.json", {"model": str(det.path), "score_thresh": score, "detections": results})
+    atomic_write_json(out / "detections.json", {"model": str(det.path), "precision": det.precision,
+                                                "demo_model": det.is_demo, "score_thresh": score,
+                                                "detections": results})
 
 
 @app.command()
 @_friendly
 def bench(
     model_dir: Optional[Path] = typer.Option(None, "--model-dir", help="folder from `detect export` (default: random weights)"),
-    threads: int = typer.Option(2, "--threads"),
-    runs: int = typer.Option(50, "--runs"),
-    warmup: int = typer.Option(10, "--warmup"),
+    threads: int = typer.Option(2, "--threads", min=1),
+    runs: int = typer.Option(50, "--runs", min=1),
+    warmup: int = typer.Option(10, "--warmup", min=0),
     mode: str = typer.Option("latency", "--mode", help="latency: one frame, THREADS threads; "
                              "throughput: THREADS frames at once, one thread each"),
     json_out: bool = typer.Option(False, "--json"),
@@ -270,8 +383,9 @@ def report(
     model_dir: Path = typer.Option(..., "--model-dir", help="folder from `detect export`"),
     data: Path = typer.Option(..., "--data", help="test set"),
     out: Optional[Path] = typer.Option(None, "--out", help="folder for deploy.json and table6.txt"),
-    threads: int = typer.Option(2, "--threads"),
-    runs: int = typer.Option(50, "--runs"),
+    threads: int = typer.Option(2, "--threads", min=1),
+    runs: int = typer.Option(50, "--runs", min=1),
+    skip_invalid: bool = typer.Option(False, "--skip-invalid", help=SKIP_HELP),
     json_out: bool = typer.Option(False, "--json"),
 ) -> None:
     """Deployment table (paper Table 6 layout): weights, peak layer memory, latency, mAP.
@@ -292,7 +406,8 @@ def report(
             continue  # optional: written by `detect export` unless --no-int8-all
         det = dets[p] = Detector(f, threads=threads)
         if samples is None:
-            samples, _ = _samples(data, "all", 0, det.classes)
+            samples, _ = _samples(data, "all", 0, det.classes, skip_invalid)
+            _require_ground_truth(samples, data, "all")
         res = coco_map(samples, predict_detector(det, samples), det.classes)
         rows.append({**onnx_memory(f), "precision": p.replace("_", "-"),
                      "input": f"{det.input_wh[0]}x{det.input_wh[1]}x3", "map50": res["map50"],
@@ -312,6 +427,32 @@ def report(
         typer.echo(text)
 
 
+def _read_json(path: Path, what: str) -> dict:
+    from vinescout.detection.errors import OptionError
+
+    try:
+        obj = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise OptionError(f"{what} not found: {path}") from None
+    except (ValueError, RecursionError) as exc:
+        raise OptionError(f"{path}: {what} is not valid JSON ({type(exc).__name__})") from None
+    if not isinstance(obj, dict):
+        raise OptionError(f"{path}: {what} must be a JSON object")
+    return obj
+
+
+def _field(obj: dict, path: Path, *keys: str) -> Any:
+    """``obj[k1][k2]...``, or an error naming the file and the missing field."""
+    from vinescout.detection.errors import OptionError
+
+    cur: Any = obj
+    for depth, k in enumerate(keys):
+        if not isinstance(cur, dict) or k not in cur:
+            raise OptionError(f"{path}: field {'.'.join(keys[:depth + 1])!r} is missing (is it the right file?)")
+        cur = cur[k]
+    return cur
+
+
 @app.command()
 @_friendly
 def package(
@@ -325,29 +466,31 @@ def package(
     """Copy the int8 model as the package's demo model with its metadata JSON."""
     import csv
 
-    from vinescout.detection.runtime import DEMO_METADATA, DEMO_MODEL
+    from vinescout.detection.runtime import DEMO_METADATA, DEMO_MODEL, Detector
     from vinescout.io import atomic_write_bytes, atomic_write_json
 
     src = export_dir / "detector_int8.onnx"
-    atomic_write_bytes(out / DEMO_MODEL, src.read_bytes())
-    rep = json.loads(report_json.read_text())
-    train_meta = json.loads((run_dir / "config.json").read_text())
+    Detector(src, threads=1)  # refuse a file that the runtime would refuse
+    rep = _read_json(report_json, "the report")
+    train_meta = _read_json(run_dir / "config.json", "the training config")
     log = list(csv.DictReader((run_dir / "log.csv").open()))
     meta = {
         "note": note,
         "file": DEMO_MODEL,
         "bytes": src.stat().st_size,
-        "classes": train_meta["config"]["classes"],
-        "input_wh": train_meta["config"]["input_wh"],
-        "recipe": train_meta["config"],
-        "seed": train_meta["seed"],
-        "train_time_s": round(sum(float(r["time_s"]) for r in log), 1),
+        "classes": _field(train_meta, run_dir / "config.json", "config", "classes"),
+        "input_wh": _field(train_meta, run_dir / "config.json", "config", "input_wh"),
+        "recipe": _field(train_meta, run_dir / "config.json", "config"),
+        "seed": _field(train_meta, run_dir / "config.json", "seed"),
+        "train_time_s": round(sum(float(r.get("time_s") or 0) for r in log), 1),
         "epochs": len(log),
         "train_log": log,
-        "versions": train_meta["versions"],
-        "train_machine": train_meta["machine"],
-        "evaluation": {"data": rep["config"]["data"], "rows": rep["rows"], "machine": rep["machine"]},
-        "export": json.loads((export_dir / "export.json").read_text())["config"],
+        "versions": _field(train_meta, run_dir / "config.json", "versions"),
+        "train_machine": _field(train_meta, run_dir / "config.json", "machine"),
+        "evaluation": {"data": _field(rep, report_json, "config", "data"), "rows": _field(rep, report_json, "rows"),
+                       "machine": _field(rep, report_json, "machine")},
+        "export": _field(_read_json(export_dir / "export.json", "the export record"), export_dir / "export.json", "config"),
     }
+    atomic_write_bytes(out / DEMO_MODEL, src.read_bytes())
     atomic_write_json(out / DEMO_METADATA, meta)
     typer.echo(f"{out / DEMO_MODEL} ({meta['bytes'] / 1e6:.2f} MB), {out / DEMO_METADATA}")

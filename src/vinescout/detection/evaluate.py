@@ -4,6 +4,9 @@ confusion matrix.
 Size buckets follow the paper: box area / image area small < 10 %, medium 10-25 %,
 large > 25 %. Boxes are divided by their image's width and height before scoring (IoU is
 unchanged by that), so COCO's ``area`` ranges express the fractions directly.
+
+A cell without ground truth has no AP: it is ``None`` (JSON ``null``, "n/a" in tables),
+never pycocotools' ``-1`` placeholder, and ``no_ground_truth`` lists the classes concerned.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import numpy as np
 
 from vinescout.detection.classes import CLASSES
 from vinescout.detection.datasets import Sample
+from vinescout.detection.errors import DatasetError, OptionError
 
 SIZE_RANGES: dict[str, tuple[float, float]] = {"all": (0.0, 1.0), "small": (0.0, 0.10), "medium": (0.10, 0.25), "large": (0.25, 1.0)}
 
@@ -57,29 +61,54 @@ def set_relative_params(params) -> None:
     params.maxDets = [100]
 
 
-def _ap(precision: np.ndarray) -> float:
-    """Mean over recall thresholds of the valid (>-1) precisions; -1 when there is no GT."""
+def _ap(precision: np.ndarray) -> float | None:
+    """Mean over recall thresholds of the valid (>-1) precisions; None when there is no GT."""
     valid = precision[precision > -1]
-    return float(valid.mean()) if valid.size else -1.0
+    return float(valid.mean()) if valid.size else None
+
+
+def _gt_counts(gt: dict, num_classes: int) -> np.ndarray:
+    """GT boxes per (class, size bucket), buckets inclusive at both ends as in COCOeval."""
+    counts = np.zeros((num_classes, len(SIZE_RANGES)), np.int64)
+    for a in gt["annotations"]:
+        for j, (lo, hi) in enumerate(SIZE_RANGES.values()):
+            if lo <= a["area"] <= hi:
+                counts[a["category_id"] - 1, j] += 1
+    return counts
+
+
+def _without_detections(counts: np.ndarray, classes: Sequence[str]) -> dict:
+    """AP 0 where ground truth exists (nothing was found), None where it does not."""
+    labels = list(SIZE_RANGES)
+
+    def cell(n: int) -> float | None:
+        return 0.0 if n else None
+
+    return {"map50": cell(int(counts[:, 0].sum())), "per_class": {c: cell(counts[k, 0]) for k, c in enumerate(classes)},
+            "per_size": {lbl: cell(int(counts[:, a].sum())) for a, lbl in enumerate(labels) if lbl != "all"},
+            "per_class_size": {c: {lbl: cell(counts[k, a]) for a, lbl in enumerate(labels) if lbl != "all"}
+                               for k, c in enumerate(classes)},
+            "pr_curves": {}}
 
 
 def coco_map(samples: Sequence[Sample], preds: Sequence[Prediction], classes: Sequence[str] = CLASSES,
              backend: str = "faster") -> dict:
-    """mAP@0.5: overall, per class, per size and per class x size (-1 where no GT exists).
+    """mAP@0.5: overall, per class, per size and per class x size (None where no GT exists).
 
     ``backend``: "faster" (faster-coco-eval) or "pycocotools"; they agree, the first is faster.
     """
+    if backend not in ("faster", "pycocotools"):
+        raise OptionError(f"backend must be 'faster' or 'pycocotools', got {backend!r}")
     if len(samples) != len(preds):
-        raise ValueError(f"{len(samples)} samples but {len(preds)} predictions")
+        raise OptionError(f"{len(samples)} samples but {len(preds)} predictions")
     if not samples:
-        raise ValueError("empty dataset: nothing to evaluate")
+        raise DatasetError("empty dataset: no images to evaluate (check --split and the dataset)")
     gt, dets = coco_dicts(samples, preds, classes)
-    K = len(classes)
+    counts = _gt_counts(gt, len(classes))
+    info = {"num_images": len(samples), "num_gt": len(gt["annotations"]),
+            "no_ground_truth": [c for k, c in enumerate(classes) if counts[k, 0] == 0]}
     if not dets or not gt["annotations"]:
-        zero = 0.0 if gt["annotations"] else -1.0
-        return {"map50": zero, "per_class": {c: zero for c in classes}, "per_size": {k: zero for k in list(SIZE_RANGES)[1:]},
-                "per_class_size": {c: {k: zero for k in list(SIZE_RANGES)[1:]} for c in classes},
-                "pr_curves": {}, "num_images": len(samples), "num_gt": len(gt["annotations"])}
+        return {**_without_detections(counts, classes), **info}
     with contextlib.redirect_stdout(io.StringIO()):
         if backend == "faster":
             from faster_coco_eval import COCO
@@ -98,20 +127,21 @@ def coco_map(samples: Sequence[Sample], preds: Sequence[Prediction], classes: Se
         set_relative_params(ev.params)
         ev.evaluate()
         ev.accumulate()
-    prec = np.asarray(ev.eval["precision"])  # [T=1, R, K, A, M=1]
+    return {**_scores(np.asarray(ev.eval["precision"]), np.asarray(ev.params.recThrs), classes), **info}
+
+
+def _scores(prec: np.ndarray, rec_thrs: np.ndarray, classes: Sequence[str]) -> dict:
+    """AP cells from COCOeval's precision array [T=1, R, K, A, M=1]."""
     labels = list(SIZE_RANGES)
-    out = {
+    return {
         "map50": _ap(prec[0, :, :, 0, -1]),
         "per_class": {c: _ap(prec[0, :, k, 0, -1]) for k, c in enumerate(classes)},
         "per_size": {lbl: _ap(prec[0, :, :, a, -1]) for a, lbl in enumerate(labels) if lbl != "all"},
         "per_class_size": {c: {lbl: _ap(prec[0, :, k, a, -1]) for a, lbl in enumerate(labels) if lbl != "all"}
                            for k, c in enumerate(classes)},
-        "pr_curves": {c: {"recall": np.asarray(ev.params.recThrs).tolist(), "precision": prec[0, :, k, 0, -1].tolist()}
-                      for k, c in enumerate(classes) if K},
-        "num_images": len(samples),
-        "num_gt": len(gt["annotations"]),
+        "pr_curves": {c: {"recall": rec_thrs.tolist(), "precision": prec[0, :, k, 0, -1].tolist()}
+                      for k, c in enumerate(classes) if _ap(prec[0, :, k, 0, -1]) is not None},
     }
-    return out
 
 
 def _iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -157,7 +187,7 @@ def predict_torch(model, samples: Sequence[Sample], batch_size: int = 8, device:
     """Run the torch model (its own resize and post-processing) on samples."""
     import torch
 
-    from vinescout.detection.augment import load_rgb
+    from vinescout.detection.images import load_image
 
     model.eval().to(device)
     out: list[Prediction] = []
@@ -168,7 +198,7 @@ def predict_torch(model, samples: Sequence[Sample], batch_size: int = 8, device:
         rng = tqdm(rng, desc="eval", unit="batch")
     with torch.no_grad():
         for i in rng:
-            imgs = [torch.from_numpy(np.array(load_rgb(s.image))).permute(2, 0, 1).float().div(255).to(device)
+            imgs = [torch.from_numpy(load_image(s.image).copy()).permute(2, 0, 1).float().div(255).to(device)
                     for s in samples[i:i + batch_size]]
             for r in model(imgs):
                 out.append(Prediction(r["boxes"].cpu().numpy(), r["scores"].cpu().numpy(), r["labels"].cpu().numpy() - 1))

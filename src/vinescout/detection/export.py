@@ -3,12 +3,12 @@
 The exported graph takes ``image``: float32 (1, 3, H, W) RGB in [0, 1] and returns
 ``bbox_regression`` (1, A, 4) and ``cls_logits`` (1, A, C+1). Anchors, decoding and NMS
 are in :mod:`vinescout.detection.postprocess`. Class names and input size travel in the
-ONNX metadata so a model file is self-describing.
+ONNX metadata so a model file is self-describing (:mod:`vinescout.detection.model_format`
+holds that contract; the runtime checks it).
 """
 
 from __future__ import annotations
 
-import json
 import warnings
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -16,19 +16,25 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
+from vinescout.detection.errors import ModelError, OptionError
+from vinescout.detection.images import preprocess
+from vinescout.detection.model_format import (
+    FORMAT_TAG,
+    INPUT_NAME,
+    OUTPUT_NAMES,
+    load_proto,
+    read_spec,
+    set_metadata,
+)
 
-FORMAT_TAG = "vinescout-ssdlite-raw/1"
-INPUT_NAME = "image"
-OUTPUT_NAMES = ("bbox_regression", "cls_logits")
+__all__ = ["FORMAT_TAG", "INPUT_NAME", "OUTPUT_NAMES", "calibration_batches", "convert_fp16", "export_all",
+           "export_onnx", "quantize_int8"]
 
 
-def _set_metadata(model, classes: Sequence[str], input_wh: tuple[int, int], precision: str, **extra: str) -> None:
-    meta = {"format": FORMAT_TAG, "classes": json.dumps(list(classes)), "input_wh": json.dumps(list(input_wh)),
-            "precision": precision, **extra}
-    del model.metadata_props[:]
-    for k, v in meta.items():
-        p = model.metadata_props.add()
-        p.key, p.value = k, v
+def _source_spec(src: str | Path):
+    """The source ONNX model and its checked metadata (a hand-edited file fails here, by name)."""
+    m = load_proto(Path(src))
+    return m, read_spec(m, src)
 
 
 def _save_onnx(model, path: Path) -> Path:
@@ -61,28 +67,24 @@ def export_onnx(model, path: str | Path, classes: Sequence[str] = CLASSES, input
     from vinescout.detection.graph_rewrite import fold_input_scale
 
     fold_input_scale(m)  # exact: the normalisation's "/ std" lives in the first conv's weights
-    _set_metadata(m, classes, input_wh, "fp32")
+    set_metadata(m, classes, input_wh, "fp32")
     return _save_onnx(m, Path(path))
 
 
 def convert_fp16(src: str | Path, dst: str | Path) -> Path:
     """Weights and activations in float16, float32 input/output kept for the caller."""
-    import onnx
     from onnxconverter_common import float16
 
-    m = onnx.load(str(src))
-    meta = {p.key: p.value for p in m.metadata_props}
+    m, spec = _source_spec(src)
     with warnings.catch_warnings():  # "number truncated to 1e-07" for tiny weights: expected in fp16
         warnings.simplefilter("ignore")
         m16 = float16.convert_float_to_float16(m, keep_io_types=True)
-    _set_metadata(m16, json.loads(meta["classes"]), tuple(json.loads(meta["input_wh"])), "fp16")
+    set_metadata(m16, spec.classes, spec.input_wh, "fp16")
     return _save_onnx(m16, Path(dst))
 
 
 def calibration_batches(images: Iterable[str | Path], input_wh: tuple[int, int] = INPUT_WH) -> list[np.ndarray]:
     """Preprocessed (1, 3, H, W) arrays, exactly as the runtime prepares a frame."""
-    from vinescout.detection.runtime import preprocess
-
     return [preprocess(p, input_wh)[0] for p in images]
 
 
@@ -100,8 +102,8 @@ def stem_cut_tensor(model, blocks: int) -> str:
             return n.input[0]
     found = {int(m.group(1)) for n in model.graph.node if (m := re.search(r"/backbone/features\.0/features\.0\.(\d+)/", n.name))}
     if not found:
-        raise ValueError("the graph has no '/backbone/features.0/features.0.<k>/' nodes: not a vinescout SSDLite export")
-    raise ValueError(f"float_stem_blocks={blocks}: the backbone's first stage has blocks 0..{max(found)}, "
+        raise ModelError("the graph has no '/backbone/features.0/features.0.<k>/' nodes: not a vinescout SSDLite export")
+    raise OptionError(f"float_stem_blocks={blocks}: the backbone's first stage has blocks 0..{max(found)}, "
                      f"so at most {max(found)} can stay float")
 
 
@@ -140,10 +142,9 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
     from vinescout.detection import graph_rewrite as gr
 
     if not calib_images:
-        raise ValueError("int8 calibration needs at least one image")
-    m = onnx.load(str(src))
-    meta = {p.key: p.value for p in m.metadata_props}
-    wh = tuple(json.loads(meta["input_wh"]))
+        raise OptionError("int8 calibration needs at least one image")
+    m, spec = _source_spec(src)
+    wh = spec.input_wh
     gr.fold_input_scale(m)  # no-op for files written by export_onnx, which already folds it
     if pad_depthwise:
         gr.pad_depthwise_channels(m)
@@ -153,7 +154,7 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
     if decompose_hardswish:
         m = gr.decompose_hard_activations(m, fold_scale=fold_scale, keep=stem)
         gr.fold_constant_add_into_bias(m)
-    batches = calibration_batches(calib_images, wh)  # type: ignore[arg-type]
+    batches = calibration_batches(calib_images, wh)
 
     class _Reader(CalibrationDataReader):
         def __init__(self) -> None:
@@ -182,8 +183,7 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
                         calibrate_method={"minmax": CalibrationMethod.MinMax, "entropy": CalibrationMethod.Entropy,
                                           "percentile": CalibrationMethod.Percentile}[calibrate_method])
         q = onnx.load(str(out))
-    _set_metadata(q, json.loads(meta["classes"]), wh, "int8",  # type: ignore[arg-type]
-                  float_stem_blocks=str(int(float_stem_blocks)))
+    set_metadata(q, spec.classes, wh, "int8", float_stem_blocks=str(int(float_stem_blocks)))
     return _save_onnx(q, Path(dst))
 
 

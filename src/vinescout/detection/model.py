@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
+from vinescout.detection.errors import ModelError
 
 COCO_NUM_CLASSES = 91  # torchvision's COCO label space, background included
 
@@ -38,7 +39,8 @@ def build_model(
         try:
             model.load_state_dict(state)
         except RuntimeError as exc:
-            raise ValueError(f"{pretrained}: not a torchvision SSDLite-MobileNetV3 COCO checkpoint ({exc})") from exc
+            first = str(exc).strip().splitlines()[0]
+            raise ModelError(f"{pretrained}: not a torchvision SSDLite-MobileNetV3 COCO checkpoint ({first})") from None
         if num_classes + 1 != COCO_NUM_CLASSES:
             _reset_class_head(model, num_classes + 1, input_wh)
     set_input_size(model, input_wh)
@@ -58,24 +60,24 @@ def load_torch_file(path: str | Path, map_location: str = "cpu") -> object:
 
     A ``.pt`` file is a pickle, and an unrestricted unpickler executes whatever callables
     it names. ``weights_only=True`` restricts it to tensors and plain containers, which is
-    all a vinescout checkpoint holds; anything else is refused with a clear error.
+    all a vinescout checkpoint holds; anything else is refused with a :class:`ModelError`.
     """
     import pickle
 
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
+        raise ModelError(f"checkpoint not found: {path}")
     try:
         return torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as exc:
         first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-        raise ValueError(
+        raise ModelError(
             f"{path}: refused to load: the file holds Python objects other than tensors and plain "
             f"data, which could run code when unpickled ({first}). Only weights-only checkpoints "
             "(as `vinescout detect train` writes) are accepted."
         ) from None
     except Exception as exc:
-        raise ValueError(f"{path}: not a readable torch checkpoint ({type(exc).__name__}: {exc})") from None
+        raise ModelError(f"{path}: not a readable torch checkpoint ({type(exc).__name__}: {exc})") from None
 
 
 def load_checkpoint_state(path: str | Path) -> dict[str, torch.Tensor]:
@@ -84,7 +86,7 @@ def load_checkpoint_state(path: str | Path) -> dict[str, torch.Tensor]:
     if isinstance(obj, dict) and "model" in obj and isinstance(obj["model"], dict):
         obj = obj["model"]
     if not isinstance(obj, dict):
-        raise ValueError(f"{path}: expected a state dict, got {type(obj).__name__}")
+        raise ModelError(f"{path}: expected a state dict, got {type(obj).__name__}")
     return obj
 
 

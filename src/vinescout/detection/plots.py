@@ -29,13 +29,14 @@ def plot_pr_curves(result: Mapping, path: str | Path) -> Path:
     for cls, curve in result.get("pr_curves", {}).items():
         p = np.asarray(curve["precision"], float)
         r = np.asarray(curve["recall"], float)
-        ok = p > -1
+        ok = p > -1  # pycocotools marks recall levels without ground truth with -1
         ax.plot(r[ok], p[ok], label=f"{DISPLAY_NAMES.get(cls, cls)} (AP50 {result['per_class'][cls]:.2f})")
     ax.set_xlabel("recall")
     ax.set_ylabel("precision")
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1.02)
-    ax.set_title(f"PR at IoU 0.5, mAP50 {result['map50']:.3f}")
+    m = result["map50"]
+    ax.set_title(f"PR at IoU 0.5, mAP50 {'n/a (no ground truth)' if m is None else f'{m:.3f}'}")
     ax.legend(loc="lower left", fontsize=8)
     out = _save_fig(fig, Path(path))
     plt.close(fig)

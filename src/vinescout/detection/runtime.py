@@ -1,32 +1,44 @@
 """The detector the mission calls: an exported ONNX model on ONNX Runtime, numpy
-post-processing, no torch needed."""
+post-processing, no torch needed.
+
+A model file is checked against :mod:`vinescout.detection.model_format` (names, metadata,
+declared sizes within the documented limits) before ONNX Runtime allocates anything for it.
+"""
 
 from __future__ import annotations
 
-import json
+import hashlib
+import math
+import numbers
 import os
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Sequence, Union
+from typing import Sequence
 
 import numpy as np
 
-from vinescout.detection.export import FORMAT_TAG, INPUT_NAME, OUTPUT_NAMES
+from vinescout.detection.errors import ModelError, OptionError
+from vinescout.detection.images import ImageInput, load_image, preprocess
+from vinescout.detection.model_format import (
+    INPUT_NAME,
+    OUTPUT_NAMES,
+    load_proto,
+    read_spec,
+)
 from vinescout.detection.postprocess import (
     PostprocessConfig,
     default_boxes,
     postprocess,
 )
 
-ImageInput = Union[str, os.PathLike, np.ndarray, "PIL.Image.Image"]  # noqa: F821
+__all__ = ["DEMO_METADATA", "DEMO_MODEL", "DEMO_NOTE", "Detections", "Detector", "ImageInput", "ModelError",
+           "demo_model_path", "load_image", "preprocess", "resolve_model"]
 
 DEMO_MODEL = "detector_int8.onnx"
 DEMO_METADATA = "detector_int8.json"
-
-
-class ModelError(ValueError):
-    """A model file that is missing, unreadable or not one of ours."""
+DEMO_NOTE = "the shipped demo model: synthetic-data weights, not for real fields"
+GRAPH_LEVELS = ("none", "basic", "extended", "all")
 
 
 def demo_model_path() -> Path:
@@ -39,6 +51,29 @@ def demo_model_path() -> Path:
 
 def resolve_model(model: str | os.PathLike) -> Path:
     return demo_model_path() if str(model) == "demo" else Path(model)
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def is_demo_model(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is the shipped demo model (the file itself or a byte-identical copy)."""
+    try:
+        demo = demo_model_path()
+    except ModelError:
+        return False
+    p = Path(path)
+    if p.resolve() == demo.resolve():
+        return True
+    return p.is_file() and p.stat().st_size == demo.stat().st_size and _sha256(p) == _sha256(demo)
+
+
+def check_threshold(name: str, value: float) -> float:
+    """A score or IoU threshold: a finite number in [0, 1], else :class:`OptionError`."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or not 0 <= value <= 1:
+        raise OptionError(f"{name} must be a number from 0 to 1, got {value!r}")
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -63,120 +98,84 @@ class Detections:
                 for b, l, s in zip(self.boxes, self.labels, self.scores)]
 
 
-def load_image(image: ImageInput) -> np.ndarray:
-    """RGB uint8 (H, W, 3) from a path, PIL image or array; clear errors for bad input."""
-    from PIL import Image, UnidentifiedImageError
-
-    if isinstance(image, (str, os.PathLike)):
-        p = Path(image)
-        if not p.is_file():
-            raise FileNotFoundError(f"image not found: {p}")
-        try:
-            with Image.open(p) as im:
-                im.load()
-                return np.asarray(im.convert("RGB"))  # grayscale / palette / RGBA files become RGB
-        except (OSError, UnidentifiedImageError, SyntaxError) as exc:
-            raise ValueError(f"{p}: not a readable image ({exc})") from exc
-    if hasattr(image, "convert") and hasattr(image, "size"):
-        return np.asarray(image.convert("RGB"))  # type: ignore[union-attr]
-    arr = np.asarray(image)
-    if arr.ndim != 3 or arr.shape[2] != 3:
-        raise ValueError(f"expected an RGB image array of shape (H, W, 3), got shape {arr.shape}")
-    if arr.shape[0] < 2 or arr.shape[1] < 2:
-        raise ValueError(f"image too small: {arr.shape}")
-    if arr.dtype == np.uint8:
-        return arr
-    if np.issubdtype(arr.dtype, np.floating):
-        if not np.isfinite(arr).all():
-            raise ValueError("image array contains NaN or inf")
-        scale = 255.0 if arr.max() <= 1.0 else 1.0
-        return np.clip(arr * scale, 0, 255).round().astype(np.uint8)
-    if np.issubdtype(arr.dtype, np.integer):
-        return np.clip(arr, 0, 255).astype(np.uint8)
-    raise ValueError(f"unsupported image dtype {arr.dtype}")
-
-
-def preprocess(image: ImageInput, input_wh: tuple[int, int]) -> tuple[np.ndarray, tuple[int, int]]:
-    """(1, 3, H, W) float32 in [0, 1] at the network size, and the original (W, H)."""
-    from PIL import Image
-
-    rgb = load_image(image)
-    h0, w0 = rgb.shape[:2]
-    w, h = input_wh
-    if (w0, h0) != (w, h):
-        rgb = np.asarray(Image.fromarray(rgb).resize((w, h), Image.BILINEAR))
-    x = np.ascontiguousarray(rgb.transpose(2, 0, 1)[None], dtype=np.float32) / 255.0
-    return x, (w0, h0)
-
-
 class Detector:
     """Beetle detector on ONNX Runtime.
 
-    ``Detector("demo")`` loads the shipped int8 model; any file written by
-    ``vinescout detect export`` works. ``detect(image)`` returns :class:`Detections`.
+    ``Detector("demo")`` loads the shipped int8 model (synthetic-data weights, not for real
+    fields); any file written by ``vinescout detect export`` works. ``detect(image)``
+    returns :class:`Detections`; :meth:`describe` says which model is in use.
     """
 
     def __init__(self, model: str | os.PathLike = "demo", threads: int | None = 2, score_thresh: float = 0.4,
                  nms_thresh: float = 0.55, providers: Sequence[str] | None = None,
                  graph_optimization: str = "all") -> None:
-        import onnx
-        import onnxruntime as ort
-
+        if threads is not None and (isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 0):
+            raise OptionError(f"threads must be a whole number >= 0 (0 or None: ONNX Runtime's default), got {threads!r}")
+        if graph_optimization not in GRAPH_LEVELS:
+            raise OptionError(f"graph_optimization must be one of {', '.join(GRAPH_LEVELS)}, got {graph_optimization!r}")
+        self.post = PostprocessConfig(score_thresh=check_threshold("score_thresh", score_thresh),
+                                      nms_thresh=check_threshold("nms_thresh", nms_thresh))
         path = resolve_model(model)
-        if not path.is_file():
-            raise ModelError(f"model file not found: {path}")
-        try:
-            proto = onnx.load(str(path), load_external_data=False)
-        except Exception as exc:
-            raise ModelError(f"{path}: not an ONNX model ({exc})") from exc
-        meta = {p.key: p.value for p in proto.metadata_props}
-        outs = [o.name for o in proto.graph.output]
-        ins = [i.name for i in proto.graph.input if i.name not in {t.name for t in proto.graph.initializer}]
-        if tuple(outs) != OUTPUT_NAMES or ins != [INPUT_NAME]:
-            raise ModelError(f"{path}: not a vinescout detector: expected input {INPUT_NAME!r} and outputs "
-                             f"{list(OUTPUT_NAMES)}, found inputs {ins} and outputs {outs}")
-        if meta.get("format") != FORMAT_TAG:
-            raise ModelError(f"{path}: missing vinescout metadata (format {meta.get('format')!r}, expected {FORMAT_TAG!r})")
+        proto = load_proto(path)
+        spec = read_spec(proto, path)  # every declared size is checked before anything is allocated
         self.path = path
-        self.classes: tuple[str, ...] = tuple(json.loads(meta["classes"]))
-        self.input_wh: tuple[int, int] = tuple(json.loads(meta["input_wh"]))  # type: ignore[assignment]
-        self.precision = meta.get("precision", "?")
-        self.post = PostprocessConfig(score_thresh=score_thresh, nms_thresh=nms_thresh)
-        so = ort.SessionOptions()
-        if threads:
-            so.intra_op_num_threads = threads
-            so.inter_op_num_threads = 1
-        so.graph_optimization_level = {"none": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
-                                       "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
-                                       "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
-                                       "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL}[graph_optimization]
-        so.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(proto.SerializeToString(), so, providers=list(providers or ["CPUExecutionProvider"]))
-        except Exception as exc:
-            raise ModelError(f"{path}: ONNX Runtime cannot load it ({exc})") from exc
+        self.classes: tuple[str, ...] = spec.classes
+        self.input_wh: tuple[int, int] = spec.input_wh
+        self.precision = spec.precision
+        self.is_demo = is_demo_model(path)
+        self.session = _session(proto, path, threads, graph_optimization, providers)
         w, h = self.input_wh
         self.anchors = default_boxes((h, w))
-        shapes = {o.name: o.shape for o in self.session.get_outputs()}
-        n_anchor = shapes["bbox_regression"][1]
-        if isinstance(n_anchor, int) and n_anchor != len(self.anchors):
-            raise ModelError(f"{path}: {n_anchor} box outputs but {len(self.anchors)} anchors at {w}x{h}")
-        n_lab = shapes["cls_logits"][2]
-        if isinstance(n_lab, int) and n_lab != len(self.classes) + 1:
-            raise ModelError(f"{path}: {n_lab} class logits but {len(self.classes)} classes + background in metadata")
+
+    def describe(self) -> str:
+        """Which model runs: its path and precision, and whether it is the shipped demo model."""
+        return f"{self.path} ({self.precision}{', ' + DEMO_NOTE if self.is_demo else ''})"
+
+    def __repr__(self) -> str:
+        return f"Detector(path={str(self.path)!r}, precision={self.precision!r}, demo={self.is_demo})"
 
     def raw(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Network outputs for a preprocessed (1, 3, H, W) batch."""
         reg, logits = self.session.run(list(OUTPUT_NAMES), {INPUT_NAME: x})
         return reg, logits
 
+    def _check_outputs(self, reg: np.ndarray, logits: np.ndarray) -> None:
+        """Shapes the metadata promised and finite values: a broken file must not pass as 'no beetles'."""
+        a, c = len(self.anchors), len(self.classes) + 1
+        if reg.shape != (1, a, 4) or logits.shape != (1, a, c):
+            raise ModelError(f"{self.path}: outputs have shapes {list(reg.shape)} and {list(logits.shape)}, "
+                             f"expected [1, {a}, 4] and [1, {a}, {c}] for its metadata")
+        if not (np.isfinite(reg).all() and np.isfinite(logits).all()):
+            raise ModelError(f"{self.path}: the network's outputs hold NaN or infinity (broken weights?)")
+
     def detect(self, image: ImageInput, score_thresh: float | None = None) -> Detections:
         x, (w0, h0) = preprocess(image, self.input_wh)
         reg, logits = self.raw(x)
-        cfg = self.post if score_thresh is None else PostprocessConfig(score_thresh=score_thresh, nms_thresh=self.post.nms_thresh)
+        self._check_outputs(reg, logits)
+        cfg = self.post if score_thresh is None else PostprocessConfig(
+            score_thresh=check_threshold("score_thresh", score_thresh), nms_thresh=self.post.nms_thresh)
         w, h = self.input_wh
         boxes, scores, labels = postprocess(reg[0], logits[0], self.anchors, (h, w), cfg)
         boxes = boxes * np.asarray([w0 / w, h0 / h, w0 / w, h0 / h], np.float32)
         return Detections(boxes.astype(np.float32), scores.astype(np.float32), labels, self.classes)
 
     __call__ = detect
+
+
+def _session(proto, path: Path, threads: int | None, graph_optimization: str, providers: Sequence[str] | None):
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    if threads:
+        so.intra_op_num_threads = threads
+        so.inter_op_num_threads = 1
+    so.graph_optimization_level = {"none": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+                                   "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+                                   "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+                                   "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL}[graph_optimization]
+    so.log_severity_level = 3
+    try:
+        return ort.InferenceSession(proto.SerializeToString(), so, providers=list(providers or ["CPUExecutionProvider"]))
+    except Exception as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelError(f"{path}: ONNX Runtime cannot load it ({first})") from None

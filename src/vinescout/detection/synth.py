@@ -22,6 +22,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageEnhance, ImageFilter
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
+from vinescout.detection.errors import OptionError
 
 _CANVAS = 240  # beetles are drawn on a square canvas this size, then scaled (anti-aliasing)
 
@@ -38,6 +39,26 @@ class SynthConfig:
     blur_prob: float = 0.3
     occlusion_prob: float = 0.25
     empty_prob: float = 0.03
+
+    MIN_SIDE = 32
+    MAX_SIDE = 4096
+
+    def __post_init__(self) -> None:
+        """Refuse sizes and fractions the generator cannot honour (a 2 px image cannot hold a 4 px beetle)."""
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not self.MIN_SIDE <= v <= self.MAX_SIDE:
+                raise OptionError(f"synthetic image {name} must be a whole number of pixels from {self.MIN_SIDE} "
+                                  f"to {self.MAX_SIDE}, got {v!r}")
+        fracs = ("min_area_frac", "max_area_frac", "blur_prob", "occlusion_prob", "empty_prob")
+        for name in fracs:
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 1:
+                raise OptionError(f"{name} must be a number from 0 to 1, got {v!r}")
+        if not 0 < self.min_area_frac <= self.max_area_frac:
+            raise OptionError(f"need 0 < min_area_frac <= max_area_frac, got {self.min_area_frac} and {self.max_area_frac}")
+        if isinstance(self.max_objects, bool) or not isinstance(self.max_objects, int) or self.max_objects < 1:
+            raise OptionError(f"max_objects must be a whole number >= 1, got {self.max_objects!r}")
 
 
 def _jitter(rng: np.random.Generator, rgb: tuple[int, int, int], amount: int = 18) -> tuple[int, int, int]:
@@ -241,8 +262,10 @@ def generate(n: int, seed: int, out_dir: str | Path, cfg: SynthConfig = SynthCon
     """
     from vinescout.io import atomic_write, atomic_write_json
 
-    if n < 0:
-        raise ValueError("n must be >= 0")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise OptionError(f"the number of images must be a whole number >= 0, got {n!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise OptionError(f"seed must be a whole number >= 0, got {seed!r}")
     out = Path(out_dir)
     (out / "images").mkdir(parents=True, exist_ok=True)
     images, anns = [], []

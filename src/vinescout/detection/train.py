@@ -12,11 +12,13 @@ import csv
 import dataclasses
 import io as _io
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
+from vinescout.detection.errors import DatasetError, ModelError, OptionError
 from vinescout.io import atomic_write, atomic_write_json, atomic_write_text
 from vinescout.provenance import git_revision, machine_info, package_versions, utc_now
 
@@ -48,6 +50,7 @@ class TrainConfig:
     max_steps_per_epoch: int | None = None  # for smoke tests
     recipe: str = "paper"
     classes: tuple[str, ...] = field(default_factory=lambda: CLASSES)
+    skip_invalid: bool = False  # skip (and count) invalid annotations instead of refusing the dataset
 
 
 RECIPES: dict[str, dict] = {
@@ -60,13 +63,60 @@ RECIPES: dict[str, dict] = {
 
 
 def recipe(name: str, **overrides) -> TrainConfig:
+    """A recipe's config with the given fields replaced (``None`` keeps the recipe's value)."""
     if name not in RECIPES:
-        raise KeyError(f"unknown recipe {name!r}; known: {', '.join(RECIPES)}")
+        raise OptionError(f"unknown recipe {name!r}; known: {', '.join(RECIPES)}")
     cfg = TrainConfig(**{**RECIPES[name], "recipe": name})
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
     for k, v in overrides.items():
+        if k not in fields:
+            raise OptionError(f"unknown training setting {k!r}; known: {', '.join(sorted(fields))}")
         if v is not None:
             setattr(cfg, k, v)
     return cfg
+
+
+def _whole(cfg: TrainConfig, name: str, lo: int, optional: bool = False) -> None:
+    v = getattr(cfg, name)
+    if optional and v is None:
+        return
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
+        raise OptionError(f"{name} must be a whole number >= {lo}, got {v!r}")
+
+
+def _real(cfg: TrainConfig, name: str, lo: float, hi: float = math.inf, lo_open: bool = False) -> None:
+    v = getattr(cfg, name)
+    ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and lo <= v <= hi
+    if not ok or (lo_open and v == lo):
+        bound = f"> {lo:g}" if lo_open else f">= {lo:g}"
+        raise OptionError(f"{name} must be a finite number {bound}" + (f" and <= {hi:g}" if hi < math.inf else "")
+                          + f", got {v!r}")
+
+
+def validate_config(cfg: TrainConfig) -> None:
+    """Refuse settings that would train nothing, crash mid-run or write a silently wrong model."""
+    from vinescout.detection.model_format import check_classes, check_input_wh
+
+    _whole(cfg, "epochs", 1)
+    _whole(cfg, "batch_size", 2)  # BatchNorm on SSDLite's 1x1 feature map needs 2 images per batch
+    _whole(cfg, "seed", 0)
+    _whole(cfg, "val_every", 0)
+    _whole(cfg, "threads", 1, optional=True)
+    _whole(cfg, "max_steps_per_epoch", 1, optional=True)
+    _real(cfg, "lr", 0.0, lo_open=True)
+    _real(cfg, "min_lr", 0.0, cfg.lr if isinstance(cfg.lr, numbers.Real) else math.inf)
+    _real(cfg, "momentum", 0.0, 1.0)
+    _real(cfg, "weight_decay", 0.0)
+    _real(cfg, "warmup_epochs", 0.0)
+    _real(cfg, "warmup_start_factor", 0.0, 1.0, lo_open=True)
+    _real(cfg, "train_frac", 0.0, 1.0, lo_open=True)
+    if cfg.optimizer not in ("sgd", "adamw"):
+        raise OptionError(f"optimizer must be 'sgd' or 'adamw', got {cfg.optimizer!r}")
+    try:
+        check_input_wh(list(cfg.input_wh), "training config")
+        check_classes(list(cfg.classes), "training config")
+    except ModelError as exc:
+        raise OptionError(str(exc)) from None
 
 
 def lr_at(step: int, steps_per_epoch: int, cfg: TrainConfig) -> float:
@@ -125,12 +175,12 @@ def check_device(device: str) -> None:
     if device == "cpu":
         return
     if m is None:
-        raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
+        raise OptionError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
     if not torch.cuda.is_available():
         build = f"CUDA {torch.version.cuda}" if torch.version.cuda else "a CPU-only build"
-        raise ValueError(f"device {device!r}: no CUDA GPU is usable here (torch {torch.__version__}, {build})")
+        raise OptionError(f"device {device!r}: no CUDA GPU is usable here (torch {torch.__version__}, {build})")
     if m.group(1) is not None and int(m.group(1)) >= torch.cuda.device_count():
-        raise ValueError(f"device {device!r}: only {torch.cuda.device_count()} CUDA device(s) here")
+        raise OptionError(f"device {device!r}: only {torch.cuda.device_count()} CUDA device(s) here")
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
@@ -138,6 +188,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     (full checkpoint), model.pt (weights), result.json."""
     import torch
 
+    validate_config(cfg)
     check_device(cfg.device)
 
     from vinescout.detection.augment import (
@@ -148,26 +199,22 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     )
     from vinescout.detection.datasets import read_dataset, split
     from vinescout.detection.evaluate import coco_map, predict_torch
-    from vinescout.detection.model import build_model, load_torch_file
+    from vinescout.detection.model import build_model
 
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
+    ds = read_dataset(cfg.data, classes=cfg.classes, skip_invalid=cfg.skip_invalid)
+    train_s, val_s = split(ds.samples, cfg.train_frac, cfg.seed)
+    _check_train_split(cfg, train_s)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    ds = read_dataset(cfg.data, classes=cfg.classes)
-    train_s, val_s = split(ds.samples, cfg.train_frac, cfg.seed)
-    if not train_s:
-        raise ValueError(f"{cfg.data}: no training images after the {cfg.train_frac:.0%} split")
-
     torch.manual_seed(cfg.seed)
     model = build_model(len(cfg.classes), tuple(cfg.input_wh), cfg.pretrained).to(cfg.device)
+    out = Path(cfg.out)  # created only once the data and the starting weights are known to be usable
+    out.mkdir(parents=True, exist_ok=True)
     params = [p for p in model.parameters() if p.requires_grad]
     if cfg.optimizer == "sgd":
         opt = torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
-    elif cfg.optimizer == "adamw":
-        opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     else:
-        raise ValueError(f"unknown optimizer {cfg.optimizer!r} (sgd, adamw)")
+        opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
 
     train_set = DetectionDataset(train_s, train_transforms(tuple(cfg.input_wh)) if cfg.augment else eval_transforms(tuple(cfg.input_wh)))
     spe = math.ceil(len(train_set) / cfg.batch_size)
@@ -179,18 +226,13 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     start_epoch, log = 0, []
     ckpt_path = out / "last.pt"
     if resume and ckpt_path.exists():
-        ck = load_torch_file(ckpt_path, map_location=cfg.device)
-        if not isinstance(ck, dict) or not {"model", "optimizer", "epoch"} <= set(ck):
-            raise ValueError(f"{ckpt_path}: not a vinescout training checkpoint (needs model, optimizer, epoch)")
-        try:
-            model.load_state_dict(ck["model"])
-        except RuntimeError as exc:
-            raise ValueError(f"{ckpt_path}: checkpoint does not fit this model ({str(exc).splitlines()[0]})") from None
-        opt.load_state_dict(ck["optimizer"])
-        start_epoch = int(ck["epoch"])
-        log = [r for r in _read_csv(out / "log.csv") if int(r["epoch"]) <= start_epoch]
+        start_epoch = _resume(ckpt_path, model, opt, cfg.device)
+        log = [r for r in _read_csv(out / "log.csv") if str(r.get("epoch", "")).isdigit() and int(r["epoch"]) <= start_epoch]
+    from vinescout.detection.datasets import summarize
+
     meta = run_metadata(cfg)
-    meta.update({"num_train": len(train_s), "num_val": len(val_s), "data_issues": [str(i) for i in ds.issues[:200]]})
+    meta.update({"num_train": len(train_s), "num_val": len(val_s), "data_issues": [str(i) for i in ds.issues[:200]],
+                 "data_issue_counts": summarize(ds.issues)})
     atomic_write_json(out / "config.json", meta)
 
     for epoch in range(start_epoch, cfg.epochs):
@@ -246,25 +288,55 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     return result
 
 
+def _check_train_split(cfg: TrainConfig, train_s: list) -> None:
+    """At least two images (one batch that BatchNorm accepts) and at least one box to learn from."""
+    if len(train_s) < 2:
+        raise DatasetError(f"{cfg.data}: {len(train_s)} training image(s) after the {cfg.train_frac:.0%} split; "
+                           "training needs at least 2 (add images)")
+    if not any(len(s.boxes) for s in train_s):
+        raise DatasetError(f"{cfg.data}: the training split holds no annotated box: nothing to learn")
+
+
+def _resume(ckpt_path: Path, model, opt, device: str) -> int:
+    """Load model and optimizer state from a training checkpoint; the epoch it ended."""
+    from vinescout.detection.model import load_torch_file
+
+    ck = load_torch_file(ckpt_path, map_location=device)
+    if not isinstance(ck, dict) or not {"model", "optimizer", "epoch"} <= set(ck):
+        raise ModelError(f"{ckpt_path}: not a vinescout training checkpoint (needs model, optimizer, epoch)")
+    epoch = ck["epoch"]
+    if isinstance(epoch, bool) or not isinstance(epoch, int) or epoch < 0:
+        raise ModelError(f"{ckpt_path}: 'epoch' must be a whole number >= 0, got {epoch!r}")
+    try:
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+    except (RuntimeError, ValueError, KeyError, TypeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelError(f"{ckpt_path}: checkpoint does not fit this model and optimizer ({first}); "
+                         "resume with the recipe it was trained with, or start afresh without --resume") from None
+    return epoch
+
+
 def load_trained(path: str | Path, device: str = "cpu"):
     """A torch model from ``model.pt`` or ``last.pt`` (classes/input size from the file)."""
     import torch
 
     from vinescout.detection.model import build_model, load_torch_file
+    from vinescout.detection.model_format import check_classes, check_input_wh
 
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"model file not found: {path}")
+        raise ModelError(f"model file not found: {path}")
     ck = load_torch_file(path, map_location=device)
-    if not isinstance(ck, dict) or "model" not in ck:
-        raise ValueError(f"{path}: not a vinescout checkpoint (no 'model' entry)")
-    cfg = ck.get("config", {})
-    classes = tuple(ck.get("classes") or cfg.get("classes") or CLASSES)
-    wh = tuple(ck.get("input_wh") or cfg.get("input_wh") or INPUT_WH)
-    model = build_model(len(classes), wh)  # type: ignore[arg-type]
+    if not isinstance(ck, dict) or not isinstance(ck.get("model"), dict):
+        raise ModelError(f"{path}: not a vinescout checkpoint (no 'model' state dict)")
+    cfg = ck.get("config") if isinstance(ck.get("config"), dict) else {}
+    classes = check_classes(ck.get("classes") or cfg.get("classes") or CLASSES, f"{path}: checkpoint")
+    wh = check_input_wh(ck.get("input_wh") or cfg.get("input_wh") or INPUT_WH, f"{path}: checkpoint")
+    model = build_model(len(classes), wh)
     try:
         model.load_state_dict(ck["model"])
-    except RuntimeError as exc:
-        raise ValueError(f"{path}: checkpoint does not fit the detector for {len(classes)} classes "
+    except (RuntimeError, TypeError, AttributeError) as exc:
+        raise ModelError(f"{path}: checkpoint does not fit the detector for {len(classes)} classes "
                          f"({str(exc).splitlines()[0]})") from None
     return model.eval(), classes, wh
