@@ -245,7 +245,10 @@ def test_accepts_float32_and_nested_lists() -> None:
 
 
 def test_warmup_returns_seconds() -> None:
-    assert warmup() >= 0.0
+    from vinescout.planning import _astar_kernel
+
+    t = warmup()
+    assert t >= 0.0 and _astar_kernel.search.signatures  # compiled (or loaded from the cache)
 
 
 # ---------------------------------------------------------------- bad input

@@ -40,7 +40,12 @@ def test_monotonic_in_distance_and_size():
 def test_broadcasting_and_validation():
     v = max_detectable_speed(np.array([0.2, 0.4, 0.6])[:, None], np.array([0.1, 0.3]))
     assert v.shape == (3, 2)
-    assert np.isscalar(float(max_detectable_speed(0.3, 0.1)))
+    # v = f (2 d tan(63 deg / 2) + O): 15 * (0.6 tan 31.5 deg + 0.1), element by element
+    assert float(max_detectable_speed(0.3, 0.1)) == pytest.approx(15 * (0.6 * np.tan(np.radians(31.5)) + 0.1), rel=1e-3)
+    for (i, j), x in np.ndenumerate(v):
+        assert x == pytest.approx(float(max_detectable_speed([0.2, 0.4, 0.6][i], [0.1, 0.3][j])))
+    with pytest.raises(ValueError, match="finite"):
+        max_detectable_speed(np.nan, 0.1)
     with pytest.raises(ValueError):
         max_detectable_speed(-0.1, 0.1)
     with pytest.raises(ValueError):

@@ -70,6 +70,8 @@ def max_detectable_speed(
     """
     d = np.asarray(distance, dtype=float)
     o = np.asarray(object_side, dtype=float)
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(o))):
+        raise ValueError("distance and object_side must be finite")
     if np.any(d < 0) or np.any(o < 0):
         raise ValueError("distance and object_side must be >= 0")
     if n_frames < 1:
