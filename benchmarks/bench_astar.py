@@ -38,7 +38,7 @@ import numpy as np
 from vinescout.grid import CellClass, safety_ring
 from vinescout.planning.astar import astar, effective_branching_factor, warmup
 from vinescout.planning.costs import cell_costs
-from vinescout.planning.local_fixtures import FIXTURES
+from vinescout.sensing.local_fixtures import FIXTURES
 from vinescout.world.barrels import place_barrels
 from vinescout.world.raster import rasterize, world_grid
 from vinescout.world.vineyard import generate_vineyard

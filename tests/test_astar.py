@@ -17,7 +17,7 @@ from scipy.spatial import ConvexHull
 from vinescout.grid import CellClass
 from vinescout.planning.astar import AStarResult, astar, effective_branching_factor, warmup
 from vinescout.planning.costs import cell_costs
-from vinescout.planning.local_fixtures import FIXTURES, START, fixture_map, fixture
+from vinescout.sensing.local_fixtures import FIXTURES, START, fixture_map, fixture
 
 INF = math.inf
 SETTINGS = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from vinescout.grid import CellClass
-from vinescout.planning.local_fixtures import FIXTURES, START, Fixture, fixture_map
+from vinescout.sensing.local_fixtures import FIXTURES, START, Fixture, fixture_map
 from vinescout.sensing.localmap import LocalMapSpec
 
 needs_navground = pytest.mark.skipif(importlib.util.find_spec("navground") is None, reason="needs navground")

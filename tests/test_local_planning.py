@@ -8,7 +8,7 @@ from vinescout.geometry import Pose, body_to_world
 from vinescout.grid import CellClass, GridSpec
 from vinescout.grid import local_source_cell as source_cell
 from vinescout.planning.local import path_blocked, project_destination, replan
-from vinescout.planning.local_fixtures import FIXTURES
+from vinescout.sensing.local_fixtures import FIXTURES
 
 
 @dataclass(frozen=True)

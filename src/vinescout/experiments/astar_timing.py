@@ -12,7 +12,7 @@ import time
 
 from vinescout.planning.astar import astar, effective_branching_factor, warmup
 from vinescout.planning.costs import cell_costs
-from vinescout.planning.local_fixtures import FIXTURES
+from vinescout.sensing.local_fixtures import FIXTURES
 
 
 def astar_timing(repeats: int = 200) -> list[dict]:

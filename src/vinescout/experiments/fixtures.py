@@ -25,7 +25,7 @@ from vinescout.geometry import Pose, wrap_angle
 from vinescout.grid import GridSpec
 from vinescout.planning.astar import astar, effective_branching_factor
 from vinescout.planning.costs import cell_costs
-from vinescout.planning.local_fixtures import FIXTURES, Fixture
+from vinescout.sensing.local_fixtures import FIXTURES, Fixture
 from vinescout.sensing.localmap import LocalMap, LocalMapSpec
 from vinescout.sensing.tof import RayScene, ToFSensor, ToFSpec
 from vinescout.sim.planners.reactive import HLParams, frame_segments, hl_velocity, make_behavior
