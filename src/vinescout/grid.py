@@ -1,4 +1,4 @@
-"""Metric <-> cell conversions for every grid in the project (one place, per DESIGN).
+"""Metric <-> cell conversions for every grid in the project (one place: docs/architecture.md, "Conventions").
 
 Grids are numpy arrays indexed ``[row, col]``; row 0 is the lowest y, col 0 the lowest x.
 A cell ``(r, c)`` covers ``[x0 + c*cell, x0 + (c+1)*cell) x [y0 + r*cell, y0 + (r+1)*cell)``.

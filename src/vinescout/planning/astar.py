@@ -1,6 +1,6 @@
 """A* on an 8-connected cost grid: the planner behind local replanning and global routing.
 
-Semantics (DESIGN "Conventions"): moving from a cell to one of its 8 neighbours costs the
+Semantics (docs/architecture.md, "Conventions"): moving from a cell to one of its 8 neighbours costs the
 step length in cells (1 or sqrt(2)) plus ``cell_cost`` of the cell entered; ``inf`` cells
 are not traversable and a diagonal step needs both orthogonal neighbours finite (no
 corner cutting). Metric S is ``cell_costs(classes, "S")`` (zeros, inf obstacles), metric W

@@ -6,7 +6,7 @@ picture is not available, so these are five plausible stand-ins of the kind it d
 non-uniform, non-convex, some filling most of the sensor's field of view. They are what
 tests and benchmarks plan on, so they are built deterministically from plain geometry.
 
-Body-frame convention (DESIGN): the drone sits in cell (20, 0) — row 20, col 0 — looking
+Body-frame convention (docs/architecture.md): the drone sits in cell (20, 0) — row 20, col 0 — looking
 toward increasing col; the destination is on the far edge. Every map carries the classes
 of paper Table 2: obstacle; safety (within 2 cells, Chebyshev, of an obstacle); the global
 path (the straight row-20 line, where not obstacle or safety); free (inside the ToF's 45
