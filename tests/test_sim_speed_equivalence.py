@@ -37,7 +37,7 @@ from vinescout.sensing.tof import (
     cast_fan,
 )
 from vinescout.sim.backends.kinematic import FootprintChecker, KinematicBackend
-from vinescout.sim.tracker import CORNER_SPAN, RouteTracker, corner_speed
+from vinescout.sim.tracker import RouteTracker, carrot, turn_speed
 from vinescout.sim.types import DroneState, EpisodeConfig, VelocityCommand
 
 DATA = Path(__file__).parent / "data"
@@ -469,19 +469,11 @@ class RouteTrackerNp:
 
     def command(self, state):
         self._project(state.x, state.y)
-        cx, cy, cyaw = self._point(self.progress + self.lookahead)
+        cx, cy, cyaw = carrot(self._point, self.progress, self.lookahead, self.length, state.x, state.y)
         dx, dy = cx - state.x, cy - state.y
         dist = math.hypot(dx, dy)
-        ahead = self.lookahead
-        while dist < 0.5 * self.lookahead and self.progress + ahead < self.length:
-            ahead += self.lookahead  # the route folds back (a spike to a waypoint): look further
-            cx, cy, cyaw = self._point(self.progress + ahead)
-            dx, dy = cx - state.x, cy - state.y
-            dist = math.hypot(dx, dy)
         speed = min(self.cruise, self.gain * (self.length - self.progress + dist))
-        s0 = self.progress
-        speed = min(speed, corner_speed(self._point(s0), self._point(s0 + CORNER_SPAN),
-                                        self._point(s0 + 2 * CORNER_SPAN), self.cruise))
+        speed = min(speed, turn_speed(self._point, self.progress, self.cruise))
         yaw = cyaw
         if dist > 1e-3:
             travel = math.atan2(dy, dx)

@@ -393,13 +393,15 @@ def replaced(doc: Any, path: tuple, value: Any) -> Any:
     return doc
 
 
-def read_or_clear_error(obj: Any) -> None:
+def read_or_clear_error(obj: Any) -> str:
+    """'world' when the document reads as one, else the GeoJSONError's message (any other
+    exception propagates and fails the test)."""
     try:
         world, extras = parse_geojson(obj, "fuzz.geojson")
     except GeoJSONError as e:
-        assert str(e).startswith("fuzz.geojson"), str(e)
-        return
+        return str(e)
     assert isinstance(world, World) and isinstance(extras, list)
+    return "world"
 
 
 @pytest.mark.parametrize("path", FUZZ_PATHS, ids=lambda p: "/".join(map(str, p)) or "root")
@@ -407,13 +409,15 @@ def read_or_clear_error(obj: Any) -> None:
                                                                 HealthCheck.function_scoped_fixture])
 @given(value=IN_MEMORY)
 def test_any_value_anywhere_in_a_world_gives_a_world_or_geojson_error(path: tuple, value: Any) -> None:
-    read_or_clear_error(replaced(FUZZ, path, value))
+    outcome = read_or_clear_error(replaced(FUZZ, path, value))
+    assert outcome == "world" or outcome.startswith("fuzz.geojson"), outcome
 
 
 @settings(max_examples=40, deadline=None)
 @given(doc=JSON_VALUES)
 def test_arbitrary_json_gives_geojson_error(doc: Any) -> None:
-    read_or_clear_error(doc)
+    outcome = read_or_clear_error(doc)
+    assert outcome == "world" or outcome.startswith("fuzz.geojson"), outcome
 
 
 @settings(max_examples=40, deadline=None)

@@ -53,6 +53,22 @@ def corner_speed(p0: tuple, p1: tuple, p2: tuple, cruise: float) -> float:
     return cruise * max(CORNER_FLOOR, c)
 
 
+def turn_speed(point, progress: float, cruise: float) -> float:
+    """``corner_speed`` of the route's turn over the next two ``CORNER_SPAN``s."""
+    return corner_speed(point(progress), point(progress + CORNER_SPAN), point(progress + 2 * CORNER_SPAN), cruise)
+
+
+def carrot(point, progress: float, lookahead: float, length: float, x: float, y: float) -> tuple:
+    """(x, y, yaw) of the pursuit point ``lookahead`` along the route from ``progress``; where
+    the route folds back (a spike to a waypoint) so that it lies on the drone, further on."""
+    ahead = lookahead
+    cx, cy, cyaw = point(progress + ahead)
+    while math.hypot(cx - x, cy - y) < 0.5 * lookahead and progress + ahead < length:
+        ahead += lookahead
+        cx, cy, cyaw = point(progress + ahead)
+    return cx, cy, cyaw
+
+
 class RouteTracker:
     def __init__(self, route: np.ndarray, cruise_speed: float, lookahead: float, gain: float = 2.0) -> None:
         r = np.asarray(route, dtype=float)
@@ -100,20 +116,12 @@ class RouteTracker:
     def command(self, state: DroneState) -> VelocityCommand:
         x, y = state.x, state.y
         self._project(x, y)
-        cx, cy, cyaw = self._point(self.progress + self.lookahead)
+        cx, cy, cyaw = carrot(self._point, self.progress, self.lookahead, self.length, x, y)
         dx, dy = cx - x, cy - y
         dist = math.hypot(dx, dy)
-        ahead = self.lookahead
-        while dist < 0.5 * self.lookahead and self.progress + ahead < self.length:
-            ahead += self.lookahead  # the route folds back (a spike to a waypoint): look further
-            cx, cy, cyaw = self._point(self.progress + ahead)
-            dx, dy = cx - x, cy - y
-            dist = math.hypot(dx, dy)
         # cruise, then a proportional approach to the end of the route, slower into turns
         speed = min(self.cruise, self.gain * (self.length - self.progress + dist))
-        s0 = self.progress
-        speed = min(speed, corner_speed(self._point(s0), self._point(s0 + CORNER_SPAN),
-                                        self._point(s0 + 2 * CORNER_SPAN), self.cruise))
+        speed = min(speed, turn_speed(self._point, self.progress, self.cruise))
         yaw = cyaw
         if dist > 1e-3:
             travel = math.atan2(dy, dx)

@@ -84,10 +84,17 @@ class LocalAStarPlanner:
 
     def update(self, obs: Observation) -> PlanResult:
         if obs.frame is None:
-            if obs.route_done and self.mode == "detour":
-                return self._rejoin(obs)
-            return KEEP
-        lm = self.local_map(obs)
+            return self._between_frames(obs)
+        return self._navigate(obs, self.local_map(obs))
+
+    def _between_frames(self, obs: Observation) -> PlanResult:
+        """No new frame: rejoin the global path when a detour has been flown."""
+        if obs.route_done and self.mode == "detour":
+            return self._rejoin(obs)
+        return KEEP
+
+    def _navigate(self, obs: Observation, lm: LocalMap) -> PlanResult:
+        """The paper's rule on a fresh map: replan when an obstacle lies on the route."""
         if self.mode == "hold":
             return self._detour(obs, lm)
         if obs.route_done and self.mode == "detour":

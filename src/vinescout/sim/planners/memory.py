@@ -32,7 +32,7 @@ from vinescout.planning.astar import astar
 from vinescout.planning.costs import cell_costs
 from vinescout.sensing.localmap import LocalMap, build_local_map, local_map_from_frame
 from vinescout.sensing.tof import RayScene, ToFSensor
-from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus, register_planner
+from vinescout.sim.planners.base import MissionInfo, Observation, PlanResult, PlanStatus, register_planner
 from vinescout.sim.planners.local_astar import LocalAStarPlanner
 from vinescout.world.raster import rasterize
 
@@ -302,9 +302,7 @@ class MemoryPlanner(LocalAStarPlanner):
 
     def update(self, obs: Observation) -> PlanResult:
         if obs.frame is None:
-            if obs.route_done and self.mode == "detour":
-                return self._rejoin(obs)
-            return KEEP
+            return self._between_frames(obs)
         lm = self.local_map(obs)
         if self.recovery_phase == "turn":
             return self._recovery_step(obs, lm) if obs.route_done else PlanResult(PlanStatus.KEEP, local_map=lm)
@@ -317,17 +315,3 @@ class MemoryPlanner(LocalAStarPlanner):
                 return self._global_replan(obs, lm)
             return PlanResult(PlanStatus.GIVE_UP, kind="stuck", info={"next_waypoint": obs.next_waypoint})
         return self._navigate(obs, lm)
-
-    def _navigate(self, obs: Observation, lm: LocalMap) -> PlanResult:
-        from vinescout.geometry import polyline_window
-        from vinescout.planning.local import path_blocked
-
-        if self.mode == "hold":
-            return self._detour(obs, lm)
-        if obs.route_done and self.mode == "detour":
-            return self._rejoin(obs)
-        ahead = polyline_window(obs.route, obs.route_progress, self.window_m, obs.route_along)
-        if path_blocked(lm, ahead):
-            return self._detour(obs, lm)
-        return PlanResult(PlanStatus.KEEP, local_map=lm)
-
