@@ -204,3 +204,18 @@ def test_the_geofence_follows_a_concave_field():
     assert field.buffer(1.0).exterior.distance(__import__("shapely").Point(x, y)) < 0.05
     box = run_episode(World((0.0, 0.0, 10.0, 10.0)), plan, "B", seed=0)
     assert box.end_reason is EndReason.COMPLETE
+
+
+def test_a_finished_detour_is_left_at_once_not_at_the_next_frame():
+    """Between frames the loop calls the planner when a route ends (up to 50 Hz), so W
+    rejoins the global path in the control step its detour ends."""
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    r = run_episode(aisle_world(barrels=((5.0, 1.85),)), plan, "W", seed=0)
+    frame_steps, t, k = set(), 0.0, 0
+    while t < r.flight_time_s + 1:  # the loop's 15 Hz frame schedule on its 50 Hz steps
+        if k * 0.02 >= t - 1e-9:
+            frame_steps.add(k)
+            t += 1 / 15
+        k += 1
+    rejoins = [round(e.t / 0.02) for e in r.events if e.kind == "replan" and e.info.get("route") == "rejoin"]
+    assert rejoins and any(s not in frame_steps for s in rejoins)
