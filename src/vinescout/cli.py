@@ -441,3 +441,89 @@ def tractor(
                f"{s['tractor_hours']:.2f} h at {speed:g} m/s against {s['full_coverage_hours']:.2f} h for the full "
                f"pass (saves {s['saved_hours']:.2f} h); route {', '.join(f'{x:.0f}' for x in s['route_length_m'])} m")
     _wrote(paths)
+
+
+_MISSION_OPTIONS = {"drones": "--drones", "hotspots": "--hotspots", "seed": "--seed", "planner": "--planner",
+                    "backend": "--backend", "barrel_percent": "--barrels", "model": "--model"}
+
+
+@app.command()
+def mission(
+    world: Optional[Path] = typer.Option(None, "--world", help="The field as GeoJSON (a vinescout world in local "
+                                         "metres, or a WGS84 field as QGIS writes it; rows are planted along its "
+                                         "longest side when it has none). Default: the built-in 200x200 m "
+                                         "vineyard of 5x5 blocks."),
+    drones: Optional[int] = typer.Option(None, "--drones", help="Drones in the fleet (default: one per area); "
+                                         "areas are assigned to minimise the longest flight."),
+    hotspots: Optional[int] = typer.Option(None, "--hotspots", help="Infested vine plants to draw (default 20)."),
+    model: Optional[str] = typer.Option(None, "--model", help="Detector: an ONNX file from `vinescout detect "
+                                        "export` (default: the shipped demo model)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the barrels, pests, sensor noise and frames "
+                                       "(default 0)."),
+    barrels: Optional[float] = _float(None, help="Area covered by random 1 m^2 barrels, in % (default 2)."),
+    planner: Optional[str] = typer.Option(None, help="Local planner of the drones (default W)."),
+    backend: Optional[str] = typer.Option(None, help="Drone backend: kinematic (default) or mujoco."),
+    origin: Optional[str] = typer.Option(None, "--origin", help="LAT,LON of the field's local origin: GeoJSON "
+                                         "outputs in WGS84 longitude/latitude."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML file with every other setting (see "
+                                          "docs/mission.md)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: local "
+                                            "processes)."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: one per CPU)."),
+    out: Path = _out("out/mission"),
+    as_json: bool = typer.Option(False, "--json", help="Print the report's numbers as JSON."),
+) -> None:
+    """The whole system: drones explore the field in the closed loop with cameras and the
+    detector, detections become a hotspot map, and the tractor's route through the
+    hotspots is planned. Writes report.json, hotspots.geojson, tractor_route.geojson,
+    drone_paths.geojson, mission.png and the viewer's data to OUT."""
+    import dataclasses
+
+    from vinescout.mission.config import load_config
+    from vinescout.mission.output import write_mission
+    from vinescout.mission.run import MissionConfig, prepare_world, run_mission
+    from vinescout.provenance import run_record
+    from vinescout.sim.backends.base import BACKENDS
+    from vinescout.sim.planners.base import PLANNERS
+
+    if workers is not None and workers < 1:
+        raise VinescoutError(f"--workers must be >= 1, got {workers}")
+    with naming_options(_MISSION_OPTIONS):
+        cfg = load_config(config) if config is not None else MissionConfig()
+        changes: dict[str, Any] = {}
+        for key, value in (("drones", drones), ("seed", seed), ("planner", planner), ("backend", backend),
+                           ("barrel_percent", barrels)):
+            if value is not None:
+                changes[key] = value
+        if hotspots is not None:
+            changes["pests"] = dataclasses.replace(cfg.pests, hotspots=hotspots)
+        if model is not None:
+            changes["detection"] = dataclasses.replace(cfg.detection, model=model)
+        cfg = dataclasses.replace(cfg, **changes)
+        _known("--planner", "planner", cfg.planner, PLANNERS.names())
+        _known("--backend", "backend", cfg.backend, BACKENDS.names())
+        field, notes = prepare_world(world, origin, cfg.layout)
+
+        def log(line: str) -> None:
+            if not as_json:
+                typer.echo(line, err=True)
+
+        result = run_mission(cfg, field, scheduler=scheduler, workers=workers, progress=not as_json, log=log)
+    record = run_record(cfg, packages=("numpy", "shapely", "onnxruntime", "ortools"),
+                        inputs={"world": world, "config": config})
+    paths = write_mission(out, result, record)
+    r = result.report
+    if as_json:
+        typer.echo(json.dumps({k: v for k, v in r.items() if k not in ("per_area", "tractor")}, indent=2))
+        return
+    typer.echo(f"areas {r['areas']}, drones {r['drones']}, sorties {r['sorties']}: waypoints reached "
+               f"{r['waypoints_reached_pct']:.1f} %, collisions {r['collisions']}, unexplored waypoints "
+               f"{r['unexplored_waypoints']}")
+    typer.echo(f"hotspots: {r['hotspots_true']} true, {r['hotspots_found']} found (recall {r['recall']:.2f}), "
+               f"{r['hotspots_false']} false of {r['hotspots_reported']} reported (precision {r['precision']:.2f})")
+    typer.echo(f"tractor: {r['tractor_distance_m']:.0f} m, {r['tractor_hours']:.2f} h against "
+               f"{r['full_coverage_hours']:.2f} h for the full pass: {r['hours_saved']:.2f} h saved")
+    typer.echo(f"time: {r['wall_time_s']:.1f} s ("
+               + ", ".join(f"{k} {v:.1f} s" for k, v in r["timings_s"].items()) + ")")
+    _warn([*notes, *r["warnings"]])
+    _wrote(paths)

@@ -10,13 +10,19 @@ Each beetle is drawn top-down with the field marks that tell the species apart:
 
 Box sizes follow the paper's dataset: from about 1 % to about 45 % of the image area.
 Blur, light changes and partial occlusion by leaves are added. Output is COCO JSON.
+
+:func:`render_scene` draws a frame to order instead: each beetle at a given pixel centre,
+apparent body length (any size, down to a pixel or two) and heading, so the detector can
+be measured on the sizes a camera model predicts (``benchmarks/detectability.py``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageEnhance, ImageFilter
@@ -25,6 +31,8 @@ from vinescout.detection.classes import CLASSES, INPUT_WH
 from vinescout.detection.errors import OptionError
 
 _CANVAS = 240  # beetles are drawn on a square canvas this size, then scaled (anti-aliasing)
+_BODY = {"cetonia_aurata": (0.30, 0.62), "popillia_japonica": (0.27, 0.52), "phyllopertha_horticola": (0.25, 0.50)}
+"""Body width and length (head front to abdomen tip) as fractions of the canvas side."""
 
 
 @dataclass(frozen=True)
@@ -122,16 +130,15 @@ def draw_beetle(rng: np.random.Generator, cls: str) -> Image.Image:
     img = Image.new("RGBA", (s, s), (0, 0, 0, 0))
     d = ImageDraw.Draw(img)
     cx = s / 2
+    fw, fl = _BODY.get(cls, _BODY["phyllopertha_horticola"])
+    body_w, body_l = fw * s, fl * s
     if cls == "cetonia_aurata":
-        body_w, body_l = 0.30 * s, 0.62 * s
         fore = _jitter(rng, (40, 150, 70), 20)
         elytra = _jitter(rng, (50, 165, 80), 20)
     elif cls == "popillia_japonica":
-        body_w, body_l = 0.27 * s, 0.52 * s
         fore = _jitter(rng, (35, 140, 80), 20)
         elytra = _jitter(rng, (190, 110, 45), 20)
     else:  # phyllopertha_horticola
-        body_w, body_l = 0.25 * s, 0.50 * s
         fore = _jitter(rng, (30, 70, 45), 15)
         elytra = _jitter(rng, (150, 100, 55), 20)
     top = (s - body_l) / 2
@@ -253,6 +260,175 @@ def make_image(rng: np.random.Generator, cfg: SynthConfig = SynthConfig()) -> tu
     if rng.random() < cfg.blur_prob:
         img = img.filter(ImageFilter.GaussianBlur(float(rng.uniform(0.5, 1.8))))
     return img, objects
+
+
+MAX_SCENE_LENGTH_PX = 100_000.0
+"""Largest apparent body length :class:`SceneObject` accepts (beyond it no part is a beetle)."""
+MAX_SCENE_COORD_PX = 1e6
+"""Largest centre coordinate magnitude :class:`SceneObject` accepts."""
+_SUPERSAMPLE = 4  # sub-samples per pixel side when a beetle is drawn smaller than its canvas
+
+
+def _finite(name: str, v: object) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(float(v)):
+        raise OptionError(f"{name} must be a finite number, got {v!r}")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """One beetle of a :func:`render_scene` frame, in image pixels (origin top-left, u right, v down).
+
+    ``length_px`` is the apparent body length, head front to abdomen tip (what a camera
+    model computes from the 8-11 mm body length); legs and antennae reach a little past
+    it, so the returned box's long side is ``outline_scale(cls) * length_px`` (~1.1x).
+    ``(u, v)`` is the centre of that box when ``angle_deg`` is 0 (head up, towards -v);
+    the beetle is turned about it counter-clockwise as seen in the image.
+    """
+
+    cls: str
+    u: float
+    v: float
+    length_px: float
+    angle_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.cls not in CLASSES:
+            raise OptionError(f"SceneObject.cls must be one of {', '.join(CLASSES)}, got {self.cls!r}")
+        for name in ("u", "v"):
+            if abs(_finite(f"SceneObject.{name}", getattr(self, name))) > MAX_SCENE_COORD_PX:
+                raise OptionError(f"SceneObject.{name} must be within +-{MAX_SCENE_COORD_PX:g} px, got {getattr(self, name)!r}")
+        length = _finite("SceneObject.length_px", self.length_px)
+        if not 0 < length <= MAX_SCENE_LENGTH_PX:
+            raise OptionError(f"SceneObject.length_px must be > 0 and <= {MAX_SCENE_LENGTH_PX:g} px, got {self.length_px!r}")
+        _finite("SceneObject.angle_deg", self.angle_deg)
+
+
+@lru_cache(maxsize=None)
+def _outline(cls: str) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """Corners of the opaque canvas pixels of a beetle (the shape is the same for every rng:
+    only colours vary) and their box, in canvas pixels."""
+    alpha = np.asarray(draw_beetle(np.random.default_rng(0), cls).getchannel("A")) > 127
+    rows, cols = np.nonzero(alpha)
+    corners = np.concatenate([np.stack([cols + dx, rows + dy], axis=1) for dx in (0, 1) for dy in (0, 1)]).astype(np.float64)
+    box = (float(cols.min()), float(rows.min()), float(cols.max() + 1), float(rows.max() + 1))
+    return corners, box
+
+
+def outline_scale(cls: str) -> float:
+    """Long side of a beetle's drawn box (legs and antennae included) over its body length."""
+    if cls not in CLASSES:
+        raise OptionError(f"cls must be one of {', '.join(CLASSES)}, got {cls!r}")
+    _, (x0, y0, x1, y1) = _outline(cls)
+    return max(x1 - x0, y1 - y0) / (_BODY[cls][1] * _CANVAS)
+
+
+def _sample_bilinear(src: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``src`` (h, w, c) at continuous pixel coordinates (pixel i spans [i, i + 1]); zero outside."""
+    h, w = src.shape[:2]
+    fx, fy = x - 0.5, y - 0.5
+    x0, y0 = np.floor(fx).astype(np.int64), np.floor(fy).astype(np.int64)
+    ax, ay = (fx - x0)[..., None], (fy - y0)[..., None]
+    out = np.zeros(x.shape + src.shape[2:], np.float32)
+    for dx, wx in ((0, 1 - ax), (1, ax)):
+        for dy, wy in ((0, 1 - ay), (1, ay)):
+            xi, yi = x0 + dx, y0 + dy
+            ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+            out += np.where(ok[..., None], src[np.clip(yi, 0, h - 1), np.clip(xi, 0, w - 1)], 0.0) * wx * wy
+    return out
+
+
+def _paint(frame: np.ndarray, sprite: Image.Image, obj: SceneObject, index: int) -> list[float]:
+    """Composite one beetle (and its faint shadow) onto ``frame`` (h, w, 3 float); its clipped box."""
+    h, w = frame.shape[:2]
+    corners, (cx0, cy0, cx1, cy1) = _outline(obj.cls)
+    k = obj.length_px / (_BODY[obj.cls][1] * _CANVAS)  # output px per canvas px
+    a = math.radians(obj.angle_deg)
+    ca, sa = math.cos(a), math.sin(a)
+    c_in = np.array([(cx0 + cx1) / 2, (cy0 + cy1) / 2])
+    d = corners - c_in
+    pts = np.stack([obj.u + k * (d[:, 0] * ca + d[:, 1] * sa), obj.v + k * (-d[:, 0] * sa + d[:, 1] * ca)], axis=1)
+    bx0, by0 = pts.min(axis=0)
+    bx1, by1 = pts.max(axis=0)
+    box = [max(0.0, float(bx0)), max(0.0, float(by0)), min(float(w), float(bx1)), min(float(h), float(by1))]
+    if not (box[2] > box[0] and box[3] > box[1]):
+        raise OptionError(f"scene object {index} ({obj.cls} at u={obj.u:g}, v={obj.v:g}, length_px={obj.length_px:g}) "
+                          f"lies wholly outside the {w}x{h} frame")
+    ss = 1 if k >= 1 else _SUPERSAMPLE
+    src_img = sprite.convert("RGBa")  # premultiplied: no dark fringe where transparent pixels are blended
+    scale = 1.0
+    if k * ss < 1:  # shrink with an area filter first; bilinear sampling alone would alias
+        n = max(1, int(round(_CANVAS * k * ss)))
+        src_img = src_img.resize((n, n), Image.LANCZOS)
+        scale = n / _CANVAS
+    src = np.asarray(src_img, dtype=np.float32) / 255.0
+    shadow_off = max(bx1 - bx0, by1 - by0) / 30.0  # as make_image: a shadow 1/30 of the sprite down-right
+    ix0, iy0 = max(0, int(math.floor(bx0)) - 1), max(0, int(math.floor(by0)) - 1)
+    ix1, iy1 = min(w, int(math.ceil(bx1 + shadow_off)) + 1), min(h, int(math.ceil(by1 + shadow_off)) + 1)
+    sub = (np.arange(ss) + 0.5) / ss
+    px = (np.arange(ix0, ix1)[:, None] + sub[None, :]).ravel()
+    py = (np.arange(iy0, iy1)[:, None] + sub[None, :]).ravel()
+    gx, gy = np.meshgrid(px, py)
+
+    def layer(off: float) -> np.ndarray:
+        """The sprite (premultiplied RGBA) resampled onto the patch, centred ``off`` px down-right."""
+        dx, dy = gx - obj.u - off, gy - obj.v - off
+        qx = c_in[0] + (dx * ca - dy * sa) / k
+        qy = c_in[1] + (dx * sa + dy * ca) / k
+        s = _sample_bilinear(src, qx * scale, qy * scale)
+        return s.reshape(iy1 - iy0, ss, ix1 - ix0, ss, 4).mean(axis=(1, 3))
+
+    patch = frame[iy0:iy1, ix0:ix1]
+    shadow_alpha = layer(shadow_off)[..., 3:] / 3.0
+    patch *= 1.0 - shadow_alpha
+    beetle = layer(0.0)
+    patch *= 1.0 - beetle[..., 3:]
+    patch += beetle[..., :3] * 255.0
+    return box
+
+
+def render_scene(rng: np.random.Generator, objects: Sequence[SceneObject], width: int = INPUT_WH[0],
+                 height: int = INPUT_WH[1], *, blur: float | None = None,
+                 light: tuple[float, float, float] | None = None) -> tuple[Image.Image, list[tuple[list[float], int]]]:
+    """A leaf-background frame with each beetle drawn exactly where and as large as asked.
+
+    Unlike :func:`make_image` nothing is clamped: a 3 px beetle is a 3 px smudge, which is
+    the point (the detector's recall at that size is what is being measured). Objects are
+    drawn in order, later ones over earlier ones; one partly outside the frame is drawn
+    clipped and its box clipped to the frame; one wholly outside is refused. ``blur`` is a
+    Gaussian radius in pixels over the whole frame (defocus, motion); ``light`` is
+    (brightness, contrast, colour) factors applied as in :func:`make_image` (1 = unchanged).
+    Returns the image and ``[(box_xyxy, class_index), ...]`` in the order of ``objects``.
+    The same ``rng`` state gives the same image.
+    """
+    for name, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not SynthConfig.MIN_SIDE <= v <= SynthConfig.MAX_SIDE:
+            raise OptionError(f"scene {name} must be a whole number of pixels from {SynthConfig.MIN_SIDE} to "
+                              f"{SynthConfig.MAX_SIDE}, got {v!r}")
+    if blur is not None and not 0 <= _finite("blur", blur) <= 100:
+        raise OptionError(f"blur must be a Gaussian radius from 0 to 100 px (or None), got {blur!r}")
+    if light is not None:
+        try:
+            factors = [_finite("light", f) for f in light]
+        except TypeError:
+            raise OptionError(f"light must be (brightness, contrast, colour) factors, got {light!r}") from None
+        if len(factors) != 3 or not all(0 < f <= 10 for f in factors):
+            raise OptionError(f"light must be three factors (brightness, contrast, colour), each > 0 and <= 10, got {light!r}")
+    objects = list(objects)
+    for i, obj in enumerate(objects):
+        if not isinstance(obj, SceneObject):
+            raise OptionError(f"scene object {i} must be a SceneObject, got {type(obj).__name__}")
+    w, h = int(width), int(height)
+    frame = np.asarray(draw_background(rng, w, h), dtype=np.float32).copy()
+    truth = [(_paint(frame, draw_beetle(rng, obj.cls), obj, i), CLASSES.index(obj.cls)) for i, obj in enumerate(objects)]
+    img = Image.fromarray(np.clip(np.rint(frame), 0, 255).astype(np.uint8))
+    if light is not None:
+        img = ImageEnhance.Brightness(img).enhance(float(light[0]))
+        img = ImageEnhance.Contrast(img).enhance(float(light[1]))
+        img = ImageEnhance.Color(img).enhance(float(light[2]))
+    if blur:
+        img = img.filter(ImageFilter.GaussianBlur(float(blur)))
+    return img, truth
 
 
 def generate(n: int, seed: int, out_dir: str | Path, cfg: SynthConfig = SynthConfig(), progress: bool = False) -> Path:

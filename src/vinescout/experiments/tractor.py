@@ -409,33 +409,11 @@ def plan_hotspot_file(world: World, hotspots: HotspotFile, **kwargs: Any) -> Tra
 def route_geojson(plan: TractorPlan, hotspots: HotspotFile) -> dict:
     """The route as a FeatureCollection in local metres: one LineString per tractor and
     the hotspots as Points in visiting order (their input feature index kept)."""
-    from vinescout.world.geojson import FRAME
+    from vinescout.mission.output import tractor_route_collection
 
-    feats: list[dict] = []
-    for v, (path, length, t) in enumerate(zip(plan.paths, plan.lengths_m, plan.times_s)):
-        if len(path) < 2:
-            continue
-        feats.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": np.round(path, 4).tolist()},
-                      "properties": {"kind": "route", "tractor": v, "length_m": round(length, 3),
-                                     "time_h": round(t / 3600, 4), "stops": sum(1 for n in plan.routes[v][1:] if n)}})
-    for visit in plan.visits():
-        k = visit["hotspot"]
-        feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": visit["xy"]},
-                      "properties": {"kind": "hotspot", "order": visit["order"], "tractor": visit["tractor"],
-                                     "trip": visit["trip"], "feature": hotspots.features[k],
-                                     "count": hotspots.counts[k], "label": hotspots.labels[k],
-                                     "aisle_point": np.round(visit["aisle_point"], 4).tolist(),
-                                     "offset_m": round(visit["offset_m"], 4), "aisle": visit["aisle"]}})
-    for k in plan.skipped:
-        feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": hotspots.xy[k].tolist()},
-                      "properties": {"kind": "unreachable", "extra": True, "feature": hotspots.features[k]}})
-    entrance = plan.points.snapped[0].tolist()
-    feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": entrance},
-                  "properties": {"kind": "entrance", "extra": True}})
-    return {"type": "FeatureCollection",
-            "properties": {"frame": FRAME, "units": "m", "axes": "x east, y north", "format": "vinescout-route",
-                           "version": 1},
-            "features": feats}
+    props = [{"feature": hotspots.features[k], "count": hotspots.counts[k], "label": hotspots.labels[k]}
+             for k in range(len(hotspots.xy))]
+    return tractor_route_collection(plan, props, hotspots.xy)
 
 
 def route_figure(world: World, plan: TractorPlan) -> Figure:

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from vinescout.errors import VinescoutError
+from vinescout.parallel import ExecutorError, executor
 from vinescout.sim.types import EpisodeConfig
 
 PAPER_TABLE5: dict[int, dict[str, tuple[float, ...]]] = {
@@ -249,46 +250,11 @@ def latest_rows(rows: Iterable[dict]) -> dict[tuple, dict]:
 
 
 def _executor(scheduler: str | None, workers: int | None):
-    """(submit(fn, *args) -> future, as_completed(futures), close())."""
-    if scheduler:
-        try:
-            from distributed import Client, as_completed
-        except ImportError:
-            raise SweepError("--scheduler needs Dask distributed (pip install 'vinescout[sim]')") from None
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise SweepError(f"cannot reach the Dask scheduler at {scheduler!r} ({exc})") from None
-        def submit(fn, *args):
-            return client.submit(fn, *args, pure=False)
-
-        return submit, as_completed, client.close
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
-    n = workers or os.cpu_count() or 1
-    if n == 1:
-        return _InlineExecutor().submit, _InlineExecutor.as_completed, (lambda: None)
-    pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"))
-    return pool.submit, cf.as_completed, (lambda: pool.shutdown(cancel_futures=True))
-
-
-class _InlineExecutor:
-    """Runs each task at submit time (one worker: no process start, exact tracebacks)."""
-
-    class _Done:
-        def __init__(self, fn, args, kwargs):
-            self._value = fn(*args, **kwargs)
-
-        def result(self):
-            return self._value
-
-    def submit(self, fn, *args, **kwargs):
-        return self._Done(fn, args, kwargs)
-
-    @staticmethod
-    def as_completed(futures):
-        return iter(futures)
+    """(submit(fn, *args) -> future, as_completed(futures), close()); see ``vinescout.parallel``."""
+    try:
+        return executor(scheduler, workers)
+    except ExecutorError as exc:
+        raise SweepError(str(exc)) from None
 
 
 @dataclass

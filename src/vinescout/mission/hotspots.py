@@ -100,15 +100,23 @@ class HotspotScore:
                 "hotspots_false": self.false, "recall": round(self.recall, 4), "precision": round(self.precision, 4)}
 
 
-def score_hotspots(true_xy: np.ndarray, reported_xy: np.ndarray, *, match_radius: float = 2.0) -> HotspotScore:
-    """Found and false hotspots under the ``match_radius`` rule (see the module docstring)."""
+def match_hotspots(true_xy: np.ndarray, reported_xy: np.ndarray, *,
+                   match_radius: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """(found, false): per true hotspot whether a reported one lies within
+    ``match_radius``; per reported hotspot whether no true one does (module docstring)."""
     t = _points(true_xy, "true hotspots")
     r = _points(reported_xy, "reported hotspots")
     if not (math.isfinite(match_radius) and match_radius > 0):
         raise ValueError(f"match_radius must be a finite distance > 0 m, got {match_radius}")
     if len(t) == 0 or len(r) == 0:
-        return HotspotScore(len(t), len(r), 0, len(r))
+        return np.zeros(len(t), dtype=bool), np.ones(len(r), dtype=bool)
     bound = float(np.nextafter(match_radius, math.inf))  # the tree's bound is strict; the rule is <=
     d_true, _ = cKDTree(r).query(t, distance_upper_bound=bound)
     d_rep, _ = cKDTree(t).query(r, distance_upper_bound=bound)
-    return HotspotScore(len(t), len(r), int(np.isfinite(d_true).sum()), int((~np.isfinite(d_rep)).sum()))
+    return np.isfinite(d_true), ~np.isfinite(d_rep)
+
+
+def score_hotspots(true_xy: np.ndarray, reported_xy: np.ndarray, *, match_radius: float = 2.0) -> HotspotScore:
+    """Found and false hotspots under the ``match_radius`` rule (see the module docstring)."""
+    found, false = match_hotspots(true_xy, reported_xy, match_radius=match_radius)
+    return HotspotScore(len(found), len(false), int(found.sum()), int(false.sum()))

@@ -5,9 +5,11 @@ the first and last row where the field leaves room) and changes aisle only acros
 headlands at the row ends. It is treated as moving on those lines: its own width only
 decides whether an aisle exists. So the graph has two nodes per aisle (its ends, on the
 headland lines) and two kinds of straight edges: the aisles, and the headland segments
-joining the ends of neighbouring aisles. Distances between any two points on it are
-exact: all-pairs shortest paths between the few nodes (Dijkstra), plus the way out of
-each point's edge through either end. This is what makes the paper's numbers: with
+joining the ends of neighbouring aisles. A field of several blocks (service alleys
+between them, ``world.vineyard.find_blocks``) is each block's graph side by side, joined
+by links: straight drives across the alleys between aisle ends of different blocks.
+Distances between any two points on it are exact: all-pairs shortest paths between the
+few nodes (Dijkstra), plus the way out of each point's edge through either end. This is what makes the paper's numbers: with
 straight-line distances 50 hotspots in 200 x 200 m take about 1.5 h, not about 17 h.
 
 A hotspot is a place next to a vine (often inside the canopy, where the drone saw the
@@ -24,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from shapely.geometry import Polygon
 
 from vinescout.world.model import World
 
@@ -55,13 +58,18 @@ class UnreachableHotspotWarning(UserWarning):
 
 @dataclass(frozen=True, eq=False)
 class RowGraph:
-    """Aisles and headland segments of a block of parallel rows.
+    """Aisles, headland segments and alley links of one or several blocks of parallel rows.
 
-    Aisle ``i`` (in order across the rows) is edge ``i`` from node ``2i`` (its end at the
-    rows' start side) to node ``2i + 1``; edges from ``n_aisles`` on are headland
-    segments. ``node_distances``/``predecessors`` are the all-pairs shortest paths
-    between nodes (scipy's convention: ``predecessors[s, t]`` precedes t on the path
-    from s, -9999 where none).
+    Aisle ``i`` is edge ``i`` from node ``2i`` (its end at the rows' start side) to node
+    ``2i + 1``: blocks in ``find_blocks`` order, aisles in order across within a block.
+    Edges from ``n_aisles`` on are the headland segments (block by block), and the last
+    ``n_links`` are the links across the service alleys between blocks.
+    ``node_distances``/``predecessors`` are the all-pairs shortest paths between nodes
+    (scipy's convention: ``predecessors[s, t]`` precedes t on the path from s, -9999
+    where none). ``headlands`` says whether every block has a headland at the rows' start
+    and end sides. ``block_of_aisle`` (None for a single block) is each aisle's block,
+    ``block_sweep`` the order in which the full pass treats the blocks, and
+    ``link_reach`` the longest link allowed.
     """
 
     nodes: np.ndarray
@@ -75,10 +83,18 @@ class RowGraph:
     row_spacing: float
     headlands: tuple[bool, bool]
     name: str = "vineyard"
+    block_of_aisle: np.ndarray | None = None
+    block_sweep: tuple[int, ...] | None = None
+    n_links: int = 0
+    link_reach: float = 0.0
 
     @property
     def aisle_lengths(self) -> np.ndarray:
         return self.lengths[: self.n_aisles]
+
+    @property
+    def n_blocks(self) -> int:
+        return 1 if self.block_of_aisle is None else int(self.block_of_aisle.max()) + 1
 
     def segments(self) -> np.ndarray:
         """(E, 2, 2) start and end point of every edge."""
@@ -87,62 +103,81 @@ class RowGraph:
 
 def row_graph(world: World, *, headland_offset: float | None = None, min_headland: float = MIN_HEADLAND,
               outer_aisles: bool = True) -> RowGraph:
-    """The row graph of ``world``'s vine rows (one block of parallel straight rows).
+    """The row graph of ``world``'s vine rows: one block of parallel straight rows, or
+    several such blocks (``vinescout.world.vineyard.find_blocks``) all parallel.
 
     Aisle midlines lie halfway between consecutive rows; an outer aisle lies half a
-    spacing beyond the first/last row when that line is inside the field (``outer_aisles``).
-    The headland lines run ``headland_offset`` beyond the rows' ends on each side (default:
-    the middle of the free strip between the row ends and the field boundary); a side
-    whose strip is narrower than ``min_headland`` has no headland and its aisles end at
-    the rows (dead ends). The field is its bounding box, as for ``World.boundary``.
-    Raises ValueError naming what is wrong for a field with no rows, skewed or
-    overlapping rows, or aisles the tractor cannot connect.
+    spacing beyond the first/last row when that line is inside the block's rectangle
+    (``outer_aisles``). The headland lines run ``headland_offset`` beyond the rows' ends on
+    each side (default: the middle of the free strip between the row ends and the edge
+    of the block's rectangle); a side whose strip is narrower than ``min_headland`` has no
+    headland and its aisles end at the rows (dead ends). A single block's rectangle is
+    the field's bounding box; with several blocks it is ``block_rect`` (for
+    ``generate_blocks`` the block's own rectangle, without the alleys).
+
+    Blocks are joined by links: straight segments between nodes of different blocks that
+    stay inside ``World.boundary``, cross no canopy and pass through no other node, up to
+    a reach of one row spacing beyond the shortest reach that connects all blocks (so each
+    alley gets its straight crossings along the aisles and the diagonals to the next
+    aisles; with the 2.5 m alleys of ``generate_blocks`` some 7 m). Raises ValueError
+    naming what is wrong for a field with no rows, skewed or overlapping rows, or aisles
+    the tractor cannot connect.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import shortest_path
+
+    from vinescout.world.vineyard import block_rect, find_blocks
 
     if headland_offset is not None and not (math.isfinite(headland_offset) and headland_offset >= 0):
         raise ValueError(f"headland_offset must be a finite number >= 0, got {headland_offset!r}")
     if not (math.isfinite(min_headland) and min_headland >= 0):
         raise ValueError(f"min_headland must be a finite number >= 0, got {min_headland!r}")
-    block = _row_block(world)
-    a_off, a_lo, a_hi = _aisle_lines(world, block, outer_aisles)
-    u, nrm = block.u, block.normal
-    box_lo, box_hi = np.array(world.bounds[:2]), np.array(world.bounds[2:])
-    room = [min(_room(s * u + o * nrm, sign * u, box_lo, box_hi) for s, o in zip(s_end, a_off))
-            for s_end, sign in ((a_lo, -1.0), (a_hi, 1.0))]
-    has_headland = tuple(bool(r >= min_headland - 1e-9) for r in room)
-    shift = []
-    for side, r in enumerate(room):
-        if not has_headland[side]:
-            shift.append(0.0)
-        elif headland_offset is None:
-            shift.append(r / 2.0)
-        elif headland_offset > r + 1e-9:
-            raise ValueError(f"headland_offset {headland_offset:g} m is wider than the free strip of {r:.3f} m "
-                             f"beyond the rows' {('start', 'end')[side]} ends in field {world.name!r}")
-        else:
-            shift.append(float(headland_offset))
-    n_a = len(a_off)
-    nodes = np.empty((2 * n_a, 2))
-    nodes[0::2] = (a_lo - shift[0])[:, None] * u + a_off[:, None] * nrm
-    nodes[1::2] = (a_hi + shift[1])[:, None] * u + a_off[:, None] * nrm
+    u = _row_direction(world)
+    groups = find_blocks(world)
+    if len(groups) == 1:
+        parts = [_block_part(world, _row_block(world, None, u), _Box(world.bounds), outer_aisles, headland_offset,
+                             min_headland, "")]
+    else:
+        parts = [_block_part(world, _row_block(world, g, u), _FrameBox(block_rect(world, g), u), outer_aisles,
+                             headland_offset, min_headland, f" (block {k}, rows {g[0]}..{g[-1]})")
+                 for k, g in enumerate(groups)]
+    n_a = sum(len(p.offsets) for p in parts)
+    nodes = np.vstack([p.nodes for p in parts])
+    first = np.cumsum([0] + [len(p.offsets) for p in parts])
     edges = [(2 * i, 2 * i + 1) for i in range(n_a)]
-    for side in (0, 1):
-        if has_headland[side]:
-            edges += [(2 * i + side, 2 * (i + 1) + side) for i in range(n_a - 1)]
+    for p, a0 in zip(parts, first):
+        edges += [(a + 2 * a0, b + 2 * a0) for a, b in p.headland_edges]
+    block_of_aisle = np.repeat(np.arange(len(parts)), [len(p.offsets) for p in parts])
+    reach, n_links = 0.0, 0
+    if len(parts) > 1:
+        intra = np.array(edges, dtype=np.int64)
+        links, reach = _alley_links(world, nodes, np.repeat(block_of_aisle, 2), intra)
+        edges += [tuple(int(v) for v in e) for e in links]
+        n_links = len(links)
     edges_arr = np.array(edges, dtype=np.int64)
     seg_len = np.linalg.norm(nodes[edges_arr[:, 1]] - nodes[edges_arr[:, 0]], axis=1)
-    adj = coo_matrix((seg_len, (edges_arr[:, 0], edges_arr[:, 1])), shape=(2 * n_a, 2 * n_a)).tocsr()
+    weight = np.maximum(seg_len, 1e-12)  # a zero-length link still joins its nodes
+    adj = coo_matrix((weight, (edges_arr[:, 0], edges_arr[:, 1])), shape=(2 * n_a, 2 * n_a)).tocsr()
     dist, pred = shortest_path(adj, method="D", directed=False, return_predecessors=True)
     if not np.all(np.isfinite(dist)):
-        raise ValueError(f"field {world.name!r}: the {n_a} aisles are not connected: the free strips beyond the row "
-                         f"ends are {room[0]:.2f} and {room[1]:.2f} m wide, under min_headland={min_headland:g} m, "
-                         "so the tractor has no headland to change aisle")
+        if len(parts) == 1:
+            room = parts[0].room
+            raise ValueError(f"field {world.name!r}: the {n_a} aisles are not connected: the free strips beyond the "
+                             f"row ends are {room[0]:.2f} and {room[1]:.2f} m wide, under min_headland="
+                             f"{min_headland:g} m, so the tractor has no headland to change aisle")
+        cut = sorted({int(block_of_aisle[i // 2]) for i in np.flatnonzero(~np.isfinite(dist[0]))})
+        raise ValueError(f"field {world.name!r}: the {n_a} aisles of its {len(parts)} blocks are not connected: "
+                         f"blocks {cut[:8]}{' ...' if len(cut) > 8 else ''} cannot be reached from block 0: no "
+                         f"straight drive inside the field and off the canopies, up to {reach:.2f} m long, links "
+                         "them to the rest, and headlands (min_headland="
+                         f"{min_headland:g} m) join aisles only within a block")
     return RowGraph(nodes=nodes, edges=edges_arr, lengths=seg_len, n_aisles=n_a, node_distances=dist,
                     predecessors=pred, bounds=tuple(float(b) for b in world.bounds),
                     direction=(float(u[0]), float(u[1])), row_spacing=float(world.row_spacing),
-                    headlands=has_headland, name=world.name)
+                    headlands=(all(p.headlands[0] for p in parts), all(p.headlands[1] for p in parts)),
+                    name=world.name, block_of_aisle=None if len(parts) == 1 else block_of_aisle,
+                    block_sweep=None if len(parts) == 1 else _serpentine(world, groups, u),
+                    n_links=n_links, link_reach=float(reach))
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,25 +192,107 @@ class _RowBlock:
     widths: np.ndarray
 
 
-def _row_block(world: World) -> _RowBlock:
-    """Check that the rows form one block of parallel, non-overlapping rows; order them."""
+@dataclass(frozen=True, eq=False)
+class _Box:
+    """An axis-aligned box of the world frame: where a single block's aisles may lie."""
+
+    bounds: tuple[float, float, float, float]
+
+    def inside(self, p: np.ndarray) -> bool:
+        return _inside(p, np.array(self.bounds[:2]), np.array(self.bounds[2:]))
+
+    def room(self, p: np.ndarray, d: np.ndarray) -> float:
+        return _room(p, d, np.array(self.bounds[:2]), np.array(self.bounds[2:]))
+
+
+class _FrameBox:
+    """A block's rectangle, as a box in the rows' frame (along ``u``, across its normal)."""
+
+    def __init__(self, rect: Polygon, u: np.ndarray) -> None:
+        self.u, self.n = u, np.array([-u[1], u[0]])
+        xy = np.asarray(rect.exterior.coords, dtype=float)
+        s, o = xy @ self.u, xy @ self.n
+        self.lo, self.hi = np.array([s.min(), o.min()]), np.array([s.max(), o.max()])
+
+    def _f(self, p: np.ndarray) -> np.ndarray:
+        return np.array([p @ self.u, p @ self.n])
+
+    def inside(self, p: np.ndarray) -> bool:
+        return _inside(self._f(p), self.lo, self.hi)
+
+    def room(self, p: np.ndarray, d: np.ndarray) -> float:
+        return _room(self._f(p), self._f(d), self.lo, self.hi)
+
+
+@dataclass(frozen=True, eq=False)
+class _Part:
+    """One block's share of the graph: its nodes (2 per aisle, aisles across) and its
+    headland segments between them (local node numbers)."""
+
+    offsets: np.ndarray
+    nodes: np.ndarray
+    headland_edges: list[tuple[int, int]]
+    room: list[float]
+    headlands: tuple[bool, bool]
+
+
+def _block_part(world: World, block: _RowBlock, region: _Box | _FrameBox, outer_aisles: bool,
+                headland_offset: float | None, min_headland: float, where: str) -> _Part:
+    """Aisles and headland segments of one block, its headland room measured in ``region``."""
+    a_off, a_lo, a_hi = _aisle_lines(world, block, outer_aisles, region)
+    u, nrm = block.u, block.normal
+    room = [min(region.room(s * u + o * nrm, sign * u) for s, o in zip(s_end, a_off))
+            for s_end, sign in ((a_lo, -1.0), (a_hi, 1.0))]
+    has_headland = (bool(room[0] >= min_headland - 1e-9), bool(room[1] >= min_headland - 1e-9))
+    shift = []
+    for side, r in enumerate(room):
+        if not has_headland[side]:
+            shift.append(0.0)
+        elif headland_offset is None:
+            shift.append(r / 2.0)
+        elif headland_offset > r + 1e-9:
+            raise ValueError(f"headland_offset {headland_offset:g} m is wider than the free strip of {r:.3f} m "
+                             f"beyond the rows' {('start', 'end')[side]} ends in field {world.name!r}{where}")
+        else:
+            shift.append(float(headland_offset))
+    n_a = len(a_off)
+    nodes = np.empty((2 * n_a, 2))
+    nodes[0::2] = (a_lo - shift[0])[:, None] * u + a_off[:, None] * nrm
+    nodes[1::2] = (a_hi + shift[1])[:, None] * u + a_off[:, None] * nrm
+    edges = []
+    for side in (0, 1):
+        if has_headland[side]:
+            edges += [(2 * i + side, 2 * (i + 1) + side) for i in range(n_a - 1)]
+    return _Part(a_off, nodes, edges, room, has_headland)
+
+
+def _row_direction(world: World) -> np.ndarray:
+    """The unit direction of rows[0], after checking every row is parallel to it."""
     if not world.rows:
         raise ValueError(f"field {world.name!r} has no vine rows: the tractor's row graph needs at least one row")
     starts = np.array([r.start for r in world.rows], dtype=float)
     ends = np.array([r.end for r in world.rows], dtype=float)
-    widths = np.array([r.canopy_width for r in world.rows], dtype=float)
     d = ends - starts
     lengths = np.linalg.norm(d, axis=1)
     if lengths[0] <= 0:
         raise ValueError(f"field {world.name!r}: rows[0] has zero length")
     u = d[0] / lengths[0]
-    nrm = np.array([-u[1], u[0]])
     sin_off = np.abs(d[:, 0] * u[1] - d[:, 1] * u[0]) / np.maximum(lengths, 1e-12)
     skew = np.flatnonzero((sin_off > math.sin(math.radians(2.0))) | (lengths <= 0))
     if len(skew):
         raise ValueError(f"field {world.name!r}: rows[{int(skew[0])}] is not parallel to rows[0] (or has zero "
-                         "length); the tractor's row graph needs one block of parallel rows: split the field into "
-                         "blocks")
+                         "length); the tractor's row graph needs blocks of rows all parallel to each other")
+    return u
+
+
+def _row_block(world: World, rows: tuple[int, ...] | None, u: np.ndarray) -> _RowBlock:
+    """Order the rows ``rows`` (all: None) across the block and check none overlap."""
+    idx = np.arange(len(world.rows)) if rows is None else np.asarray(rows, dtype=np.int64)
+    sel = [world.rows[int(i)] for i in idx]
+    starts = np.array([r.start for r in sel], dtype=float)
+    ends = np.array([r.end for r in sel], dtype=float)
+    widths = np.array([r.canopy_width for r in sel], dtype=float)
+    nrm = np.array([-u[1], u[0]])
     along_a, along_b = starts @ u, ends @ u
     offsets = (starts @ nrm + ends @ nrm) / 2.0
     order = np.argsort(offsets, kind="stable")
@@ -184,25 +301,25 @@ def _row_block(world: World) -> _RowBlock:
     gaps = np.diff(block.offsets) - (block.widths[:-1] + block.widths[1:]) / 2.0
     if len(gaps) and gaps.min() <= 0:
         k = int(np.argmin(gaps))
-        raise ValueError(f"field {world.name!r}: rows[{int(order[k])}] and rows[{int(order[k + 1])}] overlap across "
-                         f"the row direction (centrelines {block.offsets[k + 1] - block.offsets[k]:.3f} m apart, "
-                         f"canopies {block.widths[k]:g} and {block.widths[k + 1]:g} m): no aisle between them; "
-                         "split the field into blocks")
+        raise ValueError(f"field {world.name!r}: rows[{int(idx[order[k]])}] and rows[{int(idx[order[k + 1]])}] "
+                         f"overlap across the row direction (centrelines "
+                         f"{block.offsets[k + 1] - block.offsets[k]:.3f} m apart, canopies {block.widths[k]:g} and "
+                         f"{block.widths[k + 1]:g} m): no aisle between them; split the field into blocks")
     return block
 
 
-def _aisle_lines(world: World, b: _RowBlock, outer: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _aisle_lines(world: World, b: _RowBlock, outer: bool,
+                 region: _Box | _FrameBox) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Offsets and extents (lo, hi along u) of the aisles: between rows k and k + 1, plus
-    the outer ones half a spacing beyond the first/last row where they fit in the field."""
+    the outer ones half a spacing beyond the first/last row where they fit in ``region``."""
     off, lo, hi, w = b.offsets, b.lo, b.hi, b.widths
     aisles = [((off[k] + off[k + 1]) / 2, min(lo[k], lo[k + 1]), max(hi[k], hi[k + 1])) for k in range(len(off) - 1)]
     if outer:
         first_gap = off[1] - off[0] if len(off) > 1 else world.row_spacing
         last_gap = off[-1] - off[-2] if len(off) > 1 else world.row_spacing
-        box_lo, box_hi = np.array(world.bounds[:2]), np.array(world.bounds[2:])
         for o, k in ((off[0] - first_gap / 2, 0), (off[-1] + last_gap / 2, -1)):
             clear = abs(o - off[k]) > w[k] / 2
-            fits = all(_inside(s * b.u + o * b.normal, box_lo, box_hi) for s in (lo[k], hi[k]))
+            fits = all(region.inside(s * b.u + o * b.normal) for s in (lo[k], hi[k]))
             if clear and fits:
                 aisles = [(o, lo[k], hi[k])] + aisles if k == 0 else aisles + [(o, lo[k], hi[k])]
     if not aisles:
@@ -225,6 +342,127 @@ def _room(p: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float
         elif d[k] < -1e-12:
             t = min(t, (lo[k] - p[k]) / d[k])
     return max(t, 0.0)
+
+
+def _alley_links(world: World, nodes: np.ndarray, node_block: np.ndarray,
+                 intra: np.ndarray) -> tuple[np.ndarray, float]:
+    """Links (L, 2) between nodes of different blocks, and the reach they were taken up to.
+
+    A link is a straight drive inside the field, off every canopy, through no other node
+    (so it never runs along an aisle or duplicates a shorter link). The reach is the
+    shortest one that connects every node (Kruskal's bottleneck over the blocks' own
+    edges plus the drivable links) plus one row spacing; a field the links cannot
+    connect gets every drivable link up to its diagonal (the caller reports it).
+    """
+    import shapely
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(nodes)
+    canopy = shapely.STRtree([r.footprint for r in world.rows])
+    eps = 1e-9 * max(1.0, *(abs(v) for v in world.bounds))
+
+    def drivable(reach: float) -> tuple[np.ndarray, np.ndarray]:
+        pairs = tree.query_pairs(reach, output_type="ndarray").astype(np.int64).reshape(-1, 2)
+        pairs = pairs[node_block[pairs[:, 0]] != node_block[pairs[:, 1]]]
+        if len(pairs):
+            segs = shapely.linestrings(np.stack([nodes[pairs[:, 0]], nodes[pairs[:, 1]]], axis=1))
+            ok = shapely.covers(world.boundary, segs)
+            ok[canopy.query(segs, predicate="intersects")[0]] = False
+            pairs = pairs[ok]
+        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if len(pairs) else pairs
+        return pairs, np.linalg.norm(nodes[pairs[:, 1]] - nodes[pairs[:, 0]], axis=1)
+
+    diag = math.hypot(world.width, world.height)
+    queried = min(2.0 * world.row_spacing, diag)
+    while True:
+        pairs, lengths = drivable(queried)
+        need = _bottleneck(len(nodes), intra, pairs, lengths)
+        if need is not None or queried >= diag:
+            break
+        queried = min(2.0 * queried, diag)
+    if need is None:
+        return pairs, queried  # not connected: the caller says so
+    reach = need + world.row_spacing
+    if reach > queried:
+        pairs, lengths = drivable(reach)
+    pairs = pairs[lengths <= reach + eps]
+    # dropped only now: the pieces of a link through a third node are shorter links or block edges
+    return pairs[~_through_a_node(nodes, tree, pairs, eps)], reach
+
+
+def _through_a_node(nodes: np.ndarray, tree, pairs: np.ndarray, eps: float) -> np.ndarray:
+    """Whether each segment between two nodes passes through a third node."""
+    a, b = nodes[pairs[:, 0]], nodes[pairs[:, 1]]
+    half = np.linalg.norm(b - a, axis=1) / 2.0
+    out = np.zeros(len(pairs), bool)
+    for k, near in enumerate(tree.query_ball_point((a + b) / 2.0, half + eps)):
+        ab = b[k] - a[k]
+        for c in near:
+            if min(np.linalg.norm(nodes[c] - a[k]), np.linalg.norm(nodes[c] - b[k])) <= eps:
+                continue  # an end of the segment (or a node on it)
+            t = min(max(float((nodes[c] - a[k]) @ ab) / max(float(ab @ ab), 1e-300), 0.0), 1.0)
+            if np.linalg.norm(nodes[c] - (a[k] + t * ab)) <= eps:
+                out[k] = True
+                break
+    return out
+
+
+def _bottleneck(n: int, intra: np.ndarray, pairs: np.ndarray, lengths: np.ndarray) -> float | None:
+    """The longest link the shortest-links spanning forest needs to join all ``n`` nodes
+    (None if they cannot all be joined); ``intra`` edges are free."""
+    parent = list(range(n))
+
+    def find(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    comps = n
+    for a, b in intra:
+        ra, rb = find(int(a)), find(int(b))
+        if ra != rb:
+            parent[ra] = rb
+            comps -= 1
+    if comps == 1:
+        return 0.0
+    for k in np.argsort(lengths, kind="stable"):
+        ra, rb = find(int(pairs[k, 0])), find(int(pairs[k, 1]))
+        if ra != rb:
+            parent[ra] = rb
+            comps -= 1
+            if comps == 1:
+                return float(lengths[k])
+    return None
+
+
+def _serpentine(world: World, groups: list[tuple[int, ...]], u: np.ndarray) -> tuple[int, ...]:
+    """The order of the full pass over the blocks: bands of blocks sharing a stretch along
+    the rows (west to east for east-west rows), each crossed back and forth in turn.
+
+    Moving from a block to the next across the rows costs a short drive over the alley
+    from the last aisle of one to the first of the next; moving along the rows would
+    mean driving back a whole block's length. So the pass goes up the first band, down
+    the second, and so on, never zig-zagging across the field.
+    """
+    cu = u if (u[0] > 1e-9 or (abs(u[0]) <= 1e-9 and u[1] > 0)) else -u
+    cn = np.array([-cu[1], cu[0]])
+    info = []
+    for g in groups:
+        pts = np.array([p for i in g for p in (world.rows[i].start, world.rows[i].end)], dtype=float)
+        s, o = pts @ cu, pts @ cn
+        info.append((float(s.mean()), float(s.max()), float(o.mean())))
+    bands: list[list[int]] = []
+    for k in sorted(range(len(groups)), key=lambda k: (info[k][0], info[k][2])):
+        if bands and info[k][0] <= info[bands[-1][0]][1] + 1e-9:
+            bands[-1].append(k)
+        else:
+            bands.append([k])
+    order: list[int] = []
+    for b, band in enumerate(bands):
+        band.sort(key=lambda k: info[k][2], reverse=bool(b % 2))
+        order += band
+    return tuple(order)
 
 
 # --- points on the graph and distances -------------------------------------------------
@@ -479,6 +717,10 @@ def full_pass(graph: RowGraph, entrance: str | tuple[float, float] = ENTRANCE,
     between aisles and back to the entrance by shortest paths. With headlands on both
     sides this is the boustrophedon: aisles plus one headland segment per change.
 
+    With several blocks the pass treats them one after the other in ``graph.block_sweep``
+    (the serpentine over the blocks, or its reverse, whichever is shorter), each block's
+    aisles in order across, up or down the block as the DP finds cheaper.
+
     ``aisles`` restricts the pass to those aisle indices (e.g. the ones holding a
     hotspot: the tour of a tractor that cannot turn inside an aisle); none: stay home.
     """
@@ -494,34 +736,78 @@ def full_pass(graph: RowGraph, entrance: str | tuple[float, float] = ENTRANCE,
     e_nodes, e_cost = _exit_costs(graph, ent)
     # distance from the entrance to each node, and back
     to_node = np.min(e_cost[0][:, None] + graph.node_distances[e_nodes[0]], axis=0)
+    if graph.block_of_aisle is None or graph.block_sweep is None:
+        sweeps, free = [[chosen], [chosen[::-1]]], False
+    else:
+        of = graph.block_of_aisle
+        groups = [[a for a in chosen if of[a] == k] for k in graph.block_sweep]
+        groups = [g for g in groups if g]
+        sweeps, free = [groups, [g[::-1] for g in groups[::-1]]], True
     best: tuple[float, list[int], tuple[int, ...]] | None = None
-    for order in (chosen, chosen[::-1]):
-        # state: the end (0 or 1) the tractor leaves aisle k by; entering by the other
-        cost = np.array([to_node[2 * order[0] + 1], to_node[2 * order[0]]]) + graph.lengths[order[0]]
-        back: list[np.ndarray] = []
-        for prev, cur in zip(order, order[1:]):
-            trans = graph.node_distances[np.ix_([2 * prev, 2 * prev + 1], [2 * cur + 1, 2 * cur])]  # [exit, new exit]
-            tot = cost[:, None] + trans
-            back.append(np.argmin(tot, axis=0))
-            cost = tot.min(axis=0) + graph.lengths[cur]
-        last = order[-1]
-        final = cost + to_node[[2 * last, 2 * last + 1]]
-        exit_end = int(np.argmin(final))
-        exits = [exit_end]
-        for bk in reversed(back):
-            exits.append(int(bk[exits[-1]]))
-        exits.reverse()
-        seq = []  # node sequence: enter, exit per aisle
-        for k, x in zip(order, exits):
-            seq += [2 * k + 1 - x, 2 * k + x]
-        if best is None or final[exit_end] < best[0] - 1e-9:
-            best = (float(final[exit_end]), seq, tuple(order))
+    for groups in sweeps:
+        length, seq, order = _sweep(graph, groups, to_node, free)
+        if best is None or length < best[0] - 1e-9:
+            best = (length, seq, order)
     length, seq, order = best
     node_pts = _node_points(graph, seq)
     pts = GraphPoints.concat([ent, node_pts])
     route = list(range(len(pts)))
     path = route_polyline(graph, pts, route)
     return FullPass(length=length, path=path, aisle_order=order)
+
+
+def _sweep(graph: RowGraph, groups: list[list[int]], to_node: np.ndarray,
+           free: bool) -> tuple[float, list[int], tuple[int, ...]]:
+    """The shortest drive from the entrance through the aisles of ``groups`` in that
+    order and back: per aisle, the end it is left by (entering by the other); with
+    ``free``, also each group driven in its order or reversed. Returns the length, the
+    node sequence (enter, exit per aisle) and the aisle order."""
+    nd, ln = graph.node_distances, graph.lengths
+    at: np.ndarray | None = None  # the nodes the tractor may stand at after the groups so far
+    at_cost = np.zeros(0)
+    history: list[list[tuple[int, list[int], list[int]]]] = []
+    for group in groups:
+        out_nodes, out_cost, out_rec = [], [], []
+        for seq in ([group, group[::-1]] if free and len(group) > 1 else [group]):
+            entry = [2 * seq[0] + 1, 2 * seq[0]]  # entering by the end it does not leave by
+            if at is None:
+                cost = to_node[entry] + ln[seq[0]]
+                src = np.array([-1, -1])
+            else:
+                tot = at_cost[:, None] + nd[np.ix_(at, entry)]
+                src = np.argmin(tot, axis=0)
+                cost = tot.min(axis=0) + ln[seq[0]]
+            # state: the end (0 or 1) the tractor leaves aisle k by; entering by the other
+            back: list[np.ndarray] = []
+            for prev, cur in zip(seq, seq[1:]):
+                trans = nd[np.ix_([2 * prev, 2 * prev + 1], [2 * cur + 1, 2 * cur])]  # [exit, new exit]
+                tot = cost[:, None] + trans
+                back.append(np.argmin(tot, axis=0))
+                cost = tot.min(axis=0) + ln[cur]
+            for x in (0, 1):
+                exits = [x]
+                for bk in reversed(back):
+                    exits.append(int(bk[exits[-1]]))
+                exits.reverse()
+                out_nodes.append(2 * seq[-1] + x)
+                out_cost.append(cost[x])
+                out_rec.append((int(src[exits[0]]), list(seq), exits))
+        history.append(out_rec)
+        at, at_cost = np.array(out_nodes, dtype=np.int64), np.array(out_cost)
+    final = at_cost + to_node[at]
+    k = int(np.argmin(final))
+    length = float(final[k])
+    chosen: list[tuple[list[int], list[int]]] = []
+    for recs in reversed(history):
+        k, seq, exits = recs[k]
+        chosen.append((seq, exits))
+    nodes: list[int] = []
+    order: list[int] = []
+    for seq, exits in reversed(chosen):
+        for a, x in zip(seq, exits):
+            nodes += [2 * a + 1 - x, 2 * a + x]
+        order += seq
+    return length, nodes, tuple(order)
 
 
 def _node_points(graph: RowGraph, nodes: list[int]) -> GraphPoints:

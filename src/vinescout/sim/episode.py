@@ -79,8 +79,9 @@ def run_episode(
             counts["no_plans"] += 1
             events.append(Event(t, "no_plan", s.x, s.y, dict(res.info)))
             tracker = RouteTracker(np.array([[s.x, s.y, s.z, s.yaw]]), config.cruise_speed, config.lookahead)
-        if res.local_map is not None and config.record_maps_every_s is not None \
-                and t - last_map_t >= config.record_maps_every_s - 1e-9:
+        replan_map = config.record_replan_maps and res.status is PlanStatus.NEW and res.kind != "global"
+        if res.local_map is not None and (replan_map or (config.record_maps_every_s is not None
+                                                         and t - last_map_t >= config.record_maps_every_s - 1e-9)):
             maps.append((t, res.local_map, tracker.route))  # the map and the route flown from then on
             last_map_t = t
 

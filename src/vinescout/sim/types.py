@@ -92,7 +92,9 @@ class EpisodeConfig:
     that target or one of the two after it (a waypoint passed at more than the radius
     stays missed; a closed tour does not end at its start); for R, in any order. Stuck: no new waypoint for the planner's stuck
     timeout. End: the last waypoint, a collision, stuck, leaving the field by more than
-    ``geofence_margin``, or ``battery_s``.
+    ``geofence_margin``, or ``battery_s``. Local maps are kept every
+    ``record_maps_every_s`` (for animations) and, with ``record_replan_maps``, at every
+    replan (what a mission viewer shows).
     """
 
     control_hz: float = 50.0
@@ -111,6 +113,7 @@ class EpisodeConfig:
     geofence_margin: float = 1.0
     path_window_m: float = 12.0
     record_maps_every_s: float | None = None
+    record_replan_maps: bool = False
 
     def __post_init__(self) -> None:
         problems = []

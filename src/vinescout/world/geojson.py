@@ -40,10 +40,39 @@ typo such as ``"barel"`` is caught rather than silently dropped.
 Reading is bounded: files past ``MAX_FILE_BYTES``, more than ``MAX_BARRELS`` barrels and
 values nested deeper than ``MAX_DEPTH`` are refused. Every problem is a ``GeoJSONError``
 (a ``VinescoutError``) naming the file, the feature index and the field.
+
+Geographic files (a field drawn in QGIS)
+----------------------------------------
+A file whose ``properties.frame`` is absent or ``"wgs84"`` is RFC 7946 GeoJSON: WGS84
+longitude/latitude in degrees, longitude first. A legacy top-level ``crs`` member is
+accepted when it names WGS84 (``urn:ogc:def:crs:OGC:1.3:CRS84``, ``EPSG:4326`` and
+their spellings) and refused, naming it, for any other CRS. Such a file is read as:
+
+* features with a ``kind`` as above; features without one (or with ``"kind": null``,
+  as QGIS writes an empty attribute) by their geometry: the one Polygon/MultiPolygon
+  is the boundary (several: an error, unless one has kind ``boundary``; the others are
+  then extras), each LineString is a row; a Point needs a kind (post, barrel, hotspot);
+* rows without ``canopy_width`` get ``DEFAULT_CANOPY_WIDTH``, counted in
+  ``World.meta["notes"]``; null properties count as absent; a position's altitude is
+  dropped (counted too);
+* every position must be a longitude/latitude (|lon| <= 180, |lat| <= 90) within
+  ``MAX_GEO_RADIUS`` (25 km, so fields up to 50 km across) of the frame's origin:
+  numbers that look like metres are refused, saying so;
+* the origin is, first found: the ``origin=`` argument, the file's
+  ``properties.origin`` or ``properties.meta.geo`` (as vinescout writes them), the
+  field's centroid. Every position (extras' too) is projected into that
+  ``vinescout.world.geo.GeoFrame`` and ``World.meta["geo"]`` is its ``to_dict()``.
+
+A world with ``meta["geo"]`` is still written in local metres (its frame kept in
+``meta``); ``world_to_geojson(world, lonlat=True)`` writes it back in WGS84 so it lies on
+the field in QGIS, and reading that file back gives the world again (to nanometres).
+``world_frame(world)`` is the frame, or ``None``. ``origin=`` given for a local-metres
+file attaches that frame to the world.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -53,11 +82,16 @@ from typing import Any
 
 import numpy as np
 import shapely
+import shapely.errors
+import shapely.geometry
 from shapely.geometry import MultiPolygon, Point, Polygon
 
 from vinescout.errors import VinescoutError
 from vinescout.io import atomic_write_json
+from vinescout.world import geo
+from vinescout.world.geo import GEO_FRAME, GeoError, GeoFrame, geojson_to_lonlat, world_frame
 from vinescout.world.model import MAX_COORDINATE, Circle, Field, Hotspot, VineRow, World, WorldError
+from vinescout.world.vineyard import VineyardSpec
 
 FRAME = "local-xy-m"
 """Value of ``properties.frame``: local metric frame, x east, y north, metres."""
@@ -77,6 +111,23 @@ MAX_DEPTH = 64
 """Deepest nesting of arrays and objects accepted in ``meta`` and in extra features (kept
 and written back); the JSON text itself is refused where Python's parser gives up."""
 
+DEFAULT_CANOPY_WIDTH: float = VineyardSpec.__dataclass_fields__["canopy_width"].default
+"""Metres: the canopy width of a row read from a lon/lat file without one (the generator's
+default, a common trained canopy)."""
+MAX_GEO_RADIUS = 25_000.0
+"""Metres: the farthest a lon/lat position may lie from the frame's origin (geodesic
+distance), so a field centred on its origin may be up to 50 km across. There the
+transverse Mercator scale error is under 1 cm per km (see ``vinescout.world.geo``);
+beyond, one tangent frame is the wrong tool: split the field, or raise
+``vinescout.world.geojson.MAX_GEO_RADIUS`` knowingly."""
+
+__all__ = [
+    "DEFAULT_CANOPY_WIDTH", "EXTRA_KINDS", "FORMAT", "FRAME", "GEO_FRAME", "MAX_BARRELS", "MAX_DEPTH", "MAX_FILE_BYTES",
+    "MAX_GEO_RADIUS", "VERSION", "WORLD_KINDS", "GeoJSONError", "GeoFrame", "load_geojson", "parse_geojson",
+    "path_feature", "path_from_feature", "read_geojson", "world_frame", "world_from_geojson", "world_to_geojson",
+    "write_geojson",
+]
+
 _ROW_DEFAULT_HEIGHT = VineRow.__dataclass_fields__["height"].default
 _HOTSPOT_DEFAULTS = {k: Hotspot.__dataclass_fields__[k].default for k in ("count", "label")}
 
@@ -88,8 +139,56 @@ class GeoJSONError(VinescoutError):
 # --- writing ---------------------------------------------------------------------------
 
 
-def world_to_geojson(world: World, extra_features: Iterable[Mapping[str, Any]] = ()) -> dict:
-    """The world as a FeatureCollection dict (plain JSON types), extras appended."""
+def world_to_geojson(
+    world: World,
+    extra_features: Iterable[Mapping[str, Any]] = (),
+    *,
+    lonlat: bool = False,
+    frame: GeoFrame | None = None,
+) -> dict:
+    """The world as a FeatureCollection dict (plain JSON types), extras appended.
+
+    Local metres by default. With ``lonlat``, every position (extras' too, which must be
+    in the world's local metres) goes to WGS84 lon/lat through the world's frame
+    (``world_frame``) or ``frame`` for a world without one, so the file lies on the
+    field in a GIS. ``frame`` without ``lonlat`` records the origin in a local file.
+    """
+    doc = _local_document(world, extra_features)
+    if not lonlat and frame is None:
+        return doc
+    own = _own_frame(world)
+    if frame is not None:
+        if not isinstance(frame, GeoFrame):
+            raise GeoJSONError(f"world_to_geojson: frame must be a vinescout.world.geo.GeoFrame, "
+                               f"got {type(frame).__name__}")
+        if own is not None and not own.same_as(frame):
+            raise GeoJSONError(f"world_to_geojson: world {world.name!r} lies in its own frame about "
+                               f"({own.lat0:.9g}, {own.lon0:.9g}) (meta['geo']); frame ({frame.lat0:.9g}, "
+                               f"{frame.lon0:.9g}) would misplace it: leave frame out")
+    use = frame or own
+    if not lonlat:
+        if frame is not None:
+            doc["properties"]["origin"] = frame.to_dict()
+        return doc
+    if use is None:
+        raise GeoJSONError(f"world_to_geojson: world {world.name!r} has no geographic frame (meta['geo']) to write "
+                           "lon/lat through: read it from a lon/lat file, or pass frame=GeoFrame(lat0, lon0) "
+                           "(vinescout.world.geo.parse_origin('LAT,LON'))")
+    try:
+        return geojson_to_lonlat(doc, use)
+    except GeoError as e:
+        raise GeoJSONError(f"world_to_geojson: world {world.name!r}: {e}") from None
+
+
+def _own_frame(world: World) -> GeoFrame | None:
+    try:
+        return world_frame(world)
+    except GeoError as e:
+        raise GeoJSONError(f"world_to_geojson: {e}") from None
+
+
+def _local_document(world: World, extra_features: Iterable[Mapping[str, Any]]) -> dict:
+    """The world in local metres, as ``world_to_geojson`` writes it by default."""
     features: list[dict] = [_boundary_feature(world)]
     for r in world.rows:
         features.append(
@@ -134,9 +233,16 @@ def _rings(poly: Polygon) -> list[list[list[float]]]:
     return [np.asarray(r.coords)[:, :2].tolist() for r in (poly.exterior, *poly.interiors)]
 
 
-def write_geojson(world: World, path: str | os.PathLike, extra_features: Iterable[Mapping[str, Any]] = ()) -> Path:
-    """Write ``world_to_geojson(world, extra_features)`` to ``path`` atomically."""
-    return atomic_write_json(path, world_to_geojson(world, extra_features))
+def write_geojson(
+    world: World,
+    path: str | os.PathLike,
+    extra_features: Iterable[Mapping[str, Any]] = (),
+    *,
+    lonlat: bool = False,
+    frame: GeoFrame | None = None,
+) -> Path:
+    """Write ``world_to_geojson(world, extra_features, lonlat=..., frame=...)`` to ``path`` atomically."""
+    return atomic_write_json(path, world_to_geojson(world, extra_features, lonlat=lonlat, frame=frame))
 
 
 def path_feature(
@@ -190,28 +296,54 @@ def path_from_feature(feature: Mapping[str, Any]) -> tuple[np.ndarray, dict]:
 # --- reading ---------------------------------------------------------------------------
 
 
-def read_geojson(path: str | os.PathLike) -> World:
+def read_geojson(path: str | os.PathLike, *, origin: GeoFrame | None = None) -> World:
     """The ``World`` stored at ``path`` (extras ignored)."""
-    return load_geojson(path)[0]
+    return load_geojson(path, origin=origin)[0]
 
 
-def load_geojson(path: str | os.PathLike) -> tuple[World, list[dict]]:
+def load_geojson(path: str | os.PathLike, *, origin: GeoFrame | None = None) -> tuple[World, list[dict]]:
     """The ``World`` stored at ``path`` and its extra features, in file order."""
-    return parse_geojson(_load_json(path), source=str(path))
+    return parse_geojson(_load_json(path), source=str(path), origin=origin)
 
 
-def world_from_geojson(obj: Any, source: str = "<memory>") -> World:
+def world_from_geojson(obj: Any, source: str = "<memory>", *, origin: GeoFrame | None = None) -> World:
     """The ``World`` of a parsed GeoJSON object (extras ignored)."""
-    return parse_geojson(obj, source)[0]
+    return parse_geojson(obj, source, origin=origin)[0]
 
 
-def parse_geojson(obj: Any, source: str = "<memory>") -> tuple[World, list[dict]]:
-    """Validate a parsed GeoJSON object; return its ``World`` and its extra features."""
-    top, features = _collection(obj, source)
-    parts = _Parts()
+def parse_geojson(obj: Any, source: str = "<memory>", *, origin: GeoFrame | None = None) -> tuple[World, list[dict]]:
+    """Validate a parsed GeoJSON object; return its ``World`` and its extra features.
+
+    A lon/lat file is projected to local metres about ``origin`` (default: the file's
+    own origin, else the field's centroid); a local-metres file gets ``origin`` as its
+    geographic frame. Extras come back in the world's local metres either way.
+    """
+    if origin is not None and not isinstance(origin, GeoFrame):
+        raise GeoJSONError(f"{source}: origin must be a vinescout.world.geo.GeoFrame "
+                           f"(e.g. parse_origin('45.07,7.68')), got {type(origin).__name__}")
+    top, features, geographic = _collection(obj, source)
+    file_frame = _file_frame(source, top)
+    notes: list[str] = []
+    if geographic:
+        features, frame, notes = _project(source, obj, top, features, origin or file_frame)
+    else:
+        frame = file_frame
+        if origin is not None and frame is not None and not frame.same_as(origin):
+            raise GeoJSONError(
+                f"{source}: the file's local metres are about ({frame.lat0:.9g}, {frame.lon0:.9g}) (its "
+                f"properties.meta.geo); origin ({origin.lat0:.9g}, {origin.lon0:.9g}) would misplace the field: "
+                "leave origin out")
+        frame = frame or origin
+    parts = _Parts(geographic)
     for i, f in enumerate(features):
         _read_feature(_Where(source, i), f, parts)
-    return _build_world(source, top, parts), parts.extras
+    meta = dict(top.get("meta", {}))
+    if frame is not None:
+        meta["geo"] = frame.to_dict()
+    if notes:
+        old = meta.get("notes")
+        meta["notes"] = [*(old if isinstance(old, list) else [] if old is None else [old]), *notes]
+    return _build_world(source, top, parts, meta, frame if geographic else None), parts.extras
 
 
 # --- reading: the file -----------------------------------------------------------------
@@ -265,7 +397,8 @@ def _finite_float(text: str) -> float:
 class _Parts:
     """What the features hold, each with its feature index (for later messages)."""
 
-    def __init__(self) -> None:
+    def __init__(self, geographic: bool = False) -> None:
+        self.geographic = geographic
         self.boundary: tuple[int, Field] | None = None
         self.rows: list[tuple[int, VineRow]] = []
         self.posts: list[tuple[int, Circle]] = []
@@ -274,8 +407,8 @@ class _Parts:
         self.extras: list[dict] = []
 
 
-def _collection(obj: Any, source: str) -> tuple[dict, list]:
-    """The top-level properties and the features list, checked."""
+def _collection(obj: Any, source: str) -> tuple[dict, list, bool]:
+    """The top-level properties, the features list, and whether positions are lon/lat, checked."""
     if not isinstance(obj, dict):
         raise GeoJSONError(f"{source}: top level must be a JSON object (a FeatureCollection), got {_jtype(obj)}")
     if obj.get("type") != "FeatureCollection":
@@ -283,11 +416,20 @@ def _collection(obj: Any, source: str) -> tuple[dict, list]:
     top = obj.get("properties", {})
     if not isinstance(top, dict):
         raise GeoJSONError(f"{source}: top-level 'properties' must be an object, got {_jtype(top)}")
-    if top.get("frame") != FRAME:
+    frame = top.get("frame")
+    if frame is not None and frame not in (FRAME, GEO_FRAME):
         raise GeoJSONError(
-            f"{source}: top-level properties.frame must be {FRAME!r} (local metres, x east, y north), "
-            f"got {_short(top.get('frame'))}; WGS84 longitude/latitude files must be projected first"
+            f"{source}: top-level properties.frame must be {FRAME!r} (local metres, x east, y north), or "
+            f"{GEO_FRAME!r} or absent (WGS84 longitude/latitude, RFC 7946), got {_short(frame)}"
         )
+    geographic = frame != FRAME
+    if frame is None and top.get("units") == "m":
+        raise GeoJSONError(
+            f"{source}: top-level properties say units 'm' but give no frame: for local metres, top-level "
+            f"properties.frame must be {FRAME!r}; for WGS84 longitude/latitude, drop 'units'"
+        )
+    if geographic and "name" not in top and isinstance(obj.get("name"), str):
+        top = {**top, "name": obj["name"]}  # a GIS layer's name
     name = top.get("name", World.__dataclass_fields__["name"].default)
     if not isinstance(name, str):
         raise GeoJSONError(f"{source}: top-level properties.name must be a string, got {_jtype(name)}")
@@ -303,7 +445,200 @@ def _collection(obj: Any, source: str) -> tuple[dict, list]:
     features = obj.get("features")
     if not isinstance(features, list):
         raise GeoJSONError(f"{source}: 'features' must be a list, got {_jtype(features)}")
-    return top, features
+    return top, features, geographic
+
+
+# --- reading: lon/lat files ------------------------------------------------------------
+
+_GEO_TYPES = ("Point", "MultiPoint", "LineString", "MultiLineString", "Polygon", "MultiPolygon")
+
+
+def _file_frame(source: str, top: dict) -> GeoFrame | None:
+    """The frame the file says it was written in (``properties.origin``, ``properties.meta.geo``)."""
+    found: list[tuple[str, GeoFrame]] = []
+    meta = top.get("meta", {})
+    for what, holder, key in (("properties.origin", top, "origin"), ("properties.meta.geo", meta, "geo")):
+        if key in holder:
+            try:
+                found.append((what, GeoFrame.from_dict(holder[key], f"top-level {what}")))
+            except GeoError as e:
+                raise GeoJSONError(f"{source}: {e}") from None
+    if len(found) == 2 and not found[0][1].same_as(found[1][1]):
+        (wa, a), (wb, b) = found
+        raise GeoJSONError(f"{source}: top-level {wa} ({a.lat0:.9g}, {a.lon0:.9g}) and {wb} ({b.lat0:.9g}, "
+                           f"{b.lon0:.9g}) disagree; keep one")
+    return found[0][1] if found else None
+
+
+def _check_crs(source: str, obj: dict, top: dict) -> None:
+    """Refuse a file that names a CRS other than WGS84 lon/lat (positions would be misread)."""
+    export = ("export the layer as EPSG:4326 (WGS 84) GeoJSON (QGIS: Export > Save Features As..., CRS "
+              f"EPSG:4326), or write local metres with top-level properties.frame {FRAME!r}")
+    for what, crs in (("top-level 'crs'", obj.get("crs")), ("top-level properties.crs", top.get("crs"))):
+        if crs is None:
+            continue
+        name: str | None = None
+        if isinstance(crs, str):
+            name = crs
+        elif isinstance(crs, dict) and isinstance(crs.get("properties"), dict):
+            p = crs["properties"]
+            code = p.get("code")
+            if crs.get("type") == "EPSG" and not isinstance(code, bool) and code in (4326, "4326"):
+                name = "EPSG:4326"
+            elif isinstance(p.get("name"), str):
+                name = p["name"]
+        if name is None:
+            raise GeoJSONError(f"{source}: {what} is not a named CRS (got {_short(crs)}); {export}")
+        if not geo.is_wgs84_name(name):
+            raise GeoJSONError(f"{source}: {what} names {_short(name)}, which is not WGS84 longitude/latitude "
+                               f"(vinescout reads lon/lat GeoJSON, RFC 7946); {export}")
+
+
+def _project(
+    source: str, obj: dict, top: dict, features: list, origin: GeoFrame | None
+) -> tuple[list, GeoFrame, list[str]]:
+    """The features of a lon/lat file in local metres about ``origin`` (default: the
+    field's centroid), kinds given to GIS features that have none, and counted notes."""
+    _check_crs(source, obj, top)
+    said = f"properties.frame {GEO_FRAME!r}" if top.get("frame") else "no top-level properties.frame"
+    hint = (f"the file has {said}, so it is read as WGS84 lon/lat (RFC 7946); if the positions are local metres, "
+            f"the top-level properties.frame must be {FRAME!r}")
+    out = list(features)
+    leaves: list[tuple[int, str | None, str, list]] = []
+    polygons: list[int] = []
+    boundary: int | None = None
+    defaulted = dropped = 0
+    for i, f in enumerate(features):
+        if not isinstance(f, dict) or f.get("type") != "Feature":
+            continue  # _read_feature names the problem
+        props = {} if f.get("properties") is None else f.get("properties")
+        if not isinstance(props, dict):
+            continue
+        props = {k: v for k, v in props.items() if v is not None}  # a GIS's empty attributes
+        at = _Where(source, i)
+        kind = props.get("kind")
+        geom = f.get("geometry")
+        gtype = geom.get("type") if isinstance(geom, dict) else None
+        extra = props.get("extra") is True and kind not in WORLD_KINDS or kind in EXTRA_KINDS
+        if kind is None and not extra:
+            if gtype in ("Polygon", "MultiPolygon"):
+                polygons.append(i)
+            elif gtype == "LineString":
+                kind = props["kind"] = "row"
+            elif gtype in ("Point", "MultiPoint"):
+                raise at.error("a Point without property 'kind': set kind to 'post' (radius, height), 'barrel' "
+                               "(radius, height) or 'hotspot', or mark it \"extra\": true")
+            else:
+                raise at.error(f"a feature without property 'kind' must be a Polygon or MultiPolygon (the field "
+                               f"boundary) or a LineString (a vine row), got geometry {_short(gtype or _jtype(geom))}"
+                               "; give it a kind or mark it \"extra\": true")
+        elif kind is not None and (not isinstance(kind, str) or (kind not in WORLD_KINDS and not extra)):
+            continue  # a bad or unknown kind: _read_feature names it
+        if kind in WORLD_KINDS:
+            at.kind = kind
+        if kind == "boundary" and boundary is None:
+            boundary = i
+        if kind == "row" and "canopy_width" not in props:
+            props["canopy_width"] = DEFAULT_CANOPY_WIDTH
+            defaulted += 1
+        new = dict(f)
+        new["properties"] = props
+        try:
+            if extra:
+                if _too_deep(f, MAX_DEPTH):
+                    raise at.error(f"the extra feature is nested deeper than MAX_DEPTH ({MAX_DEPTH})")
+                new["geometry"] = copy.deepcopy(geom)
+                found = geo.geometry_positions(new["geometry"])
+            elif gtype in _GEO_TYPES:
+                geo.geometry_positions(geom)  # shape checked, so the copy below is shallow in depth
+                new["geometry"] = {"type": gtype, "coordinates": copy.deepcopy(geom["coordinates"])}
+                found = geo.geometry_positions(new["geometry"])
+                for _, p in found:
+                    if len(p) > 2:
+                        del p[2:]
+                        dropped += 1
+            else:
+                found = []  # _read_feature names the geometry problem
+        except GeoError as e:
+            raise at.error(str(e)) from None
+        for path, p in found:
+            _lonlat(at, path, p, hint)
+            leaves.append((i, at.kind, path, p))
+        out[i] = new
+    if polygons:
+        if boundary is not None:
+            for i in polygons:
+                out[i]["properties"]["extra"] = True
+        elif len(polygons) > 1:
+            more = f" (and {len(polygons) - 2} more)" if len(polygons) > 2 else ""
+            raise GeoJSONError(
+                f"{source}: features[{polygons[0]}] and features[{polygons[1]}]{more} are polygons without a "
+                "'kind': which is the field? Set property kind to 'boundary' on the field's polygon (the others are "
+                "then kept as extras), or merge the parts into one MultiPolygon")
+        else:
+            boundary = polygons[0]
+            out[boundary]["properties"]["kind"] = "boundary"
+    frame = origin or _centroid_frame([p for i, _, _, p in leaves if i == boundary] or [p for *_, p in leaves],
+                                      out[boundary]["geometry"] if boundary is not None else None)
+    if leaves:
+        lon = np.array([p[0] for *_, p in leaves], dtype=float)
+        lat = np.array([p[1] for *_, p in leaves], dtype=float)
+        dist = geo.geodesic_distances(frame, lon, lat)
+        k = int(np.argmax(dist))
+        if dist[k] > MAX_GEO_RADIUS:
+            i, kind, path, _ = leaves[k]
+            what = f" (kind {kind!r})" if kind else ""
+            raise GeoJSONError(
+                f"{source}: features[{i}]{what}: {path} (lon {lon[k]:.7f}, lat {lat[k]:.7f}) lies "
+                f"{dist[k] / 1000:,.1f} km from the frame's origin ({frame.lat0:.7f}, {frame.lon0:.7f}), beyond "
+                f"MAX_GEO_RADIUS ({MAX_GEO_RADIUS / 1000:g} km; one tangent frame serves fields up to "
+                f"{2 * MAX_GEO_RADIUS / 1000:g} km across): split the field, or raise "
+                f"vinescout.world.geojson.MAX_GEO_RADIUS; {hint}")
+        x, y = frame.to_local(lon, lat)
+        for (*_, p), a, b in zip(leaves, x.tolist(), y.tolist()):
+            p[0], p[1] = a, b
+    notes = []
+    if defaulted:
+        notes.append(f"{defaulted} row{'s' if defaulted > 1 else ''} without canopy_width: {DEFAULT_CANOPY_WIDTH:g} m "
+                     "assumed (vinescout.world.geojson.DEFAULT_CANOPY_WIDTH)")
+    if dropped:
+        notes.append(f"altitude dropped from {dropped} position{'s' if dropped > 1 else ''} (heights are properties)")
+    return out, frame, notes
+
+
+def _lonlat(at: _Where, path: str, p: list, hint: str) -> None:
+    """Refuse a position that is no longitude/latitude (say metres, or lat first)."""
+    lon, lat = p[0], p[1]
+    if abs(lon) <= 180 and abs(lat) <= 90:
+        return
+    looks = ("these look like metres or a projected CRS (UTM, Web Mercator): export the layer as EPSG:4326, or"
+             if abs(lon) > 180 or abs(lat) > 180 else "longitude comes first in GeoJSON;")
+    raise at.error(f"{path} [{_short(lon)}, {_short(lat)}] is not a WGS84 longitude/latitude (|lon| <= 180, "
+                   f"|lat| <= 90): {looks} {hint}")
+
+
+def _centroid_frame(positions: list[list], geometry: Any) -> GeoFrame:
+    """The frame at the field's centroid: the centroid taken in a first frame at the mean
+    position (so it is the planar centroid of the field as it will be in metres)."""
+    if not positions:
+        return GeoFrame(0.0, 0.0)  # nothing to place: the reader reports what is missing
+    lon, lat = geo.mean_lonlat(np.array([p[0] for p in positions]), np.array([p[1] for p in positions]))
+    first = GeoFrame(lat, lon)
+    if not isinstance(geometry, dict):
+        return first
+    try:
+        local = copy.deepcopy(geometry)
+        pts = geo.geometry_positions(local)
+        x, y = first.to_local(np.array([p[0] for _, p in pts]), np.array([p[1] for _, p in pts]))
+        for (_, p), a, b in zip(pts, x.tolist(), y.tolist()):
+            p[0], p[1] = a, b
+        c = shapely.geometry.shape(local).centroid
+        if c.is_empty or not (math.isfinite(c.x) and math.isfinite(c.y)):
+            return first
+        clon, clat = first.to_lonlat(c.x, c.y)
+        return GeoFrame(float(clat), float(clon))
+    except (GeoError, ValueError, TypeError, IndexError, shapely.errors.GEOSException):
+        return first  # not a valid polygon: the reader reports why
 
 
 def _read_feature(at: _Where, f: Any, parts: _Parts) -> None:
@@ -315,6 +650,9 @@ def _read_feature(at: _Where, f: Any, parts: _Parts) -> None:
     if not isinstance(props, dict):
         raise at.error(f"'properties' must be an object holding 'kind', got {_jtype(props)}")
     kind = props.get("kind")
+    if kind is None and parts.geographic and props.get("extra") is True:  # a GIS feature kept aside
+        parts.extras.append(f)
+        return
     if kind is None:
         raise at.error(f"property 'kind' is missing; expected one of {', '.join(WORLD_KINDS)} (or an extra)")
     if not isinstance(kind, str):
@@ -382,8 +720,10 @@ _READERS = {"boundary": _read_boundary, "row": _read_row, "post": _read_circle, 
             "hotspot": _read_hotspot}
 
 
-def _build_world(source: str, top: dict, parts: _Parts) -> World:
-    """The world of the features, once every position is known to be inside the field."""
+def _build_world(source: str, top: dict, parts: _Parts, meta: dict, frame: GeoFrame | None = None) -> World:
+    """The world of the features, once every position is known to be inside the field.
+
+    ``frame`` (for a lon/lat file) makes messages quote positions in lon/lat."""
     if parts.boundary is None:
         raise GeoJSONError(f"{source}: no feature of kind 'boundary'; expected exactly one (a Polygon or MultiPolygon)")
     b_index, field = parts.boundary
@@ -391,14 +731,14 @@ def _build_world(source: str, top: dict, parts: _Parts) -> World:
     shapely.prepare(field)
     for i, r in parts.rows:
         for end, p in (("start", r.start), ("end", r.end)):
-            _inside(source, i, "row", f"{end} point", p, field, bounds)
+            _inside(source, i, "row", f"{end} point", p, field, bounds, frame)
         if not field.covers(r.centerline):
             raise GeoJSONError(f"{source}: features[{i}] (kind 'row'): the trunk line from "
-                               f"({r.start[0]:g}, {r.start[1]:g}) to ({r.end[0]:g}, {r.end[1]:g}) leaves the "
+                               f"{_at(r.start, frame)} to {_at(r.end, frame)} leaves the "
                                "boundary (crosses a hole or a notch of the field); split the row at the gap")
     for kind, items in (("post", parts.posts), ("barrel", parts.barrels), ("hotspot", parts.hotspots)):
         for i, c in items:
-            _inside(source, i, kind, "point", (c.x, c.y), field, bounds)
+            _inside(source, i, kind, "point", (c.x, c.y), field, bounds, frame)
     try:
         return World(
             bounds=bounds,  # type: ignore[arg-type]
@@ -408,7 +748,7 @@ def _build_world(source: str, top: dict, parts: _Parts) -> World:
             hotspots=tuple(h for _, h in parts.hotspots),
             row_spacing=float(top.get("row_spacing", World.__dataclass_fields__["row_spacing"].default)),
             name=top.get("name", World.__dataclass_fields__["name"].default),
-            meta=top.get("meta", {}),
+            meta=meta,
             boundary=field,
         )
     except ValueError as e:
@@ -595,10 +935,26 @@ def _prop(
 
 
 def _inside(
-    source: str, i: int, kind: str, what: str, p: tuple[float, float], poly: Field, bounds: tuple[float, ...]
+    source: str,
+    i: int,
+    kind: str,
+    what: str,
+    p: tuple[float, float],
+    poly: Field,
+    bounds: tuple[float, ...],
+    frame: GeoFrame | None = None,
 ) -> None:
     if not poly.covers(Point(p)):
+        box_in = "local-metre bounds" if frame is not None else "bounds"
         raise GeoJSONError(
-            f"{source}: features[{i}] (kind {kind!r}): {what} ({p[0]:g}, {p[1]:g}) lies outside the boundary "
-            f"(bounds {tuple(round(b, 6) for b in bounds)}; holes excluded)"
+            f"{source}: features[{i}] (kind {kind!r}): {what} {_at(p, frame)} lies outside the boundary "
+            f"({box_in} {tuple(round(b, 6) for b in bounds)}; holes excluded)"
         )
+
+
+def _at(p: tuple[float, float], frame: GeoFrame | None) -> str:
+    """A position for a message: local metres, or lon/lat when the file was lon/lat."""
+    if frame is None:
+        return f"({p[0]:g}, {p[1]:g})"
+    lon, lat = frame.to_lonlat(p[0], p[1])
+    return f"(lon {float(lon):.7f}, lat {float(lat):.7f})"

@@ -1,0 +1,462 @@
+"""The whole system, from field to tractor route: the paper's complete mission.
+
+Stages, each a plain function of the previous one's data:
+
+1. **field** - the built-in 200 x 200 m vineyard of 5 x 5 blocks (or the user's field),
+   split into areas of one battery each (``mission.areas``), barrels placed per area off
+   its waypoints, pests and look-alikes drawn on the vines (``mission.pests``);
+2. **fleet** - areas assigned to the drones as a min-max problem (``mission.fleet``);
+3. **flights** - every sortie flown in the closed loop with its cameras and the detector
+   (``mission.explore``), in parallel; a sortie that crashes, is blocked or runs out of
+   battery leaves its remaining waypoints to a re-flight by another sortie, and what is
+   still unexplored after the re-flights is listed, never dropped;
+4. **hotspots** - Popillia detections merged into a hotspot map, scored against the truth
+   (found within 2 m; false when no truth lies within 2 m), per area and in total;
+5. **tractor** - the shortest closed route from the entrance through the reported
+   hotspots on the row graph, its hours at 0.2 m/s, and the full pass it replaces.
+
+``run_mission`` returns a ``MissionResult``; ``mission.output`` writes its folder.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+import shapely
+
+from vinescout.errors import VinescoutError
+from vinescout.mission.areas import Area, area_of_points, split_areas
+from vinescout.mission.explore import DetectionSettings, SortieResult, SortieTask, fly_sortie
+from vinescout.mission.fleet import FleetPlan, Sortie, assign_sorties
+from vinescout.mission.hotspots import HotspotMap, merge_detections, score_hotspots
+from vinescout.mission.pests import Infestation, PestSpec, infestation_from_world
+from vinescout.planning.coverage import CoverageSpec
+from vinescout.sensing.camera import DEFAULT_RIG, CameraSpec
+from vinescout.sim.types import EpisodeConfig
+from vinescout.world.barrels import barrel_count, place_barrels
+from vinescout.world.model import World
+
+STAGES = ("field", "fleet", "flights", "hotspots", "tractor")
+
+
+class MissionError(VinescoutError):
+    """A mission setting or field that cannot be run."""
+
+
+@dataclass(frozen=True)
+class TractorSettings:
+    speed: float = 0.2
+    treatment_s: float = 0.0
+    tractors: int = 1
+    capacity: int | None = None
+    entrance: str = "sw"
+    time_limit_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Everything that determines a mission (written beside its results).
+
+    ``drones`` None: one drone per area (the paper's setting). ``reflights``: rounds of
+    re-flights for sorties that ended early. ``min_detections``: detections a merged
+    hotspot needs to be reported.
+    """
+
+    seed: int = 0
+    layout: str = "blocks"
+    barrel_percent: float = 2.0
+    drones: int | None = None
+    planner: str = "W"
+    backend: str = "kinematic"
+    coverage: CoverageSpec = field(default_factory=CoverageSpec)
+    episode: EpisodeConfig = field(default_factory=lambda: EpisodeConfig(record_replan_maps=True))
+    pests: PestSpec = field(default_factory=PestSpec)
+    rig: tuple[CameraSpec, ...] = DEFAULT_RIG
+    detection: DetectionSettings = field(default_factory=DetectionSettings)
+    merge_radius_m: float = 1.0
+    match_radius_m: float = 2.0
+    min_detections: int = 1
+    reflights: int = 1
+    swap_s: float = 60.0
+    tractor: TractorSettings = field(default_factory=TractorSettings)
+
+    def __post_init__(self) -> None:
+        problems = []
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            problems.append(f"seed must be a whole number >= 0, got {self.seed!r}")
+        if self.drones is not None and (isinstance(self.drones, bool) or not isinstance(self.drones, int)
+                                        or self.drones < 1):
+            problems.append(f"drones must be a whole number >= 1, got {self.drones!r}")
+        for name in ("barrel_percent", "merge_radius_m", "match_radius_m", "swap_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                problems.append(f"{name} must be a finite number >= 0, got {v!r}")
+        if not problems and not 0 <= self.barrel_percent <= 50:
+            problems.append(f"barrel_percent must be from 0 to 50 %, got {self.barrel_percent}")
+        for name in ("merge_radius_m", "match_radius_m"):
+            if not problems and getattr(self, name) <= 0:
+                problems.append(f"{name} must be > 0 m")
+        for name in ("min_detections", "reflights"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                problems.append(f"{name} must be a whole number >= 0, got {v!r}")
+        if not self.rig:
+            problems.append("rig must hold at least one camera")
+        if problems:
+            raise MissionError("mission: " + "; ".join(problems))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True, eq=False)
+class MissionResult:
+    config: MissionConfig
+    world: World
+    areas: tuple[Area, ...]
+    pests: Infestation
+    fleet: FleetPlan
+    sorties: tuple[SortieResult, ...]
+    reached: tuple[np.ndarray, ...]
+    hotspots: HotspotMap
+    reported_xy: np.ndarray
+    tractor: object
+    report: dict
+    warnings: tuple[str, ...] = ()
+
+
+def build_field(config: MissionConfig, world: World | None = None) -> tuple[World, list[Area], Infestation]:
+    """Stage 1: the static field, its areas, the barrels (per area) and the pests."""
+    from vinescout.world.vineyard import generate_blocks
+
+    static = generate_blocks(config.layout) if world is None else world.with_barrels(())
+    if not static.rows:
+        raise MissionError(f"field {static.name!r} has no vine rows: draw the rows, or give the field outline only "
+                           "and let vinescout plant it (vinescout.world.vineyard_in_field)")
+    areas = split_areas(static, config.coverage)
+    seeds = np.random.SeedSequence(config.seed).spawn(len(areas) + 1)
+    if world is not None and world.barrels and config.barrel_percent == 0:
+        placed_world = world  # the field's own barrels
+        barrels_of = area_of_points(areas, np.array([(b.x, b.y) for b in world.barrels]))
+        areas = [replace(a, world=a.world.with_barrels(tuple(b for b, k in zip(world.barrels, barrels_of)
+                                                             if k == a.index))) for a in areas]
+    else:
+        placed: list = []
+        new_areas = []
+        for a, ss in zip(areas, seeds[:-1]):
+            if barrel_count(a.world, config.barrel_percent) > 0:
+                full = place_barrels(a.world, config.barrel_percent, a.plan.waypoints[:, :2],
+                                     np.random.default_rng(ss))
+                a = replace(a, world=full)
+                placed += list(full.barrels)
+            new_areas.append(a)
+        areas = new_areas
+        placed_world = static.with_barrels(tuple(placed))
+    pests = infestation_from_world(static, config.pests, np.random.default_rng(seeds[-1]))
+    return placed_world, areas, pests
+
+
+def _fleet(config: MissionConfig, areas: list[Area]) -> FleetPlan:
+    """Stage 2: one sortie per area, assigned to the drones (min-max makespan)."""
+    drones = config.drones or len(areas)
+    sorties = [Sortie(a.index, 0, 1, float(a.plan.flight_time), 0.0) for a in areas]
+    return assign_sorties(sorties, drones, swap_s=config.swap_s, seed=config.seed)
+
+
+def _area_view(world: World, area: Area, pests: Infestation, reach: float) -> tuple:
+    """What the cameras of a drone in ``area`` can meet: obstacles that hide beetles, the
+    known canopy detections are placed on, and the beetles, all within ``reach`` of it."""
+    x0, y0, x1, y1 = area.rect
+    window = shapely.box(x0 - reach, y0 - reach, x1 + reach, y1 + reach)
+    sight = shapely.union_all([g for g in world.obstacles() if g.intersects(window)])
+    rows = shapely.union_all([r.footprint for r in world.rows if r.footprint.intersects(window)])
+    b = pests.beetle_xyz
+    inside = (b[:, 0] >= x0 - reach) & (b[:, 0] <= x1 + reach) & (b[:, 1] >= y0 - reach) & (b[:, 1] <= y1 + reach)
+    plants = np.unique(pests.beetle_plant[inside])
+    return sight, rows, pests.subset(plants)
+
+
+def _remaining(result: SortieResult) -> int | None:
+    """Area waypoint index a re-flight starts from, None when the sortie left nothing."""
+    if result.complete:
+        return None
+    got = np.flatnonzero(np.isfinite(result.reached_t))
+    nxt = (int(got.max()) + 1) if len(got) else 0
+    if nxt >= len(result.reached_t):
+        return None
+    return result.first_waypoint + nxt
+
+
+def run_mission(config: MissionConfig = MissionConfig(), world: World | None = None, *,
+                scheduler: str | None = None, workers: int | None = None,
+                progress: bool = False, log: Callable[[str], None] | None = None) -> MissionResult:
+    """Run the mission (see the module docstring) and build its report."""
+    from vinescout.parallel import executor
+    from vinescout.planning.tractor import UnreachableHotspotWarning, plan_tractor, row_graph
+
+    say = log or (lambda s: None)
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+    notes: list[str] = []
+
+    t0 = time.perf_counter()
+    full, areas, pests = build_field(config, world)
+    for a in areas:
+        notes += [f"area {a.index}: {n}" for n in a.notes]
+    timings["field"] = time.perf_counter() - t0
+    say(f"field: {full.name}, {full.width:.0f} x {full.height:.0f} m, {len(full.rows)} rows, {len(areas)} areas, "
+        f"{len(full.barrels)} barrels, {int(pests.is_hotspot.sum())} infested plants, "
+        f"{int((~pests.is_hotspot).sum())} look-alike plants")
+
+    t0 = time.perf_counter()
+    fleet = _fleet(config, areas)
+    drones = fleet.drones
+    if drones > len(areas):
+        notes.append(f"{drones - len(areas)} of {drones} drones stay idle: the field has only {len(areas)} areas")
+    timings["fleet"] = time.perf_counter() - t0
+
+    reach = max(c.max_range_m for c in config.rig)
+    views = {a.index: _area_view(full, a, pests, reach) for a in areas}
+    drone_of_area = {s.area: d for s, d in zip(fleet.sorties, fleet.drone_of)}
+
+    def task(area: Area, sortie: int, first: int, drone: int) -> SortieTask:
+        sight, rows, sub = views[area.index]
+        seed = int(np.random.SeedSequence([config.seed, area.index, sortie]).generate_state(1)[0])
+        return SortieTask(area.index, sortie, drone, area.world, area.plan, first, config.planner, config.backend,
+                          seed, config.episode, sub, sight, rows, config.rig, config.detection)
+
+    t0 = time.perf_counter()
+    results: list[SortieResult] = []
+    submit, as_completed, close = executor(scheduler, workers)
+    try:
+        wave = [task(a, 0, 0, drone_of_area[a.index]) for a in areas]
+        for round_ in range(config.reflights + 1):
+            if not wave:
+                break
+            label = "flights" if round_ == 0 else f"re-flights {round_}"
+            got = _run_wave(wave, submit, as_completed, progress, label)
+            results += got
+            say(f"{label}: {len(got)} sorties, {sum(r.end_reason == 'collision' for r in got)} collisions, "
+                f"{sum(not r.complete for r in got)} ended early")
+            if round_ == config.reflights:
+                break
+            # each unfinished area goes to the drone that lands first (another sortie)
+            busy = _drone_busy(fleet, results, config.swap_s)
+            wave = []
+            for r in sorted(got, key=lambda r: r.area):
+                first = _remaining(r)
+                if first is None:
+                    continue
+                d = int(np.argmin(busy))
+                busy[d] += areas[r.area].plan.flight_time + config.swap_s
+                wave.append(task(areas[r.area], r.sortie + 1, first, d))
+    finally:
+        close()
+    timings["flights"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    reached = _reached_per_area(areas, results)
+    dets = [d for r in results for d in r.detections]
+    pest_dets = [d for d in dets if d["label"] == "popillia_japonica" and d["x"] is not None]
+    xy = np.array([(d["x"], d["y"]) for d in pest_dets], dtype=float).reshape(-1, 2)
+    scores = np.array([d["score"] for d in pest_dets], dtype=float)
+    hmap = merge_detections(xy, scores, radius=config.merge_radius_m)
+    for d, m in zip(pest_dets, hmap.members):
+        d["hotspot"] = int(m)
+    keep = hmap.detections >= max(config.min_detections, 1)
+    reported = hmap.xy[keep]
+    truth = pests.hotspots_xy
+    total = score_hotspots(truth, reported, match_radius=config.match_radius_m)
+    timings["hotspots"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    graph = row_graph(full)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnreachableHotspotWarning)
+        tr = config.tractor
+        tplan = plan_tractor(graph, reported, entrance=tr.entrance, speed=tr.speed, treatment_s=tr.treatment_s,
+                             tractors=tr.tractors, capacity=tr.capacity, time_limit_s=tr.time_limit_s,
+                             unreachable="skip")
+    notes += [f"tractor: {w.message}" for w in caught if issubclass(w.category, UnreachableHotspotWarning)]
+    timings["tractor"] = time.perf_counter() - t0
+
+    report = _report(config, full, areas, pests, fleet, results, reached, hmap, keep, reported, total, tplan,
+                     notes, timings, time.perf_counter() - t_start)
+    return MissionResult(config, full, tuple(areas), pests, fleet, tuple(results), tuple(reached), hmap, reported,
+                         tplan, report, tuple(notes))
+
+
+def _run_wave(tasks: list[SortieTask], submit, as_completed, progress: bool, label: str) -> list[SortieResult]:
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), unit="sortie", desc=label, smoothing=0.1)
+    try:
+        futures = [submit(fly_sortie, t) for t in tasks]
+        out = []
+        for fut in as_completed(futures):
+            try:
+                out.append(fut.result())
+            except MissionError:
+                raise
+            except Exception as exc:  # a worker that died or raised: say which sortie
+                from concurrent.futures.process import BrokenProcessPool
+
+                if isinstance(exc, BrokenProcessPool):
+                    raise MissionError("a worker process died (killed, or out of memory) during the flights; "
+                                       "run again with fewer --workers") from None
+                raise
+            if bar is not None:
+                bar.update(1)
+        return sorted(out, key=lambda r: (r.area, r.sortie))
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _drone_busy(fleet: FleetPlan, results: list[SortieResult], swap_s: float) -> np.ndarray:
+    busy = np.zeros(fleet.drones)
+    for r in results:
+        busy[r.drone] += float(r.metrics.get("flight_time_s", 0.0)) + swap_s
+    return busy
+
+
+def _reached_per_area(areas: list[Area], results: list[SortieResult]) -> list[np.ndarray]:
+    """Per area, for each waypoint: reached by any of its sorties."""
+    out = [np.zeros(len(a.plan.waypoints), dtype=bool) for a in areas]
+    for r in results:
+        got = np.isfinite(r.reached_t)
+        out[r.area][r.first_waypoint:r.first_waypoint + len(got)] |= got
+    return out
+
+
+def _ranges(idx: np.ndarray) -> list[list[int]]:
+    """Consecutive runs of indices as [first, last] pairs."""
+    if len(idx) == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) > 1)
+    starts = np.r_[idx[0], idx[breaks + 1]]
+    ends = np.r_[idx[breaks], idx[-1]]
+    return [[int(a), int(b)] for a, b in zip(starts, ends)]
+
+
+def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, reported, total, tplan, notes,
+            timings, wall) -> dict:
+    truth = pests.hotspots_xy
+    t_area = area_of_points(areas, truth)
+    r_area = area_of_points(areas, reported)
+    per_area = []
+    for a in areas:
+        mine = [r for r in results if r.area == a.index]
+        got = reached[a.index]
+        s = score_hotspots(truth[t_area == a.index], reported, match_radius=config.match_radius_m)
+        f = score_hotspots(truth, reported[r_area == a.index], match_radius=config.match_radius_m)
+        missed = np.flatnonzero(~got)
+        per_area.append({
+            "area": a.index, "name": a.name, "bounds": [round(v, 3) for v in a.rect], "rows": len(a.rows),
+            "barrels": len(a.world.barrels), "waypoints": int(len(got)), "waypoints_reached": int(got.sum()),
+            "sorties": [{"sortie": r.sortie, "drone": r.drone, "first_waypoint": r.first_waypoint,
+                         "end": r.end_reason, "flight_time_s": r.metrics.get("flight_time_s"),
+                         "waypoints_reached": r.metrics.get("waypoints_reached"), "replans": r.metrics.get("replans"),
+                         "frames": r.frames, "timings_s": r.timings_s} for r in mine],
+            "unexplored_waypoints": _ranges(missed),
+            "unexplored_xy": [[round(float(v), 2) for v in a.plan.waypoints[i, :2]] for i in missed[:50]],
+            "hotspots_true": s.true, "hotspots_found": s.found, "hotspots_reported": f.reported,
+            "hotspots_false": f.false, "coverage": a.plan.summary(), "notes": list(a.notes),
+        })
+    frames = {}
+    for r in results:
+        for k, v in r.frames.items():
+            frames[k] = frames.get(k, 0) + v
+    empty = frames.get("frames_empty_sampled", 0)
+    fa_rate = frames.get("false_alarm_detections_on_empty", 0) / empty if empty else None
+    frames_without = frames.get("frames", 0) - frames.get("frames_with_beetles", 0)
+    n_wp = sum(len(g) for g in reached)
+    n_got = sum(int(g.sum()) for g in reached)
+    ts = tplan.summary()
+    tractor_h = ts["tractor_hours"]
+    full_h = ts["full_coverage_hours"]
+    flights_s = [r.metrics.get("flight_time_s", 0.0) for r in results]
+    return {
+        "areas": len(areas),
+        "drones": fleet.drones,
+        "sorties": len(results),
+        "waypoints_total": n_wp,
+        "waypoints_reached": n_got,
+        "waypoints_reached_pct": round(100.0 * n_got / n_wp, 2) if n_wp else 100.0,
+        "collisions": sum(r.end_reason == "collision" for r in results),
+        "sorties_ended_early": {k: sum(r.end_reason == k for r in results)
+                                for k in sorted({r.end_reason for r in results}) if k != "complete"},
+        "unexplored_waypoints": n_wp - n_got,
+        "hotspots_true": total.true,
+        "hotspots_reported": total.reported,
+        "hotspots_found": total.found,
+        "hotspots_false": total.false,
+        "recall": round(total.recall, 4),
+        "precision": round(total.precision, 4),
+        "lookalike_plants": int((~pests.is_hotspot).sum()),
+        "beetles": len(pests),
+        "detections": len([d for r in results for d in r.detections]),
+        "popillia_detections": int(hmap.members.size),
+        "hotspots_below_min_detections": int((~keep).sum()),
+        "frames": frames,
+        "false_alarms_per_empty_frame": None if fa_rate is None else round(fa_rate, 5),
+        "false_alarms_expected_on_all_empty_frames": None if fa_rate is None else round(fa_rate * frames_without, 1),
+        "tractor_distance_m": round(float(sum(tplan.lengths_m)), 1),
+        "tractor_hours": tractor_h,
+        "full_coverage_hours": full_h,
+        "hours_saved": round(full_h - tractor_h, 4),
+        "tractor": ts,
+        "fleet": {"makespan_s": round(fleet.makespan_s, 1), "lower_bound_s": round(fleet.lower_bound_s, 1),
+                  "optimal": fleet.optimal, "swap_s": fleet.swap_s,
+                  "longest_flight_s": round(max(flights_s, default=0.0), 1)},
+        "per_area": per_area,
+        "timings_s": {k: round(v, 3) for k, v in timings.items()},
+        "wall_time_s": round(wall, 2),
+        "warnings": notes,
+    }
+
+
+def prepare_world(path: str | None, origin: str | None = None, layout: str = "blocks") -> tuple[World, list[str]]:
+    """The mission's field: the GeoJSON at ``path`` (local metres, or WGS84 projected to
+    metres about ``origin`` or its centroid) or the built-in ``layout``; a field given
+    as an outline only is planted with rows along its longest side (said in the notes)."""
+    from vinescout.world.geo import parse_origin
+    from vinescout.world.geojson import read_geojson
+    from vinescout.world.vineyard import generate_blocks
+
+    frame = parse_origin(origin) if origin is not None else None
+    notes: list[str] = []
+    if path is None:
+        world = generate_blocks(layout)
+        if frame is not None:
+            world = replace(world, meta={**world.meta, "geo": frame.to_dict()})
+        return world, notes
+    world = read_geojson(path, origin=frame)
+    if not world.rows:
+        world, note = plant_rows(world)
+        notes.append(f"{path}: {note}")
+    return world, notes
+
+
+def plant_rows(world: World) -> tuple[World, str]:
+    """``world``'s outline filled with rows (default spacing and canopy) along the longest
+    side of its minimum rotated rectangle, as a vineyard is usually planted."""
+    from vinescout.world.vineyard import VineyardSpec, vineyard_in_field
+
+    rect = np.asarray(world.boundary.minimum_rotated_rectangle.exterior.coords)[:4]
+    sides = np.diff(np.vstack([rect, rect[:1]]), axis=0)
+    longest = sides[int(np.argmax(np.linalg.norm(sides, axis=1)))]
+    theta = math.atan2(longest[1], longest[0])
+    theta = (theta + math.pi / 2) % math.pi - math.pi / 2  # the same line either way
+    spec = VineyardSpec(orientation=theta, name=world.name)
+    planted = vineyard_in_field(world.boundary, spec, name=world.name)
+    planted = replace(planted, barrels=world.barrels, hotspots=world.hotspots, meta={**world.meta, **planted.meta})
+    return planted, (f"the field has no rows: planted {len(planted.rows)} rows every {spec.row_spacing:g} m along its "
+                     f"longest side ({math.degrees(theta):.1f} deg from east)")
