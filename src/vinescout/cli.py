@@ -461,7 +461,8 @@ def mission(
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the barrels, pests, sensor noise and frames "
                                        "(default 0)."),
     barrels: Optional[float] = _float(None, help="Area covered by random 1 m^2 barrels, in % (default 2)."),
-    planner: Optional[str] = typer.Option(None, help="Local planner of the drones (default W)."),
+    planner: Optional[str] = typer.Option(None, help="Local planner of the drones (default WM: W with memory "
+                                     "and recovery; W, S, reactive, B, R also run)."),
     backend: Optional[str] = typer.Option(None, help="Drone backend: kinematic (default) or mujoco."),
     origin: Optional[str] = typer.Option(None, "--origin", help="LAT,LON of the field's local origin: GeoJSON "
                                          "outputs in WGS84 longitude/latitude."),

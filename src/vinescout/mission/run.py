@@ -62,7 +62,9 @@ class TractorSettings:
 class MissionConfig:
     """Everything that determines a mission (written beside its results).
 
-    ``drones`` None: one drone per area (the paper's setting). ``reflights``: rounds of
+    ``planner`` defaults to WM, the paper's W with a world memory and recovery: on the
+    default field at 2 % barrels W alone crashes in nearly every area (README, "The
+    whole mission"). ``drones`` None: one drone per area (the paper's setting). ``reflights``: rounds of
     re-flights for sorties that ended early. ``min_detections``: detections a merged
     hotspot needs to be reported.
     """
@@ -71,7 +73,7 @@ class MissionConfig:
     layout: str = "blocks"
     barrel_percent: float = 2.0
     drones: int | None = None
-    planner: str = "W"
+    planner: str = "WM"
     backend: str = "kinematic"
     coverage: CoverageSpec = field(default_factory=CoverageSpec)
     episode: EpisodeConfig = field(default_factory=lambda: EpisodeConfig(record_replan_maps=True))

@@ -1,0 +1,155 @@
+"""The whole mission on a small 2 x 2 block field: the report's contract, its numbers
+against the files it writes, determinism, the fleet, and faults."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from vinescout.mission.hotspots import score_hotspots
+from vinescout.mission.output import write_mission
+from vinescout.mission.run import MissionConfig, MissionError, run_mission
+from vinescout.planning.tractor import point_distances
+
+from .conftest import SMALL
+
+CONTRACT = ("areas", "drones", "waypoints_reached_pct", "collisions", "hotspots_true", "hotspots_found",
+            "hotspots_false", "tractor_distance_m", "tractor_hours", "full_coverage_hours", "hours_saved",
+            "wall_time_s")
+
+
+def _stable(report: dict) -> dict:
+    """The report without what depends on the machine's speed."""
+    out = {k: v for k, v in report.items() if k not in ("wall_time_s", "timings_s")}
+    out["per_area"] = [{**a, "sorties": [{k: v for k, v in s.items() if k != "timings_s"} for s in a["sorties"]]}
+                       for a in report["per_area"]]
+    return out
+
+
+def test_report_holds_the_contract(small_mission):
+    r = small_mission.report
+    for key in CONTRACT:
+        assert key in r, key
+    assert r["areas"] == 4 and r["drones"] == 4 and isinstance(r["per_area"], list) and len(r["per_area"]) == 4
+    assert r["hotspots_true"] == 4
+    assert 0 <= r["hotspots_found"] <= r["hotspots_true"]
+    assert r["hours_saved"] == pytest.approx(r["full_coverage_hours"] - r["tractor_hours"], abs=1e-3)
+    assert r["tractor_hours"] == pytest.approx(r["tractor_distance_m"] / 0.2 / 3600, rel=1e-3)
+    assert sum(a["hotspots_true"] for a in r["per_area"]) == r["hotspots_true"]
+    assert sum(a["waypoints"] for a in r["per_area"]) == r["waypoints_total"]
+
+
+def test_numbers_follow_from_the_truth_and_the_detections(small_mission):
+    m = small_mission
+    s = score_hotspots(m.pests.hotspots_xy, m.reported_xy, match_radius=2.0)
+    assert (s.found, s.false, s.reported) == (m.report["hotspots_found"], m.report["hotspots_false"],
+                                              m.report["hotspots_reported"])
+    pest = [d for r in m.sorties for d in r.detections if d["label"] == "popillia_japonica" and d["x"] is not None]
+    assert m.report["popillia_detections"] == len(pest) == int(m.hotspots.detections.sum())
+    # the tractor visits exactly the reported hotspots, on the row graph
+    assert len(m.tractor.kept) + len(m.tractor.skipped) == len(m.reported_xy)
+
+
+def test_same_seed_same_report_other_seed_other_truth(small_world, small_mission):
+    again = run_mission(SMALL, small_world, workers=1)
+    assert _stable(again.report) == _stable(small_mission.report)
+    other = run_mission(dataclasses.replace(SMALL, seed=1), small_world, workers=1)
+    assert not np.array_equal(other.pests.hotspots_xy, small_mission.pests.hotspots_xy)
+
+
+def test_the_output_folder_agrees_with_the_report(tmp_path, small_mission):
+    paths = write_mission(tmp_path, small_mission, {"config": {}, "seed": 0})
+    names = {p.name for p in paths}
+    assert {"report.json", "hotspots.geojson", "tractor_route.geojson", "drone_paths.geojson", "mission.png",
+            "trajectories.json", "events.json", "local_maps.json", "detections.json", "world.geojson"} <= names
+    rep = json.loads((tmp_path / "report.json").read_text())["report"]
+    assert _stable(rep) == _stable(small_mission.report)
+    hs = json.loads((tmp_path / "hotspots.geojson").read_text())
+    kinds = [f["properties"]["kind"] for f in hs["features"]]
+    assert kinds.count("hotspot") == rep["hotspots_reported"]
+    assert kinds.count("true_hotspot") == rep["hotspots_true"]
+    assert sum(f["properties"]["found"] for f in hs["features"] if f["properties"]["kind"] == "true_hotspot") \
+        == rep["hotspots_found"]
+    assert hs["properties"]["frame"] == "local-xy-m"
+    traj = json.loads((tmp_path / "trajectories.json").read_text())
+    assert len(traj["sorties"]) == rep["sorties"]
+    assert all(np.all(np.diff(np.asarray(s["rows"])[:, 0]) > 0) for s in traj["sorties"])
+    maps = json.loads((tmp_path / "local_maps.json").read_text())
+    events = json.loads((tmp_path / "events.json").read_text())["sorties"]
+    for s_map, s_ev in zip(maps["sorties"], events):  # every kept map is that of a replan (rejoins have none)
+        replans = {round(e["t"], 3) for e in s_ev["events"] if e["kind"] == "replan" and e["route"] != "rejoin"}
+        assert {m["t"] for m in s_map["maps"]} == replans
+    import base64
+
+    m0 = next(m for s in maps["sorties"] for m in s["maps"])
+    assert len(base64.b64decode(m0["classes"])) == 40 * 40
+    route = json.loads((tmp_path / "tractor_route.geojson").read_text())
+    lines = [f for f in route["features"] if f["properties"]["kind"] == "route"]
+    assert sum(f["properties"]["length_m"] for f in lines) == pytest.approx(rep["tractor_distance_m"], abs=0.1)
+
+
+def test_a_geographic_origin_puts_every_geojson_in_lon_lat(tmp_path, small_mission):
+    from vinescout.world.geo import parse_origin
+
+    frame = parse_origin("45.07,7.68")
+    world = dataclasses.replace(small_mission.world, meta={**small_mission.world.meta, "geo": frame.to_dict()})
+    write_mission(tmp_path, dataclasses.replace(small_mission, world=world), {"config": {}})
+    for name in ("hotspots.geojson", "tractor_route.geojson", "drone_paths.geojson"):
+        obj = json.loads((tmp_path / name).read_text())
+        assert obj["properties"]["frame"] == "wgs84", name
+        xy = np.array([c for f in obj["features"] for c in np.asarray(f["geometry"]["coordinates"]).reshape(-1, 2)])
+        assert np.all(np.abs(xy[:, 0] - 7.68) < 0.01) and np.all(np.abs(xy[:, 1] - 45.07) < 0.01), name
+    rep = json.loads((tmp_path / "report.json").read_text())
+    assert rep["origin"]["lat0"] == 45.07
+
+
+def test_fewer_drones_share_the_areas_and_more_stay_idle(small_world):
+    two = run_mission(dataclasses.replace(SMALL, drones=2, pests=dataclasses.replace(SMALL.pests, hotspots=0)),
+                      small_world, workers=1)
+    assert two.report["drones"] == 2 and sorted(np.bincount(two.fleet.drone_of)) == [2, 2]
+    assert {r.drone for r in two.sorties} == {0, 1}
+    # no hotspot: the tractor stays home
+    assert two.report["hotspots_reported"] == 0 and two.report["tractor_hours"] == 0
+    assert two.report["hours_saved"] == two.report["full_coverage_hours"]
+    six = run_mission(dataclasses.replace(SMALL, drones=6, reflights=0,
+                                          pests=dataclasses.replace(SMALL.pests, hotspots=0)), small_world, workers=1)
+    assert any("2 of 6 drones stay idle" in w for w in six.report["warnings"])
+
+
+def test_a_crashed_sortie_is_re_flown_and_what_is_left_is_listed(small_world):
+    blind = dataclasses.replace(SMALL, planner="B", barrel_percent=5.0, reflights=1,
+                                pests=dataclasses.replace(SMALL.pests, hotspots=0, lookalike_plants=0))
+    m = run_mission(blind, small_world, workers=1)
+    crashed = [r for r in m.sorties if r.sortie == 0 and r.end_reason == "collision"]
+    assert crashed, "B at 5 % barrels should crash somewhere"
+    for r in crashed:
+        again = [s for s in m.sorties if s.area == r.area and s.sortie == 1]
+        assert len(again) == 1
+        got = np.flatnonzero(np.isfinite(r.reached_t))
+        assert again[0].first_waypoint == (int(got.max()) + 1 if len(got) else 0)
+    # every waypoint is either reached or listed as unexplored
+    for a, reached in zip(m.report["per_area"], m.reached):
+        listed = sum(b - a_ + 1 for a_, b in a["unexplored_waypoints"])
+        assert listed == a["waypoints"] - a["waypoints_reached"] == int((~reached).sum())
+    assert m.report["unexplored_waypoints"] == sum(int((~r).sum()) for r in m.reached)
+
+
+def test_settings_are_checked():
+    for kwargs, match in (({"drones": 0}, "drones"), ({"seed": -1}, "seed"), ({"barrel_percent": 80}, "barrel"),
+                          ({"merge_radius_m": float("nan")}, "merge_radius_m"), ({"rig": ()}, "rig")):
+        with pytest.raises(MissionError, match=match):
+            MissionConfig(**kwargs)
+
+
+def test_tractor_distances_are_on_the_row_graph(small_mission):
+    t = small_mission.tractor
+    if len(t.kept):
+        from vinescout.planning.tractor import row_graph
+
+        d = point_distances(row_graph(small_mission.world), t.points)
+        route = t.routes[0]
+        assert sum(d[a, b] for a, b in zip(route, list(route[1:]) + [route[0]])) == \
+            pytest.approx(small_mission.report["tractor_distance_m"], abs=0.1)

@@ -1,0 +1,111 @@
+"""`vinescout mission` from the command line: the folder it writes, its config file, a
+field drawn in a GIS, and the errors a careless user meets."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from vinescout.cli import app
+from vinescout.world.geo import parse_origin
+from vinescout.world.geojson import write_geojson
+
+from .conftest import small_field
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def field_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("field") / "small.geojson"
+    write_geojson(small_field(), p)
+    return p
+
+
+def _run(*args):
+    return runner.invoke(app, ["mission", "--workers", "1", *map(str, args)])
+
+
+def test_mission_writes_its_folder_and_prints_the_numbers(tmp_path, field_file):
+    out = tmp_path / "m"
+    res = _run("--world", field_file, "--hotspots", 2, "--seed", 3, "--out", out, "--json")
+    assert res.exit_code == 0, res.output
+    printed = json.loads(res.stdout)
+    saved = json.loads((out / "report.json").read_text())
+    assert printed["hotspots_true"] == saved["report"]["hotspots_true"] == 2
+    assert saved["seed"] == 3 and saved["config"]["pests"]["hotspots"] == 2
+    assert saved["provenance"]["inputs"]["world"]["sha256"]
+    assert (out / "mission.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_toml_file_sets_the_rest_and_the_options_win(tmp_path, field_file):
+    cfg = tmp_path / "m.toml"
+    cfg.write_text('[mission]\nseed = 5\nreflights = 0\n[pests]\nhotspots = 3\nlookalike_plants = 0\n'
+                   '[detection]\nempty_frames = 2\n[[camera]]\nname = "left"\nyaw_deg = 90.0\nhfov_deg = 4.9\n')
+    out = tmp_path / "m"
+    res = _run("--world", field_file, "--config", cfg, "--hotspots", 1, "--out", out, "--json")
+    assert res.exit_code == 0, res.output
+    saved = json.loads((out / "report.json").read_text())
+    assert saved["seed"] == 5 and saved["config"]["reflights"] == 0
+    assert saved["config"]["pests"] == {**saved["config"]["pests"], "hotspots": 1, "lookalike_plants": 0}
+    assert [c["name"] for c in saved["config"]["rig"]] == ["left"]
+    assert saved["report"]["frames"]["frames_empty_sampled"] == 2 * saved["report"]["sorties"]
+
+
+@pytest.mark.parametrize("toml, match", [
+    ("[pests]\nhotspot = 3\n", r"\[pests\]: unknown key\(s\) hotspot"),
+    ("[mision]\nseed = 1\n", r"unknown section\(s\) mision"),
+    ("[mission]\nseed = -2\n", "seed must be a whole number"),
+    ("[episode]\nbattery_s = 'long'\n", r"\[episode\]"),
+    ("[[camera]]\nhfov_deg = 200.0\n", "hfov_deg"),
+    ("seed = [1,\n", "not valid TOML"),
+])
+def test_bad_config_files_name_file_section_and_key(tmp_path, field_file, toml, match):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(toml)
+    res = _run("--world", field_file, "--config", cfg, "--out", tmp_path / "o")
+    assert res.exit_code == 2, res.output
+    assert "error:" in res.output and str(cfg) in res.output
+    assert __import__("re").search(match, res.output), res.output
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--drones", "0"], "--drones"),
+    (["--hotspots", "-3"], "--hotspots"),
+    (["--origin", "95,7"], "lat"),
+    (["--origin", "45.0"], "LAT,LON"),
+    (["--planner", "Z"], "unknown planner"),
+    (["--barrels", "nan"], "--barrels"),
+    (["--model", "/nonexistent/model.onnx"], "model.onnx"),
+])
+def test_bad_options_end_in_one_error_line(tmp_path, field_file, args, match):
+    res = _run("--world", field_file, *args, "--out", tmp_path / "o")
+    assert res.exit_code == 2, res.output
+    assert match in res.output and "Traceback" not in res.output
+
+
+def test_a_field_drawn_in_wgs84_is_planted_flown_and_comes_back_on_the_map(tmp_path):
+    frame = parse_origin("45.07,7.68")
+    x = np.array([0.0, 36.0, 36.0, 0.0, 0.0])
+    y = np.array([0.0, 0.0, 22.0, 22.0, 0.0])
+    lon, lat = frame.to_lonlat(x, y)
+    qgis = {"type": "FeatureCollection", "name": "vigna",
+            "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:OGC:1.3:CRS84"}},
+            "features": [{"type": "Feature", "properties": {"id": 1},
+                          "geometry": {"type": "Polygon", "coordinates": [np.column_stack([lon, lat]).tolist()]}}]}
+    src = tmp_path / "vigna.geojson"
+    src.write_text(json.dumps(qgis))
+    out = tmp_path / "m"
+    res = _run("--world", src, "--hotspots", 1, "--out", out)
+    assert res.exit_code == 0, res.output
+    assert "planted" in res.output and "warning:" in res.output
+    paths = json.loads((out / "drone_paths.geojson").read_text())
+    assert paths["properties"]["frame"] == "wgs84"
+    pts = np.array([c for f in paths["features"] for c in f["geometry"]["coordinates"]])
+    inside = (pts[:, 0] >= lon.min() - 1e-5) & (pts[:, 0] <= lon.max() + 1e-5) & \
+             (pts[:, 1] >= lat.min() - 1e-5) & (pts[:, 1] <= lat.max() + 1e-5)
+    assert inside.all()  # every flown point lies on the field as drawn
