@@ -15,6 +15,7 @@ FORBIDDEN = {
     "vinescout.sensing": ("vinescout.planning", "vinescout.sim", "vinescout.mission", "vinescout.cli"),
     "vinescout.planning": ("vinescout.sim", "vinescout.mission", "vinescout.cli", "vinescout.detection"),
     "vinescout.sim": ("vinescout.mission", "vinescout.experiments", "vinescout.cli", "vinescout.detection"),
+    "vinescout.mission": ("vinescout.experiments", "vinescout.cli"),
 }
 
 

@@ -154,12 +154,19 @@ _TRACTOR_OPTIONS = {"preset": "--env", "speed": "--speed", "treatment_s": "--tre
 @app.command()
 def presets() -> None:
     """List the built-in vineyard presets (the paper's Env 1/2/3 and its 200x200 m field)."""
-    from vinescout.world.vineyard import PRESETS, row_offsets
+    from vinescout.world.vineyard import BLOCK_PRESETS, PRESETS, row_offsets
 
     for name, spec in PRESETS.items():
         typer.echo(
             f"{name:6s} {spec.width:g} x {spec.height:g} m, {len(row_offsets(spec))} rows every "
             f"{spec.row_spacing:g} m, canopy {spec.canopy_width:g} m, headland {spec.headland:g} m"
+        )
+    for name, lay in BLOCK_PRESETS.items():
+        b = lay.block
+        typer.echo(
+            f"{name:6s} {lay.size[0]:g} x {lay.size[1]:g} m: {lay.blocks_x} x {lay.blocks_y} blocks of {b.width:g} x "
+            f"{b.height:g} m ({len(row_offsets(b))} rows every {b.row_spacing:g} m, headland {b.headland:g} m) "
+            f"with {lay.alley:g} m service alleys (the mission's default field)"
         )
 
 
@@ -411,12 +418,12 @@ def tractor(
     from vinescout.planning.tractor import UnreachableHotspotWarning
     from vinescout.provenance import provenance
     from vinescout.world.geojson import read_geojson
-    from vinescout.world.vineyard import generate_vineyard, preset
+    from vinescout.world.vineyard import named_field
 
     if (world is None) == (env is None):
         raise VinescoutError("give the field as exactly one of --world FILE.geojson or --env NAME")
     with naming_options(_TRACTOR_OPTIONS):
-        field = read_geojson(world) if world is not None else generate_vineyard(preset(env))
+        field = read_geojson(world) if world is not None else named_field(env)
         hs = read_hotspots(hotspots)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UnreachableHotspotWarning)

@@ -111,7 +111,7 @@ def tractor_cmd(
     counts: str = typer.Option("0,5,10,15,20,25,30,35,40,45,50", "--counts", help="Hotspot counts N."),
     runs: int = typer.Option(5, "--runs", help="Random draws per N (paper: 5)."),
     seed: int = typer.Option(0, "--seed", help="Run r of count N draws with default_rng([seed, N, r])."),
-    env: str = typer.Option("field", "--env", help="Vineyard preset (paper: the 200x200 m field)."),
+    env: str = typer.Option("field", "--env", help="Built-in field: field (one 200x200 m block) or blocks (the mission's 5x5 blocks with alleys)."),
     placement: str = typer.Option("vines", "--placement", help="vines (in the canopies) or field (anywhere)."),
     speed: float = typer.Option(0.2, "--speed", callback=finite_option, help="Tractor speed in m/s (paper: 0.2)."),
     treatment_s: float = typer.Option(0.0, "--treatment-s", callback=finite_option,

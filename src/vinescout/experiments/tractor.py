@@ -148,10 +148,10 @@ class TractorExperiment:
 def run_tractor_experiment(spec: TractorExperimentSpec = TractorExperimentSpec(),
                            progress: Callable[[dict], None] | None = None) -> TractorExperiment:
     """Run every (count, run) of ``spec``; ``progress(row)`` is called after each."""
-    from vinescout.world.vineyard import generate_vineyard
+    from vinescout.world.vineyard import named_field
 
     t0 = time.perf_counter()
-    world = generate_vineyard(spec.env)
+    world = named_field(spec.env)
     graph = row_graph(world)
     fp = full_pass(graph, spec.entrance)
     full_h = drive_time_s(fp.length, 0, spec.speed) / 3600

@@ -349,6 +349,22 @@ def generate_blocks(layout: BlockLayout | str = "blocks") -> World:
     )
 
 
+def field_names() -> list[str]:
+    """Every built-in field: the single-block presets and the block layouts."""
+    return [*PRESETS, *BLOCK_PRESETS]
+
+
+def named_field(name: str) -> World:
+    """The built-in field ``name``: a preset block (``PRESETS``) or a layout of blocks
+    (``BLOCK_PRESETS``)."""
+    key = name.lower() if isinstance(name, str) else name
+    if key in BLOCK_PRESETS:
+        return generate_blocks(key)
+    if key in PRESETS:
+        return generate_vineyard(key)
+    raise WorldError(f"unknown field {name!r}; choose one of {', '.join(field_names())}")
+
+
 BLOCK_GAP_SPACINGS = 1.5
 """Rows more than this many ``World.row_spacing`` apart across belong to different blocks."""
 PARALLEL_DEG = 2.0
