@@ -395,7 +395,7 @@ def fly(
 @app.command()
 def tractor(
     hotspots: Path = typer.Option(..., "--hotspots", help="GeoJSON FeatureCollection of hotspot Points, local "
-                                  "metres."),
+                                  "metres or WGS84 (as `vinescout mission` writes them)."),
     world: Optional[Path] = typer.Option(None, "--world", help="The field as a GeoJSON world file."),
     env: Optional[str] = typer.Option(None, "--env", help="Or a built-in preset (see `vinescout presets`)."),
     speed: float = _float(0.2, "--speed", help="Tractor speed in m/s (paper: 0.2)."),
@@ -424,7 +424,9 @@ def tractor(
         raise VinescoutError("give the field as exactly one of --world FILE.geojson or --env NAME")
     with naming_options(_TRACTOR_OPTIONS):
         field = read_geojson(world) if world is not None else named_field(env)
-        hs = read_hotspots(hotspots)
+        from vinescout.world.geo import world_frame
+
+        hs = read_hotspots(hotspots, world_frame(field))
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UnreachableHotspotWarning)
             try:

@@ -97,13 +97,19 @@ def test_a_geographic_origin_puts_every_geojson_in_lon_lat(tmp_path, small_missi
     frame = parse_origin("45.07,7.68")
     world = dataclasses.replace(small_mission.world, meta={**small_mission.world.meta, "geo": frame.to_dict()})
     write_mission(tmp_path, dataclasses.replace(small_mission, world=world), {"config": {}})
-    for name in ("hotspots.geojson", "tractor_route.geojson", "drone_paths.geojson"):
+    for name in ("hotspots.geojson", "tractor_route.geojson", "drone_paths.geojson", "world.geojson"):
         obj = json.loads((tmp_path / name).read_text())
         assert obj["properties"]["frame"] == "wgs84", name
         xy = np.array([c for f in obj["features"] for c in np.asarray(f["geometry"]["coordinates"]).reshape(-1, 2)])
         assert np.all(np.abs(xy[:, 0] - 7.68) < 0.01) and np.all(np.abs(xy[:, 1] - 45.07) < 0.01), name
     rep = json.loads((tmp_path / "report.json").read_text())
     assert rep["origin"]["lat0"] == 45.07
+    from vinescout.world.geojson import read_geojson
+
+    back = read_geojson(tmp_path / "world.geojson")  # the field comes back where it was, in metres
+    a = np.array([r.start for r in back.rows])
+    b = np.array([r.start for r in small_mission.world.rows])
+    assert np.abs(a - b).max() < 1e-6
 
 
 def test_fewer_drones_share_the_areas_and_more_stay_idle(small_world):

@@ -109,3 +109,24 @@ def test_a_field_drawn_in_wgs84_is_planted_flown_and_comes_back_on_the_map(tmp_p
     inside = (pts[:, 0] >= lon.min() - 1e-5) & (pts[:, 0] <= lon.max() + 1e-5) & \
              (pts[:, 1] >= lat.min() - 1e-5) & (pts[:, 1] <= lat.max() + 1e-5)
     assert inside.all()  # every flown point lies on the field as drawn
+
+
+def test_the_tractor_command_replans_a_missions_wgs84_hotspots(tmp_path):
+    """The files a mission writes for a geographic field feed `vinescout tractor` as they are."""
+    out = tmp_path / "m"
+    field = tmp_path / "field.geojson"
+    write_geojson(small_field(), field)
+    cfg = tmp_path / "band.toml"
+    cfg.write_text("[pests]\nmin_height_m = 0.97\nmax_height_m = 1.03\n")  # where the cameras look
+    res = _run("--world", field, "--origin", "45.07,7.68", "--hotspots", 3, "--config", cfg, "--out", out)
+    assert res.exit_code == 0, res.output
+    rep = json.loads((out / "report.json").read_text())["report"]
+    assert rep["hotspots_reported"] >= 2
+    t = runner.invoke(app, ["tractor", "--hotspots", str(out / "hotspots.geojson"), "--world",
+                            str(out / "world.geojson"), "--out", str(tmp_path / "t"), "--json"])
+    assert t.exit_code == 0, t.output
+    s = json.loads(t.stdout)
+    assert s["visited"] == rep["hotspots_reported"]
+    assert s["tractor_hours"] == pytest.approx(rep["tractor_hours"], abs=2e-4)
+    route = json.loads((tmp_path / "t" / "tractor_route.geojson").read_text())
+    assert route["properties"]["frame"] == "wgs84"

@@ -319,11 +319,14 @@ class HotspotFile:
     ignored: int = 0
 
 
-def read_hotspots(path: str | os.PathLike) -> HotspotFile:
-    """Read a FeatureCollection of Point hotspots in the field's local metres.
+def read_hotspots(path: str | os.PathLike, frame: Any = None) -> HotspotFile:
+    """Read a FeatureCollection of Point hotspots in the field's local metres, or in
+    WGS84 longitude/latitude projected into the field's frame.
 
     Top-level ``properties.frame`` must be ``"local-xy-m"`` (as in world files: the
-    coordinates are metres, x east, y north, not longitude/latitude). Every feature that
+    coordinates are metres, x east, y north) or ``"wgs84"`` (as ``vinescout mission``
+    writes for a field with a geographic origin); lon/lat points are projected with the
+    file's ``properties.origin`` or else ``frame`` (the field's ``GeoFrame``). Every feature that
     is a Point with no ``kind`` or kind ``"hotspot"`` is a hotspot (optional ``count`` >= 1,
     ``label``); features of other kinds (a world file's rows, posts, boundary) are ignored.
     Errors are ``GeoJSONError`` naming the file, the feature index and the field.
@@ -342,10 +345,20 @@ def read_hotspots(path: str | os.PathLike) -> HotspotFile:
         got = obj.get("type") if isinstance(obj, dict) else type(obj).__name__
         raise GeoJSONError(f"{src}: top level must be a FeatureCollection, got {got!r}")
     top = obj.get("properties")
-    frame = top.get("frame") if isinstance(top, dict) else None
-    if frame != FRAME:
-        raise GeoJSONError(f"{src}: top-level properties.frame must be {FRAME!r} (local metres, x east, y north), "
-                           f"got {frame!r}; add it if the points are field metres, project them if they are WGS84")
+    from vinescout.world.geo import GEO_FRAME, GeoFrame
+
+    file_frame = top.get("frame") if isinstance(top, dict) else None
+    geo = None
+    if file_frame == GEO_FRAME:
+        origin = top.get("origin")
+        geo = GeoFrame.from_dict(origin, f"{src}: properties.origin") if origin is not None else frame
+        if geo is None:
+            raise GeoJSONError(f"{src}: the hotspots are WGS84 longitude/latitude but neither the file "
+                               "(properties.origin) nor the field (a WGS84 field file, or --origin) says where the "
+                               "field's local frame is")
+    elif file_frame != FRAME:
+        raise GeoJSONError(f"{src}: top-level properties.frame must be {FRAME!r} (local metres, x east, y north) "
+                           f"or {GEO_FRAME!r} (longitude/latitude), got {file_frame!r}")
     feats = obj.get("features")
     if not isinstance(feats, list):
         raise GeoJSONError(f"{src}: 'features' must be a list, got {type(feats).__name__}")
@@ -379,8 +392,11 @@ def read_hotspots(path: str | os.PathLike) -> HotspotFile:
         idx.append(i)
         counts.append(count)
         labels.append(label)
-    return HotspotFile(src, np.array(xy, dtype=float).reshape(-1, 2), tuple(idx), tuple(counts), tuple(labels),
-                       ignored)
+    pts = np.array(xy, dtype=float).reshape(-1, 2)
+    if geo is not None and len(pts):
+        x, y = geo.to_local(pts[:, 0], pts[:, 1])
+        pts = np.column_stack([x, y])
+    return HotspotFile(src, pts, tuple(idx), tuple(counts), tuple(labels), ignored)
 
 
 def _finite_number(v: Any) -> bool:
@@ -449,7 +465,11 @@ def write_route(out: str | os.PathLike, world: World, hotspots: HotspotFile, pla
     """Write tractor_route.geojson, tractor.json and tractor_route.png into ``out``, all or none."""
     from vinescout.io import write_output_set
 
-    geo = json.dumps(route_geojson(plan, hotspots), allow_nan=False)
+    from vinescout.world.geo import geojson_to_lonlat, world_frame
+
+    frame = world_frame(world)
+    route = route_geojson(plan, hotspots)
+    geo = json.dumps(route if frame is None else geojson_to_lonlat(route, frame), allow_nan=False)
     blob = json.dumps({**record, "summary": plan.summary(), "visits": [
         {**v, "feature": hotspots.features[v["hotspot"]]} for v in plan.visits()]}, indent=2, allow_nan=False)
     fig = route_figure(world, plan)

@@ -14,7 +14,7 @@ hotspots.geojson           reported hotspots (Point; detections, score, matched,
 tractor_route.geojson      the tractor route(s) (LineString) and the visits in order
 drone_paths.geojson        per sortie the planned coverage path and the flown path
                            (LineString; drone, area, sortie, end reason)
-world.geojson              the field as flown: rows, posts, barrels
+world.geojson              the field as flown: rows, posts, barrels (readable by ``--world``)
 trajectories.json          per sortie the flown trajectory at 5 Hz:
                            ``columns`` t, x, y, z, yaw and ``rows``
 events.json                per sortie: replans, no-plans, collisions, stuck, end
@@ -177,7 +177,7 @@ def write_mission(out: str | os.PathLike, result: Any, record: dict) -> list[Pat
             result.tractor, [{"hotspot": i} for i in range(len(result.reported_xy))], result.reported_xy), frame),
             allow_nan=False),
         "drone_paths.geojson": json.dumps(_geo(drone_paths_collection(result), frame), allow_nan=False),
-        "world.geojson": json.dumps(world_to_geojson(result.world), allow_nan=False),
+        "world.geojson": json.dumps(world_to_geojson(result.world, lonlat=frame is not None), allow_nan=False),
     }
     for name, obj in viewer_data(result).items():
         texts[name] = json.dumps(obj, allow_nan=False)

@@ -329,6 +329,16 @@ def _drone_busy(fleet: FleetPlan, results: list[SortieResult], swap_s: float) ->
     return busy
 
 
+def _flown_makespan(fleet: FleetPlan, results: list[SortieResult]) -> float:
+    """Time until the last drone lands: its flown sorties plus a battery swap between two."""
+    busy = np.zeros(fleet.drones)
+    count = np.zeros(fleet.drones, dtype=int)
+    for r in results:
+        busy[r.drone] += float(r.metrics.get("flight_time_s", 0.0))
+        count[r.drone] += 1
+    return float(np.max(busy + fleet.swap_s * np.maximum(count - 1, 0), initial=0.0))
+
+
 def _reached_per_area(areas: list[Area], results: list[SortieResult]) -> list[np.ndarray]:
     """Per area, for each waypoint: reached by any of its sorties."""
     out = [np.zeros(len(a.plan.waypoints), dtype=bool) for a in areas]
@@ -415,8 +425,9 @@ def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, rep
         "full_coverage_hours": full_h,
         "hours_saved": round(full_h - tractor_h, 4),
         "tractor": ts,
-        "fleet": {"makespan_s": round(fleet.makespan_s, 1), "lower_bound_s": round(fleet.lower_bound_s, 1),
+        "fleet": {"planned_makespan_s": round(fleet.makespan_s, 1), "lower_bound_s": round(fleet.lower_bound_s, 1),
                   "optimal": fleet.optimal, "swap_s": fleet.swap_s,
+                  "makespan_s": round(_flown_makespan(fleet, results), 1),
                   "longest_flight_s": round(max(flights_s, default=0.0), 1)},
         "per_area": per_area,
         "timings_s": {k: round(v, 3) for k, v in timings.items()},

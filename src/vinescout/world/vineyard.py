@@ -362,7 +362,7 @@ def named_field(name: str) -> World:
         return generate_blocks(key)
     if key in PRESETS:
         return generate_vineyard(key)
-    raise WorldError(f"unknown field {name!r}; choose one of {', '.join(field_names())}")
+    raise WorldError(f"unknown preset {name!r}; choose one of {', '.join(field_names())}")
 
 
 BLOCK_GAP_SPACINGS = 1.5
