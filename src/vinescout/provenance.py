@@ -20,6 +20,10 @@ InputFiles = Mapping[str, str | os.PathLike | None]
 """Input files by role (``{"world": "field.geojson"}``); None entries are left out."""
 
 
+DETECTION_PACKAGES = ("numpy", "torch", "torchvision", "onnxruntime", "onnx")
+"""The versions recorded beside every detector result (training, export, evaluation)."""
+
+
 def package_version() -> str:
     try:
         return metadata.version("vinescout")
@@ -73,6 +77,11 @@ def input_file(path: str | os.PathLike) -> dict[str, Any]:
     """What identifies an input: its path as given, size and content hash (the path alone
     does not: the file may change between runs)."""
     p = Path(path)
+    if p.is_dir():  # a data set: its listing (names and sizes), not every image's content
+        files = sorted(f for f in p.rglob("*") if f.is_file())
+        listing = "\n".join(f"{f.relative_to(p).as_posix()}\t{f.stat().st_size}" for f in files)
+        return {"path": str(path), "files": len(files), "bytes": sum(f.stat().st_size for f in files),
+                "listing_sha256": hashlib.sha256(listing.encode("utf-8")).hexdigest()}
     return {"path": str(path), "bytes": p.stat().st_size, "sha256": file_sha256(p)}
 
 

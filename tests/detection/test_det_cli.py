@@ -37,7 +37,7 @@ def test_synth_and_eval_json_contract(tmp_path, onnx_dir):
     assert all(v is None or 0 <= v <= 1 for v in [r["map50"], *r["per_class"].values(), *r["per_size"].values()])
     assert [c for c, v in r["per_class"].items() if v is None] == r["no_ground_truth"]  # undefined exactly where no GT
     meta = json.loads((tmp_path / "ev" / "eval.json").read_text())
-    assert "versions" in meta and "config" in meta and meta["result"]["map50"] == r["map50"]
+    assert "provenance" in meta and "config" in meta and meta["result"]["map50"] == r["map50"]
     cm = np.asarray(meta["confusion"])
     assert cm.shape == (4, 4) and cm[:3].sum() == len(coco["annotations"])  # every GT box: found, confused or missed
     table = (tmp_path / "ev" / "table4.txt").read_text().splitlines()

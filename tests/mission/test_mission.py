@@ -159,3 +159,16 @@ def test_tractor_distances_are_on_the_row_graph(small_mission):
         route = t.routes[0]
         assert sum(d[a, b] for a, b in zip(route, list(route[1:]) + [route[0]])) == \
             pytest.approx(small_mission.report["tractor_distance_m"], abs=0.1)
+
+
+def test_a_dask_cluster_flies_the_same_mission(small_world, small_mission):
+    """The sorties run where --scheduler says (a loopback cluster here) with the same result."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  host="127.0.0.1") as cluster:
+        remote = run_mission(SMALL, small_world, scheduler=cluster.scheduler_address)
+    assert _stable(remote.report) == _stable(small_mission.report)
+
+
+def test_local_processes_fly_the_same_mission(small_world, small_mission):
+    assert _stable(run_mission(SMALL, small_world, workers=2).report) == _stable(small_mission.report)

@@ -239,7 +239,7 @@ def eval_cmd(
     from vinescout.detection.datasets import summarize
     from vinescout.detection.evaluate import coco_map, confusion_matrix
     from vinescout.detection.report import table4
-    from vinescout.detection.train import run_metadata
+    from vinescout.provenance import DETECTION_PACKAGES, run_record
 
     predict, classes, desc = _load_predictor(model, threads)
     samples, ds = _samples(data, split_name.value, seed, classes or CLASSES, skip_invalid)
@@ -252,9 +252,9 @@ def eval_cmd(
         from vinescout.detection.plots import plot_confusion, plot_pr_curves
         from vinescout.io import atomic_write_json, atomic_write_text
 
-        meta = run_metadata({"model": desc["model"], "backend": desc["backend"], "demo_model": desc["demo"],
-                             "data": str(data), "split": split_name.value, "seed": seed, "threads": threads,
-                             "skip_invalid": skip_invalid})
+        meta = run_record({"model": desc["model"], "backend": desc["backend"], "demo_model": desc["demo"],
+                           "data": str(data), "split": split_name.value, "seed": seed, "threads": threads,
+                           "skip_invalid": skip_invalid}, packages=DETECTION_PACKAGES, inputs={"data": data})
         atomic_write_json(out / "eval.json", {**meta, "result": res, "confusion": cm.tolist(), "classes": list(classes),
                                               "data_issues": issues})
         atomic_write_text(out / "table4.txt", table4(res) + "\n")
@@ -297,7 +297,8 @@ def export(
 
     from vinescout.detection.errors import DatasetError
     from vinescout.detection.export import export_all
-    from vinescout.detection.train import load_trained, run_metadata
+    from vinescout.detection.train import load_trained
+    from vinescout.provenance import DETECTION_PACKAGES, run_record
     from vinescout.io import atomic_write_json
 
     m, classes, wh = load_trained(model)
@@ -311,9 +312,10 @@ def export(
                        pad_depthwise=pad_depthwise, float_stem_blocks=float_stem_blocks, int8_all=int8_all)
     if model.resolve() != (out / "model.pt").resolve():
         shutil.copyfile(model, out / "model.pt")
-    meta = run_metadata({"model": str(model), "calib": str(calib), "calib_n": len(images), "seed": seed,
-                         "per_channel": per_channel, "decompose_hardswish": decompose_hardswish,
-                         "pad_depthwise": pad_depthwise, "float_stem_blocks": float_stem_blocks, "int8_all": int8_all})
+    meta = run_record({"model": str(model), "calib": str(calib), "calib_n": len(images), "seed": seed,
+                       "per_channel": per_channel, "decompose_hardswish": decompose_hardswish,
+                       "pad_depthwise": pad_depthwise, "float_stem_blocks": float_stem_blocks, "int8_all": int8_all},
+                      packages=DETECTION_PACKAGES, inputs={"model": model, "calib": calib})
     meta["files"] = {k: {"path": str(v), "bytes": v.stat().st_size} for k, v in files.items()}
     atomic_write_json(out / "export.json", meta)
     for k, v in files.items():
@@ -391,34 +393,21 @@ def report(
     """Deployment table (paper Table 6 layout): weights, peak layer memory, latency, mAP.
 
     Latency: best of 3 interleaved rounds of RUNS frames per model, after all evaluations."""
-    from vinescout.detection.bench import _time, best_of_rounds
-    from vinescout.detection.evaluate import coco_map, predict_detector
-    from vinescout.detection.report import onnx_memory, table6
-    from vinescout.detection.runtime import Detector, preprocess
-    from vinescout.detection.train import run_metadata
+    from vinescout.detection.classes import CLASSES
+    from vinescout.detection.report import deployment_rows, table6
+    from vinescout.provenance import DETECTION_PACKAGES, run_record
+    from vinescout.detection.runtime import Detector
     from vinescout.io import atomic_write_json, atomic_write_text
 
-    rows, dets = [], {}
-    samples = None
-    for p in ("fp32", "fp16", "int8", "int8_all"):
-        f = model_dir / f"detector_{p}.onnx"
-        if p == "int8_all" and not f.is_file():
-            continue  # optional: written by `detect export` unless --no-int8-all
-        det = dets[p] = Detector(f, threads=threads)
-        if samples is None:
-            samples, _ = _samples(data, "all", 0, det.classes, skip_invalid)
-            _require_ground_truth(samples, data, "all")
-        res = coco_map(samples, predict_detector(det, samples), det.classes)
-        rows.append({**onnx_memory(f), "precision": p.replace("_", "-"),
-                     "input": f"{det.input_wh[0]}x{det.input_wh[1]}x3", "map50": res["map50"],
-                     "per_class": res["per_class"], "per_size": res["per_size"]})
-    x, _ = preprocess(samples[0].image, dets["fp32"].input_wh)
-    lat = best_of_rounds({p: (lambda d=d: _time(lambda: d.raw(x), runs, 10)) for p, d in dets.items()}, 3)
-    for row, p in zip(rows, dets):
-        row.update(latency_ms=lat[p]["median_ms"], fps=lat[p]["fps"])
+    classes = Detector(model_dir / "detector_fp32.onnx", threads=1).classes if \
+        (model_dir / "detector_fp32.onnx").is_file() else CLASSES
+    samples, _ = _samples(data, "all", 0, classes, skip_invalid)
+    _require_ground_truth(samples, data, "all")
+    rows = deployment_rows(model_dir, samples, threads=threads, runs=runs)
     text = table6(rows)
     if out is not None:
-        meta = run_metadata({"model_dir": str(model_dir), "data": str(data), "threads": threads, "runs": runs})
+        meta = run_record({"model_dir": str(model_dir), "data": str(data), "threads": threads, "runs": runs},
+                          packages=DETECTION_PACKAGES, inputs={"data": data})
         atomic_write_json(out / "deploy.json", {**meta, "rows": rows})
         atomic_write_text(out / "table6.txt", text + "\n")
     if json_out:
@@ -485,7 +474,7 @@ def package(
         "train_time_s": round(sum(float(r.get("time_s") or 0) for r in log), 1),
         "epochs": len(log),
         "train_log": log,
-        "versions": _field(train_meta, run_dir / "config.json", "versions"),
+        "versions": _field(train_meta, run_dir / "config.json", "provenance"),
         "train_machine": _field(train_meta, run_dir / "config.json", "machine"),
         "evaluation": {"data": _field(rep, report_json, "config", "data"), "rows": _field(rep, report_json, "rows"),
                        "machine": _field(rep, report_json, "machine")},

@@ -105,3 +105,36 @@ def table6(rows: Sequence[Mapping]) -> str:
                      f"{r['peak_kb']:>14.0f}{r['latency_ms']:>14.2f}{_fmt(r.get('map50', -1)):>7}")
     lines.append("* input and output tensors and weights of the largest layer, plus the input image (the paper's definition).")
     return "\n".join(lines)
+
+
+DEPLOY_PRECISIONS = ("fp32", "fp16", "int8", "int8_all")
+"""The files of ``detect export`` the deployment table compares (int8_all optional)."""
+
+
+def deployment_rows(model_dir: str | Path, samples: Sequence, *, threads: int = 2, runs: int = 50,
+                    rounds: int = 3) -> list[dict]:
+    """One Table 6 row per exported precision in ``model_dir``: weights and peak-layer
+    memory, input size, COCO mAP@0.5 (per class and size) on ``samples``, and latency
+    (median of ``runs`` frames, best of ``rounds`` interleaved rounds after every
+    evaluation, so no model is timed while another warms up)."""
+    from vinescout.detection.bench import _time, best_of_rounds
+    from vinescout.detection.evaluate import coco_map, predict_detector
+    from vinescout.detection.runtime import Detector, preprocess
+
+    model_dir = Path(model_dir)
+    rows, dets = [], {}
+    for p in DEPLOY_PRECISIONS:
+        f = model_dir / f"detector_{p}.onnx"
+        if p == "int8_all" and not f.is_file():
+            continue  # optional: written by `detect export` unless --no-int8-all
+        det = dets[p] = Detector(f, threads=threads)
+        res = coco_map(samples, predict_detector(det, samples), det.classes)
+        rows.append({**onnx_memory(f), "precision": p.replace("_", "-"),
+                     "input": f"{det.input_wh[0]}x{det.input_wh[1]}x3", "map50": res["map50"],
+                     "per_class": res["per_class"], "per_size": res["per_size"]})
+    x, _ = preprocess(samples[0].image, dets["fp32"].input_wh)
+    lat = best_of_rounds({p: (lambda d=d: _time(lambda: d.raw(x), runs, 10)) for p, d in dets.items()}, rounds)
+    for row, p in zip(rows, dets):
+        row.update(latency_ms=lat[p]["median_ms"], fps=lat[p]["fps"])
+    return rows
+

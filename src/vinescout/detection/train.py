@@ -20,7 +20,7 @@ from pathlib import Path
 from vinescout.detection.classes import CLASSES, INPUT_WH
 from vinescout.detection.errors import DatasetError, ModelError, OptionError
 from vinescout.io import atomic_write, atomic_write_json, atomic_write_text
-from vinescout.provenance import git_revision, machine_info, package_versions, utc_now
+from vinescout.provenance import DETECTION_PACKAGES, run_record
 
 
 @dataclass
@@ -130,14 +130,6 @@ def lr_at(step: int, steps_per_epoch: int, cfg: TrainConfig) -> float:
     return cfg.min_lr + 0.5 * (cfg.lr - cfg.min_lr) * (1 + math.cos(math.pi * min(1.0, t)))
 
 
-def run_metadata(cfg: object) -> dict:
-    """Config, seed and code version recorded beside every result."""
-    conf = dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else dict(cfg)  # type: ignore[arg-type]
-    versions = package_versions(("vinescout", "torch", "torchvision", "onnxruntime", "onnx"))
-    return {"config": conf, "seed": conf.get("seed"), "versions": {**versions, "git": git_revision()},
-            "machine": machine_info(), "time_utc": utc_now()}
-
-
 def _save_torch(path: Path, obj) -> None:
     import torch
 
@@ -230,7 +222,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         log = [r for r in _read_csv(out / "log.csv") if str(r.get("epoch", "")).isdigit() and int(r["epoch"]) <= start_epoch]
     from vinescout.detection.datasets import summarize
 
-    meta = run_metadata(cfg)
+    meta = run_record(cfg, packages=DETECTION_PACKAGES)
     meta.update({"num_train": len(train_s), "num_val": len(val_s), "data_issues": [str(i) for i in ds.issues[:200]],
                  "data_issue_counts": summarize(ds.issues)})
     atomic_write_json(out / "config.json", meta)
