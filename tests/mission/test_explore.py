@@ -94,3 +94,16 @@ def test_poses_interpolate_yaw_across_the_wrap():
     traj = np.array([[0.0, 0, 0, 1, np.pi - 0.1], [1.0, 1, 0, 1, -np.pi + 0.1]])
     p = poses_at(traj, np.array([0.5]))
     assert abs(abs(np.angle(np.exp(1j * p[0, 3]))) - np.pi) < 1e-9
+
+
+def test_detections_are_placed_from_the_pose_estimate_not_the_truth(flown):
+    world, plan, pests, exact = flown
+    import dataclasses
+
+    noisy_task = dataclasses.replace(_task(world, plan, pests), episode=EpisodeConfig(pose_noise_xy=0.05))
+    noisy = fly_sortie(noisy_task)
+    located = [d for d in noisy.detections if d["label"] == "popillia_japonica" and d["x"] is not None]
+    assert located
+    xy = np.array([(d["x"], d["y"]) for d in located])
+    err = np.linalg.norm(xy[:, None] - pests.beetle_xyz[None, :, :2], axis=2).min(axis=1)
+    assert err.max() > 0.005  # 5 cm of pose noise shows in where the beetles are put

@@ -192,6 +192,16 @@ def _match(boxes: np.ndarray, labels: list[str], truth: list[tuple[list[float], 
     return len(pest), found
 
 
+def _believed(pose: np.ndarray, episode: EpisodeConfig, rng: np.random.Generator) -> np.ndarray:
+    """The pose the drone places a detection from: its estimate, as noisy as the one its
+    planner gets (``pose_noise_xy``, ``pose_noise_yaw``), not the simulator's truth."""
+    if episode.pose_noise_xy == 0 and episode.pose_noise_yaw == 0:
+        return pose
+    n = rng.standard_normal(3)
+    return pose + np.array([episode.pose_noise_xy * n[0], episode.pose_noise_xy * n[1], 0.0,
+                            episode.pose_noise_yaw * n[2]])
+
+
 def fly_sortie(task: SortieTask) -> SortieResult:
     """Fly, film, detect, locate: one sortie from its task."""
     import time
@@ -257,7 +267,7 @@ def fly_sortie(task: SortieTask) -> SortieResult:
                 stats["false_alarm_detections_on_empty"] += len(labels)
             if not len(labels):
                 continue
-            pose = poses[k]
+            pose = _believed(poses[k], task.episode, frame_rng)
             centres = np.column_stack([(found.boxes[:, 0] + found.boxes[:, 2]) / 2,
                                        (found.boxes[:, 1] + found.boxes[:, 3]) / 2])
             xy = cam_model.georeference(task.rows, cam, tuple(pose), centres)

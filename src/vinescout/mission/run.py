@@ -380,7 +380,8 @@ def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, rep
             "unexplored_waypoints": _ranges(missed),
             "unexplored_xy": [[round(float(v), 2) for v in a.plan.waypoints[i, :2]] for i in missed[:50]],
             "hotspots_true": s.true, "hotspots_found": s.found, "hotspots_reported": f.reported,
-            "hotspots_false": f.false, "coverage": a.plan.summary(), "notes": list(a.notes),
+            "hotspots_false": f.false, "recall": round(s.recall, 4), "precision": round(f.precision, 4),
+            "coverage": a.plan.summary(), "notes": list(a.notes),
         })
     frames = {}
     for r in results:

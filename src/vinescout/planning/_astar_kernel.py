@@ -58,7 +58,7 @@ from __future__ import annotations
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 SQRT2 = float(np.sqrt(2.0))
 _INF_BITS = 0x7FF0000000000000
@@ -115,6 +115,20 @@ _ix = np.uint64
 one and its wraparound (a cast, not a call: an inlined helper would compile slower)."""
 
 
+def _r(x, like):
+    """``x`` rounded to the precision of ``like``: float32 mode rounds every g, h and f to
+    float32 (a float64 sum or product of float32 values, rounded once to float32, is the
+    float32 operation's result, since 53 >= 2 * 24 + 2 bits), float64 mode leaves it alone."""
+    return x
+
+
+@overload(_r, inline="always")
+def _r_impl(x, like):
+    if isinstance(like, types.Float) and like.bitwidth == 32:
+        return lambda x, like: np.float64(np.float32(x))
+    return lambda x, like: x
+
+
 @njit(cache=True, inline="always")
 def _before(fa: float, ha: float, a: int, fb: float, hb: float, b: int) -> bool:
     """Queue order: f, then h, then node index."""
@@ -126,7 +140,7 @@ def _before(fa: float, ha: float, a: int, fb: float, hb: float, b: int) -> bool:
 
 
 @njit(cache=True)
-def search(cost, start, goal, ws, cap):
+def search(cost, start, goal, ws, cap, like=0.0):
     """A* from flat index ``start`` to ``goal`` on the 2-D C-contiguous grid ``cost``.
 
     Edge u -> v costs step(u, v) + cost[v]; a diagonal step needs both orthogonal
@@ -146,6 +160,11 @@ def search(cost, start, goal, ws, cap):
     With ``OK``: path as (N, 2) int64 rows/cols from start to goal (shape (0, 2) and cost
     inf when unreachable), ``expanded`` = nodes popped from the open list (the goal
     included), ``generated`` = nodes ever put on it.
+
+    ``like``: a float32 scalar selects float32 mode (costs must then be float32 values):
+    every g, h and f is rounded to float32 after each operation and sqrt 2 is its float32
+    value, the arithmetic of the C planner in ``onboard/`` (same key order, so the same
+    path); omitted or float64, the search is the plain float64 one.
     """
     inf = np.inf
     nrows, ncols = cost.shape
@@ -238,7 +257,8 @@ def search(cost, start, goal, ws, cap):
     off = np.empty(8, dtype=np.int64)  # local, not in ws: stores to ws cannot change it
     for k in range(8):
         off[_ix(k)] = _DR[_ix(k)] * w + _DC[_ix(k)]
-    kd = SQRT2 - 1.0
+    sq2 = _r(SQRT2, like)
+    kd = _r(sq2 - 1.0, like)
     inv = _K / (2.0 * SQRT2 + fmax + cmin)  # buckets per unit of f
     mask = _NB - 1
     ones = np.uint64(0xFFFFFFFFFFFFFFFF)
@@ -248,7 +268,7 @@ def search(cost, start, goal, ws, cap):
     dr = abs(sr - gr)
     dc = abs(sc - gc)
     big = max(dr, dc)
-    h0 = big + kd * min(dr, dc) + cmin * big
+    h0 = _r(_r(big + _r(kd * min(dr, dc), like), like) + _r(cmin * big, like), like)
     g[_ix(s)] = 0.0
     hf[0] = h0
     hh[0] = h0
@@ -284,7 +304,7 @@ def search(cost, start, goal, ws, cap):
                 f = pf[_ix(e)]
                 hx = ph[_ix(e)]
                 nlisted -= 1
-                if g[_ix(v)] + hx == f:  # neither closed nor superseded
+                if _r(g[_ix(v)] + hx, like) == f:  # neither closed nor superseded
                     if size == cap:
                         return FULL, np.empty((0, 2), dtype=np.int64), inf, expanded, generated
                     i = size
@@ -331,23 +351,23 @@ def search(cost, start, goal, ws, cap):
             fs_ = ps_ != inf
             fw_ = pw_ != inf
             fe_ = pe_ != inf
-            g1 = gu + 1.0
-            g2 = gu + SQRT2
+            g1 = _r(gu + 1.0, like)
+            g2 = _r(gu + sq2, like)
             todo = (
-                np.uint64(g1 + pn_ < g[_ix(u - w)])
-                | (np.uint64(g1 + ps_ < g[_ix(u + w)]) << np.uint64(1))
-                | (np.uint64(g1 + pw_ < g[_ix(u - 1)]) << np.uint64(2))
-                | (np.uint64(g1 + pe_ < g[_ix(u + 1)]) << np.uint64(3))
-                | (np.uint64((g2 + pc[_ix(u - w - 1)] < g[_ix(u - w - 1)]) & fn_ & fw_) << np.uint64(4))
-                | (np.uint64((g2 + pc[_ix(u - w + 1)] < g[_ix(u - w + 1)]) & fn_ & fe_) << np.uint64(5))
-                | (np.uint64((g2 + pc[_ix(u + w - 1)] < g[_ix(u + w - 1)]) & fs_ & fw_) << np.uint64(6))
-                | (np.uint64((g2 + pc[_ix(u + w + 1)] < g[_ix(u + w + 1)]) & fs_ & fe_) << np.uint64(7))
+                np.uint64(_r(g1 + pn_, like) < g[_ix(u - w)])
+                | (np.uint64(_r(g1 + ps_, like) < g[_ix(u + w)]) << np.uint64(1))
+                | (np.uint64(_r(g1 + pw_, like) < g[_ix(u - 1)]) << np.uint64(2))
+                | (np.uint64(_r(g1 + pe_, like) < g[_ix(u + 1)]) << np.uint64(3))
+                | (np.uint64((_r(g2 + pc[_ix(u - w - 1)], like) < g[_ix(u - w - 1)]) & fn_ & fw_) << np.uint64(4))
+                | (np.uint64((_r(g2 + pc[_ix(u - w + 1)], like) < g[_ix(u - w + 1)]) & fn_ & fe_) << np.uint64(5))
+                | (np.uint64((_r(g2 + pc[_ix(u + w - 1)], like) < g[_ix(u + w - 1)]) & fs_ & fw_) << np.uint64(6))
+                | (np.uint64((_r(g2 + pc[_ix(u + w + 1)], like) < g[_ix(u + w + 1)]) & fs_ & fe_) << np.uint64(7))
             )
             while todo != 0:
                 k = np.int64(_ctz(todo))
                 todo &= todo - np.uint64(1)
                 v = u + off[_ix(k)]
-                ng = (g1 if k < 4 else g2) + pc[_ix(v)]  # the same sum as above
+                ng = _r((g1 if k < 4 else g2) + pc[_ix(v)], like)  # the same sum as above
                 gv = g[_ix(v)]
                 if gv == inf:
                     generated += 1
@@ -356,8 +376,8 @@ def search(cost, start, goal, ws, cap):
                 dr = abs(ur + _DR[_ix(k)] - gr)
                 dc = abs(uc + _DC[_ix(k)] - gc)
                 big = max(dr, dc)
-                hx = big + kd * min(dr, dc) + cmin * big  # recomputing beats storing it
-                f = ng + hx
+                hx = _r(_r(big + _r(kd * min(dr, dc), like), like) + _r(cmin * big, like), like)  # recomputing beats storing it
+                f = _r(ng + hx, like)
                 b = np.int64(f * inv)
                 if b <= cur:
                     if hole:

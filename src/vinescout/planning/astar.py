@@ -156,12 +156,12 @@ _sizes: dict[tuple[int, int], tuple[int, int]] = {}
 """First try per grid shape (at most 64 shapes): (workspace length, ``cap`` = cells + 1)."""
 
 
-def _search_again(a: np.ndarray, start: int, goal: int) -> tuple:
+def _search_again(a: np.ndarray, start: int, goal: int, like: float = 0.0) -> tuple:
     """The kernel with room for every entry the search can make (after a ``FULL``)."""
     nrows, ncols = a.shape
     cap = 8 * nrows * ncols + 1  # every entry relaxes one of the 8 edges out of an expanded cell
     ws = np.empty(_astar_kernel.workspace_size(nrows, ncols, cap))
-    return _astar_kernel.search(a, start, goal, ws, cap), ws
+    return _astar_kernel.search(a, start, goal, ws, cap, like), ws
 
 
 def _raise_for(status: int, stats: tuple[float, float], size: int, start: tuple[int, int],
@@ -181,7 +181,8 @@ def _raise_for(status: int, stats: tuple[float, float], size: int, start: tuple[
     raise RuntimeError(f"astar: kernel status {status}")  # pragma: no cover
 
 
-def astar(cell_cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> AStarResult:
+def astar(cell_cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int], *,
+          float32: bool = False) -> AStarResult:
     """Cheapest 8-connected path from ``start`` to ``goal`` (both (row, col)).
 
     ``cell_cost`` is a 2-D float array of entry costs >= 0, ``np.inf`` = not traversable;
@@ -189,8 +190,15 @@ def astar(cell_cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) 
     non-float or complex dtype, a non 2-D or empty grid, NaN or negative costs, or a
     start/goal that is not a pair of integers, is outside the grid or is on an inf cell.
     An unreachable goal is not an error: the result has ``path=None``, ``cost=inf``.
+
+    ``float32=True``: the costs are rounded to float32 and the search runs in float32
+    arithmetic (``_astar_kernel.search``), the reference for the C planner in ``onboard/``.
     """
     a = _as_grid(cell_cost)
+    like = 0.0
+    if float32:
+        a = a.astype(np.float32).astype(np.float64)
+        like = np.float32(0.0)
     shape = a.shape
     try:
         sr, sc = _cell_index("start", start, shape)
@@ -219,9 +227,9 @@ def astar(cell_cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) 
             ws = np.empty(n)
     except IndexError:
         ws = np.empty(n)
-    status, path, cost, expanded, generated = k.search(a, s, t, ws, cap)
+    status, path, cost, expanded, generated = k.search(a, s, t, ws, cap, like) if float32 else k.search(a, s, t, ws, cap)
     if status == k.FULL:  # more entries than cap (superseded ones included)
-        (status, path, cost, expanded, generated), ws = _search_again(a, s, t)
+        (status, path, cost, expanded, generated), ws = _search_again(a, s, t, like)
     if ws.nbytes <= _KEEP_BYTES:
         _spare.append(ws)
     if status != k.OK:

@@ -119,6 +119,53 @@ def project_destination(local_map: LocalMapLike, target_xy: np.ndarray | tuple[f
     return None
 
 
+def _project_destination32(local_map: LocalMapLike, target_xy: np.ndarray | tuple[float, float]) -> tuple[int, int] | None:
+    """``project_destination`` in float32, as the C planner in ``onboard/`` computes it.
+
+    Differences, all needed for a rule that float32 and C compute alike: the boundary
+    margin is 1e-4 cells (1e-6 is below float32 resolution at the map's far edge), the
+    cell is clamped into the map, and the nearest admissible cell is the first in row-major
+    order among those at the smallest squared distance (``distance_transform_edt``'s choice
+    among equal distances is its own).
+    """
+    f = np.float32
+    grid = local_map.grid
+    pose = local_map.pose
+    c, s = f(math.cos(pose.yaw)), f(math.sin(pose.yaw))
+    t = np.asarray(target_xy, dtype=float)[:2].astype(f)
+    dx, dy = t[0] - f(pose.x), t[1] - f(pose.y)
+    p = [c * dx + s * dy, -s * dx + c * dy]
+    cell = f(grid.cell)
+    ox, oy = f(grid.origin[0]), f(grid.origin[1])
+    nr, nc = (int(v) for v in grid.shape)
+    lo = (ox, oy)
+    hi = (ox + f(nc) * cell, oy + f(nr) * cell)
+    eps = f(1e-4) * cell
+    sr, sc = local_source_cell(grid)
+    src = (ox + (f(sc) + f(0.5)) * cell, oy + (f(sr) + f(0.5)) * cell)
+    if not (lo[0] <= p[0] < hi[0] and lo[1] <= p[1] < hi[1]):
+        d = (p[0] - src[0], p[1] - src[1])
+        tt = f(1.0)
+        for k in range(2):
+            if d[k] > 0:
+                tt = min(tt, (hi[k] - eps - src[k]) / d[k])
+            elif d[k] < 0:
+                tt = min(tt, (lo[k] + eps - src[k]) / d[k])
+        tt = max(tt, f(0.0))
+        p = [src[0] + tt * d[0], src[1] + tt * d[1]]
+    col = min(max(int(math.floor((p[0] - ox) / cell)), 0), nc - 1)
+    row = min(max(int(math.floor((p[1] - oy) / cell)), 0), nr - 1)
+    cls = local_map.classes
+    for blocked in (np.isin(cls, (CellClass.OBSTACLE, CellClass.SAFETY)), cls == CellClass.OBSTACLE):
+        if not blocked[row, col]:
+            return (row, col)
+        rr, cc = np.nonzero(~blocked)
+        if len(rr):
+            k = int(np.argmin((rr - row) ** 2 + (cc - col) ** 2))
+            return (int(rr[k]), int(cc[k]))
+    return None
+
+
 def replan(
     local_map: LocalMapLike,
     target_xy: np.ndarray | tuple[float, float],
@@ -126,22 +173,28 @@ def replan(
     scheme: CostScheme = METRIC_W,
     altitude: float = 1.0,
     yaw_lookahead: int = 5,
+    *,
+    float32: bool = False,
 ) -> LocalPlan | None:
     """Plan from the drone to the projected target with A* on the local map.
 
     The drone's own cell is made traversable (an obstacle seen within 10 cm must not stop
     it from backing off). Returns ``None`` when no route exists in the local map (the
     caller decides what to do: the paper's blockage case).
+
+    ``float32=True``: destination and search in float32 (``_project_destination32``,
+    ``astar(..., float32=True)``), the reference for the C planner in ``onboard/``; the
+    waypoints are the same float64 function of the cells.
     """
     costs = cell_costs(local_map.classes, metric, scheme)
     src = local_source_cell(local_map.grid)
     if not np.isfinite(costs[src]):
         costs = costs.copy()
         costs[src] = scheme.safety if metric.upper() == "W" else 0.0
-    dst = project_destination(local_map, target_xy)
+    dst = _project_destination32(local_map, target_xy) if float32 else project_destination(local_map, target_xy)
     if dst is None:
         return None
-    result = astar(costs, src, dst)
+    result = astar(costs, src, dst, float32=True) if float32 else astar(costs, src, dst)
     if result.path is None:
         return None
     body = local_map.grid.to_metric(result.path)

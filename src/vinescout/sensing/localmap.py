@@ -180,6 +180,15 @@ def _geometry(spec: LocalMapSpec, tof: ToFSpec) -> dict[str, np.ndarray]:
     return out
 
 
+def _geometry32(spec: LocalMapSpec, tof: ToFSpec) -> dict:
+    """``_geometry`` with its distances rounded to float32 (the C planner's tables)."""
+    g = dict(_geometry(spec, tof))
+    for k in ("obst_dmin", "obst_dmax", "free_dist"):
+        g[k] = g[k].astype(np.float32)
+    g["cos_el"] = np.float32(g["cos_el"])
+    return g
+
+
 def build_local_map(
     ranges8: np.ndarray,
     pose: Pose,
@@ -187,6 +196,7 @@ def build_local_map(
     *,
     spec: LocalMapSpec = LocalMapSpec(),
     tof: ToFSpec = ToFSpec(),
+    float32: bool = False,
 ) -> LocalMap:
     """The local map of one ToF row.
 
@@ -194,6 +204,10 @@ def build_local_map(
     (unknown), ``inf`` = no target within range (free up to the maximum range), as
     returned by ``ToFSensor.row``. ``global_path_xy``: world polyline (N, 2), or 4-DoF
     waypoints (N, 4) of which x, y are used, or None.
+
+    ``float32=True``: the same kernel in float32 (ranges, pose, path points, cos/sin of
+    the yaw, the cached distances and the band arithmetic; the path's grid-line crossings
+    stay float64, as in the kernel), the reference for the C planner in ``onboard/``.
     """
     r = np.asarray(ranges8, dtype=float).reshape(-1)
     if r.shape != (tof.n_zones,):
@@ -211,6 +225,8 @@ def build_local_map(
     #   obstacle = any zone with dmin <= rh + e and dmax >= rh - e
     #   free = cell centre in zone z and nearer than rh (max range if z saw nothing)
     #   then the path cells, the safety ring and the obstacles painted in that order.
+    if float32:
+        return _build_local_map32(r, pose, gp, spec, tof)
     classes = _kernels().local_map_classes(
         np.ascontiguousarray(r), np.asarray(tof.accuracy(r), dtype=float), ce, float(spec.band_scale),
         tof.max_range * ce,
@@ -218,6 +234,25 @@ def build_local_map(
         spec.n, int(spec.safety_cells),
         gp, float(pose.x), float(pose.y), math.cos(pose.yaw), math.sin(pose.yaw),
         0.0, -spec.size / 2.0, float(spec.cell),
+        *_CLASS_CODES,
+    )
+    classes.setflags(write=False)
+    return LocalMap(classes, spec.grid, pose, spec)
+
+
+def _build_local_map32(r: np.ndarray, pose: Pose, gp: np.ndarray, spec: LocalMapSpec, tof: ToFSpec) -> LocalMap:
+    f = np.float32
+    g = _geometry32(spec, tof)
+    ce = g["cos_el"]
+    r32 = np.ascontiguousarray(r, dtype=f)
+    with np.errstate(invalid="ignore"):
+        acc = np.where(r32 < f(tof.near_limit), f(tof.near_accuracy), f(tof.far_accuracy_rel) * r32).astype(f)
+    classes = _kernels().local_map_classes(
+        r32, acc, ce, f(spec.band_scale), f(tof.max_range) * ce,
+        g["obst_ptr"], g["obst_cell"], g["obst_dmin"], g["obst_dmax"], g["free_ptr"], g["free_cell"], g["free_dist"],
+        spec.n, int(spec.safety_cells),
+        np.ascontiguousarray(gp, dtype=f), f(pose.x), f(pose.y), f(math.cos(pose.yaw)), f(math.sin(pose.yaw)),
+        f(0.0), f(-spec.size / 2.0), f(spec.cell),
         *_CLASS_CODES,
     )
     classes.setflags(write=False)
