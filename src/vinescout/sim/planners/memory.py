@@ -58,12 +58,11 @@ class WorldMemory:
         self.hit, self.miss, self.clamp = hit, miss, clamp
         self._offsets: dict = {}
 
-    def _mask(self, xy: np.ndarray) -> np.ndarray:
+    def _flat(self, xy: np.ndarray) -> np.ndarray:
+        """Flat indices of the distinct grid cells under the points (off-grid ones dropped)."""
         rc = self.grid.to_cell(xy).reshape(-1, 2)
         rc = rc[self.grid.contains(rc)]
-        m = np.zeros(self.grid.shape, dtype=bool)
-        m[rc[:, 0], rc[:, 1]] = True
-        return m
+        return np.unique(rc[:, 0] * self.grid.shape[1] + rc[:, 1])
 
     def _body_points(self, lm: LocalMap) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame centres (n*n, 2) and centres+corners (n*n, 5, 2) of the map's cells."""
@@ -78,13 +77,17 @@ class WorldMemory:
         return self._offsets[key]
 
     def update(self, lm: LocalMap, obstacle: np.ndarray, free: np.ndarray) -> None:
-        centres, corners = self._body_points(lm)
-        hit = self._mask(body_to_world(lm.pose, centres[obstacle.ravel()]))
-        miss = self._mask(body_to_world(lm.pose, centres[free.ravel()])) & ~hit
-        lo = self.logodds
+        # cell index sets, not full-grid masks: a frame touches ~1600 of ~10^5 cells
+        centres, _ = self._body_points(lm)
+        hit = self._flat(body_to_world(lm.pose, centres[obstacle.ravel()]))
+        miss = self._flat(body_to_world(lm.pose, centres[free.ravel()]))
+        miss = miss[~np.isin(miss, hit, assume_unique=True)]
+        lo = self.logodds.reshape(-1)
         lo[hit] = np.minimum(lo[hit] + self.hit, self.clamp)
         lo[miss] = np.maximum(lo[miss] - self.miss, -self.clamp)
-        self.seen |= hit | miss
+        seen = self.seen.reshape(-1)
+        seen[hit] = True
+        seen[miss] = True
 
     def obstacle_mask(self) -> np.ndarray:
         return self.logodds > 0
@@ -92,14 +95,31 @@ class WorldMemory:
     def free_mask(self) -> np.ndarray:
         return self.seen & (self.logodds < 0)
 
+    def _cells_under(self, lm: LocalMap) -> tuple[np.ndarray, np.ndarray]:
+        """Grid cells under the local map's cell centres and which are on the grid (the
+        last map's, kept: one frame samples several layers at one pose)."""
+        key = (lm.pose, lm.grid.origin, lm.grid.shape, lm.grid.cell)
+        if getattr(self, "_under_key", None) != key:
+            centres, _ = self._body_points(lm)
+            rc = self.grid.to_cell(body_to_world(lm.pose, centres))
+            self._under = (rc, self.grid.contains(rc))
+            self._under_key = key
+        return self._under
+
     def sample(self, lm: LocalMap, world_mask: np.ndarray) -> np.ndarray:
         """``world_mask`` (on this memory's grid) at the centres of the local map's cells."""
-        centres, _ = self._body_points(lm)
-        rc = self.grid.to_cell(body_to_world(lm.pose, centres))
-        ok = self.grid.contains(rc)
-        out = np.zeros(len(rc), dtype=bool)
+        rc, ok = self._cells_under(lm)
+        out = np.zeros(len(rc), dtype=world_mask.dtype)
         out[ok] = world_mask[rc[ok, 0], rc[ok, 1]]
         return out.reshape(lm.grid.shape)
+
+    def sample_obstacle(self, lm: LocalMap) -> np.ndarray:
+        """``sample(lm, obstacle_mask())`` without thresholding the whole grid."""
+        return self.sample(lm, self.logodds) > 0
+
+    def sample_free(self, lm: LocalMap) -> np.ndarray:
+        """``sample(lm, free_mask())`` without thresholding the whole grid."""
+        return self.sample(lm, self.seen) & (self.sample(lm, self.logodds) < 0)
 
 
 @register_planner("WM")
@@ -194,9 +214,8 @@ class MemoryPlanner(LocalAStarPlanner):
         arcs = build_local_map(row, frame.pose, None, spec=self._arc_spec, tof=self.mission.tof)
         fc = fresh.classes
         self.memory.update(fresh, arcs.classes == CellClass.OBSTACLE, fc == CellClass.FREE)
-        obstacle = (fc == CellClass.OBSTACLE) | self.memory.sample(fresh, self.memory.obstacle_mask()) \
-            | self.memory.sample(fresh, self.static)
-        free = self.memory.sample(fresh, self.memory.free_mask()) | (fc == CellClass.FREE)
+        obstacle = (fc == CellClass.OBSTACLE) | self.memory.sample_obstacle(fresh) | self.memory.sample(fresh, self.static)
+        free = self.memory.sample_free(fresh) | (fc == CellClass.FREE)
         path = polyline_mask(fresh.grid, world_to_body(obs.pose, self.mission.global_path[lo:hi + 1, :2]))
         classes = np.full(fc.shape, CellClass.UNKNOWN, dtype=np.uint8)
         classes[free] = CellClass.FREE
