@@ -172,3 +172,15 @@ def test_a_dask_cluster_flies_the_same_mission(small_world, small_mission):
 
 def test_local_processes_fly_the_same_mission(small_world, small_mission):
     assert _stable(run_mission(SMALL, small_world, workers=2).report) == _stable(small_mission.report)
+
+
+def test_the_report_says_how_much_canopy_the_cameras_can_see(small_mission):
+    cam = small_mission.report["camera"]
+    assert cam["canopy_distance_m"] == pytest.approx(1.1)
+    left = cam["cameras"][0]
+    # a 4.9 deg, 320x240 camera 1.1 m from the canopy: a 9.4 x 7.1 cm patch around 1 m height
+    assert left["patch_cm"] == [9.4, 7.1] and left["band_m"] == [0.965, 1.035]
+    assert left["row_length_framed_pct"] == pytest.approx(64.0, abs=0.1)
+    frames = small_mission.report["frames"]["frames"]
+    faces = 2 * sum(r.centerline.length * r.height for r in small_mission.world.rows)
+    assert cam["canopy_imaged_pct_at_most"] == pytest.approx(100 * frames * 0.094 * 0.071 / faces, rel=0.01)

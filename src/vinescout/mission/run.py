@@ -348,6 +348,30 @@ def _reached_per_area(areas: list[Area], results: list[SortieResult]) -> list[np
     return out
 
 
+def _camera_summary(config: MissionConfig, world: World, n_frames: int) -> dict:
+    """What the rig can see at all: each camera's patch on the canopy face across the
+    aisle, the height band it covers, the share of the row length it frames at cruise
+    speed, and the frames' summed patch area over the canopy faces of the field (an
+    upper bound on the share of the canopy imaged: overlaps are not removed)."""
+    from vinescout.sensing.camera import imaged_fraction
+
+    canopy = float(np.mean([r.canopy_width for r in world.rows])) if world.rows else 0.0
+    d = max((world.row_spacing - canopy) / 2.0, 1e-3)
+    heights = [r.height for r in world.rows] or [1.8]
+    face_area = 2.0 * sum(r.centerline.length * r.height for r in world.rows)
+    cams = []
+    patch = 0.0
+    for cam in config.rig:
+        w, h = cam.footprint_m(d)
+        mid = config.coverage.altitude + d * math.tan(math.radians(cam.pitch_deg))
+        cams.append({"name": cam.name, "patch_cm": [round(100 * w, 1), round(100 * h, 1)],
+                     "band_m": [round(mid - h / 2, 3), round(mid + h / 2, 3)],
+                     "row_length_framed_pct": round(100 * imaged_fraction(cam, d, config.episode.cruise_speed), 1)})
+        patch = max(patch, w * h)
+    return {"canopy_distance_m": round(d, 3), "canopy_height_m": round(float(np.mean(heights)), 3), "cameras": cams,
+            "canopy_imaged_pct_at_most": round(100 * n_frames * patch / face_area, 2) if face_area else None}
+
+
 def _ranges(idx: np.ndarray) -> list[list[int]]:
     """Consecutive runs of indices as [first, last] pairs."""
     if len(idx) == 0:
@@ -421,6 +445,7 @@ def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, rep
         "frames": frames,
         "false_alarms_per_empty_frame": None if fa_rate is None else round(fa_rate, 5),
         "false_alarms_expected_on_all_empty_frames": None if fa_rate is None else round(fa_rate * frames_without, 1),
+        "camera": _camera_summary(config, full, frames.get("frames", 0)),
         "tractor_distance_m": round(float(sum(tplan.lengths_m)), 1),
         "tractor_hours": tractor_h,
         "full_coverage_hours": full_h,
