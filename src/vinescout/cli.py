@@ -537,3 +537,25 @@ def mission(
                + ", ".join(f"{k} {v:.1f} s" for k, v in r["timings_s"].items()) + ")")
     _warn([*notes, *r["warnings"]])
     _wrote(paths)
+
+
+@app.command()
+def view(
+    folder: Path = typer.Argument(..., help="The --out folder of `vinescout mission` or of `vinescout fly`."),
+    kind: Optional[str] = typer.Option(None, "--kind", help="mission or flight, for a folder that holds both."),
+    serve: bool = typer.Option(False, "--serve", help="Then serve the page on 127.0.0.1 until Ctrl-C."),
+    port: int = typer.Option(8000, "--port", help="Port of --serve (0: any free port)."),
+) -> None:
+    """Write FOLDER/index.html: one page, working offline from disk, with the field, each
+    drone's planned and flown path, replans, collisions, hotspots and their detections,
+    the tractor route, a replay slider with the local maps, and the report's numbers."""
+    from vinescout.viewer import build_page, serve_page
+
+    if not 0 <= port <= 65535:
+        raise VinescoutError(f"--port must be in 0..65535, got {port}")
+    page = build_page(folder, kind=kind)
+    _warn(list(page.warnings))
+    typer.echo(f"{page.kind} page: {page.size_bytes / 1e6:.1f} MB, " + "; ".join(page.notes[:2]))
+    _wrote([page.path])
+    if serve:
+        serve_page(folder, port, ready=lambda url: typer.echo(f"serving {url} (Ctrl-C stops)"))
