@@ -469,7 +469,8 @@ def mission(
                                         "export` (default: the shipped demo model)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the barrels, pests, sensor noise and frames "
                                        "(default 0)."),
-    barrels: Optional[float] = _float(None, help="Area covered by random 1 m^2 barrels, in % (default 2)."),
+    barrels: Optional[float] = _float(None, help="Area covered by random 1 m^2 barrels, in % (default 2 on the "
+                                      "built-in field; 0 for --world, which keeps the field's own barrels)."),
     planner: Optional[str] = typer.Option(None, help="Local planner of the drones (default WM: W with memory "
                                      "and recovery; W, S, reactive, B, R also run)."),
     backend: Optional[str] = typer.Option(None, help="Drone backend: kinematic (default) or mujoco."),

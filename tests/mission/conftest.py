@@ -13,7 +13,7 @@ def small_field():
     return generate_blocks(BlockLayout(blocks_x=2, blocks_y=2, block=block, alley=2.5, name="small"))
 
 
-SMALL = MissionConfig(pests=PestSpec(hotspots=4, lookalike_plants=2, beetles_min=20, beetles_max=40))
+SMALL = MissionConfig(barrel_percent=2.0, pests=PestSpec(hotspots=4, lookalike_plants=2, beetles_min=20, beetles_max=40))
 
 
 @pytest.fixture(scope="session")

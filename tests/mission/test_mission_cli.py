@@ -130,3 +130,25 @@ def test_the_tractor_command_replans_a_missions_wgs84_hotspots(tmp_path):
     assert s["tractor_hours"] == pytest.approx(rep["tractor_hours"], abs=2e-4)
     route = json.loads((tmp_path / "t" / "tractor_route.geojson").read_text())
     assert route["properties"]["frame"] == "wgs84"
+
+
+def test_a_given_field_keeps_its_barrels_unless_told(tmp_path):
+    from vinescout.world.barrels import place_barrels
+
+    world = small_field()
+    from vinescout.mission.areas import split_areas
+
+    wps = __import__("numpy").vstack([a.plan.waypoints[:, :2] for a in split_areas(world)])
+    with_barrels = place_barrels(world, 1.0, wps, __import__("numpy").random.default_rng(0))
+    src = tmp_path / "f.geojson"
+    write_geojson(with_barrels, src)
+    res = _run("--world", src, "--hotspots", 0, "--out", tmp_path / "a", "--json")
+    assert res.exit_code == 0, res.output
+    rep = json.loads((tmp_path / "a" / "report.json").read_text())["report"]
+    assert rep["barrels"] == len(with_barrels.barrels)
+    assert sum(a["barrels"] for a in rep["per_area"]) + rep["barrels_outside_areas"] == rep["barrels"]
+    if rep["barrels_outside_areas"]:
+        assert any("outside every area" in w for w in rep["warnings"])
+    res = _run("--world", src, "--hotspots", 0, "--barrels", 5, "--out", tmp_path / "b", "--json")
+    per_area = json.loads((tmp_path / "b" / "report.json").read_text())["report"]["per_area"]
+    assert sum(a["barrels"] for a in per_area) > len(with_barrels.barrels)

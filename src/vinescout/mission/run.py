@@ -71,7 +71,7 @@ class MissionConfig:
 
     seed: int = 0
     layout: str = "blocks"
-    barrel_percent: float = 2.0
+    barrel_percent: float | None = None
     drones: int | None = None
     planner: str = "WM"
     backend: str = "kinematic"
@@ -96,9 +96,11 @@ class MissionConfig:
             problems.append(f"drones must be a whole number >= 1, got {self.drones!r}")
         for name in ("barrel_percent", "merge_radius_m", "match_radius_m", "swap_s"):
             v = getattr(self, name)
+            if name == "barrel_percent" and v is None:
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 problems.append(f"{name} must be a finite number >= 0, got {v!r}")
-        if not problems and not 0 <= self.barrel_percent <= 50:
+        if not problems and self.barrel_percent is not None and not 0 <= self.barrel_percent <= 50:
             problems.append(f"barrel_percent must be from 0 to 50 %, got {self.barrel_percent}")
         for name in ("merge_radius_m", "match_radius_m"):
             if not problems and getattr(self, name) <= 0:
@@ -137,12 +139,13 @@ def build_field(config: MissionConfig, world: World | None = None) -> tuple[Worl
     from vinescout.world.vineyard import generate_blocks
 
     static = generate_blocks(config.layout) if world is None else world.with_barrels(())
+    pct = config.barrel_percent if config.barrel_percent is not None else (2.0 if world is None else 0.0)
     if not static.rows:
         raise MissionError(f"field {static.name!r} has no vine rows: draw the rows, or give the field outline only "
                            "and let vinescout plant it (vinescout.world.vineyard_in_field)")
     areas = split_areas(static, config.coverage)
     seeds = np.random.SeedSequence(config.seed).spawn(len(areas) + 1)
-    if world is not None and world.barrels and config.barrel_percent == 0:
+    if world is not None and world.barrels and pct == 0:
         placed_world = world  # the field's own barrels
         barrels_of = area_of_points(areas, np.array([(b.x, b.y) for b in world.barrels]))
         areas = [replace(a, world=a.world.with_barrels(tuple(b for b, k in zip(world.barrels, barrels_of)
@@ -151,8 +154,8 @@ def build_field(config: MissionConfig, world: World | None = None) -> tuple[Worl
         placed: list = []
         new_areas = []
         for a, ss in zip(areas, seeds[:-1]):
-            if barrel_count(a.world, config.barrel_percent) > 0:
-                full = place_barrels(a.world, config.barrel_percent, a.plan.waypoints[:, :2],
+            if barrel_count(a.world, pct) > 0:
+                full = place_barrels(a.world, pct, a.plan.waypoints[:, :2],
                                      np.random.default_rng(ss))
                 a = replace(a, world=full)
                 placed += list(full.barrels)
@@ -210,6 +213,10 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
     full, areas, pests = build_field(config, world)
     for a in areas:
         notes += [f"area {a.index}: {n}" for n in a.notes]
+    outside = len(full.barrels) - sum(len(a.world.barrels) for a in areas)
+    if outside:
+        notes.append(f"{outside} of the field's {len(full.barrels)} barrels lie outside every area (in the alleys or "
+                     "headland margins): no drone's flight meets them")
     timings["field"] = time.perf_counter() - t0
     say(f"field: {full.name}, {full.width:.0f} x {full.height:.0f} m, {len(full.rows)} rows, {len(areas)} areas, "
         f"{len(full.barrels)} barrels, {int(pests.is_hotspot.sum())} infested plants, "
@@ -219,7 +226,8 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
     fleet = _fleet(config, areas)
     drones = fleet.drones
     if drones > len(areas):
-        notes.append(f"{drones - len(areas)} of {drones} drones stay idle: the field has only {len(areas)} areas")
+        notes.append(f"{drones - len(areas)} of {drones} drones stay idle: the field has only {len(areas)} "
+                     f"area{'s' if len(areas) != 1 else ''}")
     timings["fleet"] = time.perf_counter() - t0
 
     reach = max(c.max_range_m for c in config.rig)
@@ -431,6 +439,8 @@ def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, rep
         "sorties_ended_early": {k: sum(r.end_reason == k for r in results)
                                 for k in sorted({r.end_reason for r in results}) if k != "complete"},
         "unexplored_waypoints": n_wp - n_got,
+        "barrels": len(full.barrels),
+        "barrels_outside_areas": len(full.barrels) - sum(len(a.world.barrels) for a in areas),
         "hotspots_true": total.true,
         "hotspots_reported": total.reported,
         "hotspots_found": total.found,
