@@ -154,3 +154,37 @@ def _counts(text: str) -> tuple[int, ...]:
         return tuple(int(t) for t in items)
     except ValueError:
         raise VinescoutError(f"--counts: expected comma-separated whole numbers, got {text!r}") from None
+
+
+@app.command("onboard-timing")
+def onboard_timing_cmd(
+    out: Path = _out(),
+    as_json: bool = typer.Option(False, "--json", help="Print only the JSON summary."),
+) -> None:
+    """The C planner on an emulated STM32F405 (QEMU, -icount): per plan time at 168 MHz for
+    W and S on the five fixtures and the recorded encounters, identity with the Python
+    planner (paper: < 170 ms, W up to 12x S). Writes onboard_timing.json / .md / .png."""
+    from vinescout.experiments.onboard_timing import onboard_timing, timing_figure, timing_markdown
+    from vinescout.io import figure_writer, json_writer, text_writer, write_output_set
+    from vinescout.onboard.build import OnboardBuildError
+    from vinescout.provenance import provenance
+
+    try:
+        rec = onboard_timing()
+    except OnboardBuildError as exc:
+        raise VinescoutError(str(exc)) from exc
+    md = timing_markdown(rec)
+    full = {**{k: v for k, v in rec.items() if k != "_per_vector"}, "per_vector": rec["_per_vector"],
+            "provenance": provenance(("numpy", "numba"))}
+    paths = write_output_set(out, {"onboard_timing.json": json_writer(full), "onboard_timing.md": text_writer(md),
+                                   "onboard_timing.png": figure_writer(timing_figure(rec))})
+    if as_json:
+        summary = {k: rec[k] for k in ("vectors", "identical", "w_over_s_max", "w_over_s_median", "map_share",
+                                       "cpi_range", "clock_hz", "build")}
+        summary.update({m: {k: rec[m][k] for k in ("median_ms", "p95_ms", "max_ms", "plans")} for m in ("W", "S")})
+        summary["float64"] = {k: v for k, v in rec["float64"].items() if k != "cases"}
+        summary["files"] = [str(p) for p in paths]
+        typer.echo(json.dumps(summary))
+        return
+    typer.echo(md)
+    typer.echo("wrote " + ", ".join(str(p) for p in paths))

@@ -1,0 +1,4 @@
+# Out-of-tree Crazyflie app: make CRAZYFLIE_BASE=/path/to/crazyflie-firmware
+CRAZYFLIE_BASE ?= ../../../../crazyflie-firmware
+OOT_CONFIG := $(PWD)/app-config
+include $(CRAZYFLIE_BASE)/tools/make/oot.mk
