@@ -487,7 +487,8 @@ def mission(
     """The whole system: drones explore the field in the closed loop with cameras and the
     detector, detections become a hotspot map, and the tractor's route through the
     hotspots is planned. Writes report.json, hotspots.geojson, tractor_route.geojson,
-    drone_paths.geojson, mission.png and the viewer's data to OUT."""
+    drone_paths.geojson, mission.png, the viewer's data and index.html (the mission as one
+    offline page) to OUT."""
     import dataclasses
 
     from vinescout.mission.config import load_config
@@ -523,6 +524,9 @@ def mission(
     record = run_record(cfg, packages=("numpy", "shapely", "onnxruntime", "ortools"),
                         inputs={"world": world, "config": config})
     paths = write_mission(out, result, record)
+    from vinescout.viewer import build_page
+
+    paths.append(build_page(out).path)  # the folder as one page to open in a browser (vinescout view)
     r = result.report
     if as_json:
         typer.echo(json.dumps({k: v for k, v in r.items() if k not in ("per_area", "tractor")}, indent=2))
