@@ -493,7 +493,7 @@ def mission(
 
     from vinescout.mission.config import load_config
     from vinescout.mission.output import write_mission
-    from vinescout.mission.run import MissionConfig, prepare_world, run_mission
+    from vinescout.mission.run import MissionConfig, prepare_mission, run_mission
     from vinescout.provenance import run_record
     from vinescout.sim.backends.base import BACKENDS
     from vinescout.sim.planners.base import PLANNERS
@@ -514,7 +514,7 @@ def mission(
         cfg = dataclasses.replace(cfg, **changes)
         _known("--planner", "planner", cfg.planner, PLANNERS.names())
         _known("--backend", "backend", cfg.backend, BACKENDS.names())
-        field, notes = prepare_world(world, origin, cfg.layout)
+        cfg, field, notes = prepare_mission(cfg, world, origin)
 
         def log(line: str) -> None:
             if not as_json:

@@ -152,3 +152,16 @@ def test_a_given_field_keeps_its_barrels_unless_told(tmp_path):
     res = _run("--world", src, "--hotspots", 0, "--barrels", 5, "--out", tmp_path / "b", "--json")
     per_area = json.loads((tmp_path / "b" / "report.json").read_text())["report"]["per_area"]
     assert sum(a["barrels"] for a in per_area) > len(with_barrels.barrels)
+
+
+def test_the_built_in_field_gets_two_percent_barrels_and_a_file_keeps_its_own(tmp_path):
+    from vinescout.mission.run import MissionConfig, prepare_mission
+
+    cfg, world, _ = prepare_mission(MissionConfig(), None, "45.07,7.68")
+    assert cfg.barrel_percent == 2.0 and world.meta["geo"]["lat0"] == 45.07 and len(world.rows) == 325
+    src = tmp_path / "f.geojson"
+    write_geojson(small_field(), src)
+    cfg, world, _ = prepare_mission(MissionConfig(), str(src))
+    assert cfg.barrel_percent == 0.0
+    cfg, _, _ = prepare_mission(MissionConfig(barrel_percent=5.0), str(src))
+    assert cfg.barrel_percent == 5.0

@@ -472,6 +472,17 @@ def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, rep
     }
 
 
+def prepare_mission(config: MissionConfig, path: str | None, origin: str | None = None
+                    ) -> tuple[MissionConfig, World, list[str]]:
+    """The config with its field-dependent defaults settled, the field (``prepare_world``)
+    and notes: ``barrel_percent`` None becomes 2 % on the built-in field and 0 on a field
+    file, which keeps its own barrels."""
+    world, notes = prepare_world(path, origin, config.layout)
+    if config.barrel_percent is None:
+        config = replace(config, barrel_percent=2.0 if path is None else 0.0)
+    return config, world, notes
+
+
 def prepare_world(path: str | None, origin: str | None = None, layout: str = "blocks") -> tuple[World, list[str]]:
     """The mission's field: the GeoJSON at ``path`` (local metres, or WGS84 projected to
     metres about ``origin`` or its centroid) or the built-in ``layout``; a field given
