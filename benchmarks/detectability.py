@@ -34,34 +34,6 @@ LOOKALIKES = ("cetonia_aurata", "phyllopertha_horticola")
 IOU_MATCH = 0.3
 
 
-def iou(a: np.ndarray, b: np.ndarray) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
-
-
-def match(truth: list[np.ndarray], det: list[np.ndarray]) -> int:
-    """How many true boxes an unused detection claims (``det`` sorted by decreasing score)."""
-    used = [False] * len(truth)
-    found = 0
-    for d in det:
-        best, best_iou = -1, IOU_MATCH
-        cx, cy = (d[0] + d[2]) / 2, (d[1] + d[3]) / 2
-        for i, t in enumerate(truth):
-            if used[i]:
-                continue
-            o = iou(d, t)
-            inside = t[0] <= cx <= t[2] and t[1] <= cy <= t[3]
-            if o >= best_iou or (inside and best < 0):
-                best, best_iou = i, max(o, best_iou)
-        if best >= 0:
-            used[best] = True
-            found += 1
-    return found
-
-
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     if n == 0:
         return (math.nan, math.nan)
@@ -115,6 +87,7 @@ def main(argv: list[str] | None = None) -> dict:
     if a.frames < 1 or a.empty < 0 or a.seed < 0:
         ap.error("--frames must be >= 1, --empty and --seed >= 0")
 
+    from vinescout.detection.evaluate import count_found
     from vinescout.detection.runtime import Detector
     from vinescout.detection.synth import render_scene
     from vinescout.provenance import git_revision, machine_info, package_versions, utc_now
@@ -142,8 +115,8 @@ def main(argv: list[str] | None = None) -> dict:
             objs = place(rng, [POPILLIA] * int(rng.integers(1, 4)), length, w, h)
             boxes, pop_det, all_det = run(rng, objs)
             n_true += len(boxes)
-            found += match(boxes, pop_det)
-            found_any += match(boxes, all_det)
+            found += count_found(boxes, pop_det, IOU_MATCH)
+            found_any += count_found(boxes, all_det, IOU_MATCH)
             rng = np.random.default_rng([a.seed, key, 1, f])
             objs = place(rng, [LOOKALIKES[int(k)] for k in rng.integers(0, 2, int(rng.integers(1, 4)))], length, w, h)
             _, pop_det, _ = run(rng, objs)

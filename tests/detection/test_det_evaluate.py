@@ -123,3 +123,15 @@ def test_table4_layout():
     lines = text.splitlines()
     assert lines[0].split() == ["Configuration", "small", "medium", "large", "all"]
     assert lines[2].startswith("Popillia japonica") and "Phyllopertha horticola" in text
+
+
+def test_count_found_claims_one_true_box_per_detection():
+    from vinescout.detection.evaluate import count_found
+
+    truth = [[0, 0, 10, 10], [20, 0, 30, 10]]
+    assert count_found(truth, [[1, 1, 11, 11]]) == 1                      # IoU 0.68
+    assert count_found(truth, [[1, 1, 11, 11], [0, 0, 10, 10]]) == 1      # the second finds nothing left
+    assert count_found(truth, [[4, 4, 6, 6]]) == 1                       # tiny: IoU 0.04, centre inside
+    assert count_found(truth, [[40, 40, 50, 50]]) == 0
+    assert count_found(truth, [[1, 1, 11, 11], [21, 1, 31, 11]]) == 2
+    assert count_found([], [[0, 0, 1, 1]]) == 0 and count_found(truth, []) == 0

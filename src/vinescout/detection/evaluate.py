@@ -155,6 +155,33 @@ def _iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inter / (area_a[:, None] + area_b[None, :] - inter)
 
 
+def count_found(truth: Sequence, detections: Sequence, iou_match: float = 0.3) -> int:
+    """How many true boxes the detections find, one detection per box: each detection
+    (in the given order, best score first) claims the unclaimed true box it overlaps most
+    with IoU >= ``iou_match``, or else the first one holding its centre. The loose rule
+    suits tiny boxes, whose IoU a one-pixel offset ruins."""
+    t = np.asarray(truth, dtype=float).reshape(-1, 4)
+    d = np.asarray(detections, dtype=float).reshape(-1, 4)
+    if len(t) == 0 or len(d) == 0:
+        return 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.nan_to_num(_iou_matrix(d, t))
+    cx, cy = (d[:, 0] + d[:, 2]) / 2, (d[:, 1] + d[:, 3]) / 2
+    inside = (t[None, :, 0] <= cx[:, None]) & (cx[:, None] <= t[None, :, 2]) \
+        & (t[None, :, 1] <= cy[:, None]) & (cy[:, None] <= t[None, :, 3])
+    used = np.zeros(len(t), dtype=bool)
+    for k in range(len(d)):
+        o = np.where(used, -1.0, iou[k])
+        best = int(np.argmax(o))
+        if o[best] >= iou_match:
+            used[best] = True
+            continue
+        inner = np.flatnonzero(inside[k] & ~used)
+        if len(inner):
+            used[inner[0]] = True
+    return int(used.sum())
+
+
 def confusion_matrix(samples: Sequence[Sample], preds: Sequence[Prediction], num_classes: int = len(CLASSES),
                      score_thresh: float = 0.5, iou_thresh: float = 0.5) -> np.ndarray:
     """Rows = true class (last row: background = false positive), columns = predicted class
