@@ -29,6 +29,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from vinescout.world.model import World
+from vinescout.world.vineyard import room_in_box
 
 SPEED = 0.2
 """Tractor speed in m/s (paper, after its reference [9177181])."""
@@ -202,7 +203,7 @@ class _Box:
         return _inside(p, np.array(self.bounds[:2]), np.array(self.bounds[2:]))
 
     def room(self, p: np.ndarray, d: np.ndarray) -> float:
-        return _room(p, d, np.array(self.bounds[:2]), np.array(self.bounds[2:]))
+        return room_in_box(p, d, np.array(self.bounds[:2]), np.array(self.bounds[2:]))
 
 
 class _FrameBox:
@@ -221,7 +222,7 @@ class _FrameBox:
         return _inside(self._f(p), self.lo, self.hi)
 
     def room(self, p: np.ndarray, d: np.ndarray) -> float:
-        return _room(self._f(p), self._f(d), self.lo, self.hi)
+        return room_in_box(self._f(p), self._f(d), self.lo, self.hi)
 
 
 @dataclass(frozen=True, eq=False)
@@ -331,17 +332,6 @@ def _aisle_lines(world: World, b: _RowBlock, outer: bool,
 
 def _inside(p: np.ndarray, lo: np.ndarray, hi: np.ndarray, eps: float = 1e-9) -> bool:
     return bool(np.all(p >= lo - eps) and np.all(p <= hi + eps))
-
-
-def _room(p: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
-    """How far ``p`` can move along unit ``d`` and stay in the box [lo, hi]."""
-    t = math.inf
-    for k in range(2):
-        if d[k] > 1e-12:
-            t = min(t, (hi[k] - p[k]) / d[k])
-        elif d[k] < -1e-12:
-            t = min(t, (lo[k] - p[k]) / d[k])
-    return max(t, 0.0)
 
 
 def _alley_links(world: World, nodes: np.ndarray, node_block: np.ndarray,

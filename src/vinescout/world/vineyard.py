@@ -548,7 +548,7 @@ def block_rect(world: World, rows: Sequence[int], *, margin: float | None = None
         ]
         m = []
         for gaps, corners, out in sides:
-            room = min(_room_in_box(s * u + o * n, out, lo_b, hi_b) for s, o in corners)
+            room = min(room_in_box(s * u + o * n, out, lo_b, hi_b) for s, o in corners)
             m.append(min(room, float(gaps.min()) / 2.0) if len(gaps) else room)
     s0, s1, o0, o1 = s_lo - m[0], s_hi + m[1], o_lo - m[2], o_hi + m[3]
     if meta is not None:  # part of a generated block, rows along +x: stay in the block
@@ -558,7 +558,7 @@ def block_rect(world: World, rows: Sequence[int], *, margin: float | None = None
     return Polygon([tuple(float(v) for v in c) for c in corners])
 
 
-def _room_in_box(p: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+def room_in_box(p: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
     """How far ``p`` can move along unit ``d`` and stay in the box [lo, hi]."""
     t = math.inf
     for k in range(2):
