@@ -63,7 +63,7 @@ def _plan(world: World, spec: CoverageSpec) -> tuple[CoveragePlan, list[str]]:
 
 def _bands(rows: tuple[int, ...], k: int) -> list[tuple[int, ...]]:
     """``rows`` (ordered across) cut into ``k`` bands of consecutive rows, sizes within one
-    of each other and even where possible (aisles flown every other one pair up rows)."""
+    of each other."""
     n = len(rows)
     cuts = np.round(np.linspace(0, n, k + 1)).astype(int)
     return [rows[a:b] for a, b in zip(cuts[:-1], cuts[1:]) if b > a]

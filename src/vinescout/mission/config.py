@@ -57,7 +57,7 @@ def _build(cls: type, table: Any, where: str, base: Any = None) -> Any:
         raise ConfigFileError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
     values = dict(table)
     for k, v in values.items():
-        if isinstance(v, (dict, list)) and k != "rig":
+        if isinstance(v, (dict, list)):
             raise ConfigFileError(f"{where}.{k} must be a single value, got a {type(v).__name__}")
     try:
         return dataclasses.replace(base, **values) if base is not None else cls(**values)

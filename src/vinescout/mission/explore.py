@@ -172,24 +172,13 @@ def _thumbnail(image, boxes: np.ndarray, scores: np.ndarray, labels: list[str], 
 
 
 def _match(boxes: np.ndarray, labels: list[str], truth: list[tuple[list[float], int]]) -> tuple[int, int]:
-    """(true Popillia boxes in the frame, of them found by a Popillia detection): a truth
-    is found when a detection's centre lies in its box or their IoU is at least 0.3."""
+    """(true Popillia boxes in the frame, of them found by a Popillia detection), by the
+    detectability benchmark's rule (``detection.evaluate.count_found``)."""
+    from vinescout.detection.evaluate import count_found
+
     pest = [b for b, c in truth if CLASSES[c] in PEST_CLASSES]
-    if not pest:
-        return 0, 0
-    found = 0
     det = [b for b, lab in zip(boxes, labels) if lab in PEST_CLASSES]
-    for t in pest:
-        for b in det:
-            cx, cy = (b[0] + b[2]) / 2, (b[1] + b[3]) / 2
-            ix = max(0.0, min(t[2], b[2]) - max(t[0], b[0]))
-            iy = max(0.0, min(t[3], b[3]) - max(t[1], b[1]))
-            inter = ix * iy
-            union = (t[2] - t[0]) * (t[3] - t[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-            if (t[0] <= cx <= t[2] and t[1] <= cy <= t[3]) or (union > 0 and inter / union >= 0.3):
-                found += 1
-                break
-    return len(pest), found
+    return len(pest), count_found(pest, det)
 
 
 def _believed(pose: np.ndarray, episode: EpisodeConfig, rng: np.random.Generator) -> np.ndarray:
@@ -236,13 +225,15 @@ def fly_sortie(task: SortieTask) -> SortieResult:
         empty: list[int] = []
         for k, pose in enumerate(poses):
             vis = _visible(cam, pose, task.pests, tree, task.sight)
-            (seen if len(vis[0]) else empty).append((k, vis) if len(vis[0]) else k)
-        n_empty = min(settings.empty_frames // max(len(task.rig), 1) + (c < settings.empty_frames % max(len(task.rig), 1)),
-                      len(empty))
-        sample = sorted(rng.choice(np.asarray(empty, dtype=np.int64), size=n_empty, replace=False).tolist()) \
-            if n_empty else []
-        jobs = [(k, vis) for k, vis in seen] + [(k, None) for k in sample]
-        jobs.sort(key=lambda j: j[0])
+            if len(vis[0]):
+                seen.append((k, vis))
+            else:
+                empty.append(k)
+        # the empty-frame sample is shared out over the cameras, the first ones taking the remainder
+        share, extra = divmod(settings.empty_frames, len(task.rig))
+        n_empty = min(share + (c < extra), len(empty))
+        sample = rng.choice(np.asarray(empty, dtype=np.int64), size=n_empty, replace=False).tolist() if n_empty else []
+        jobs = sorted(seen + [(k, None) for k in sample], key=lambda j: j[0])
         stats["frames_with_beetles"] += len(seen)
         stats["frames_empty_sampled"] += len(sample)
         for k, vis in jobs:

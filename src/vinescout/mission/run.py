@@ -173,13 +173,21 @@ def _fleet(config: MissionConfig, areas: list[Area]) -> FleetPlan:
     return assign_sorties(sorties, drones, swap_s=config.swap_s, seed=config.seed)
 
 
-def _area_view(world: World, area: Area, pests: Infestation, reach: float) -> tuple:
-    """What the cameras of a drone in ``area`` can meet: obstacles that hide beetles, the
+def _area_views(world: World, areas: list[Area], pests: Infestation, reach: float) -> dict[int, tuple]:
+    """Per area what the cameras of its drone can meet: obstacles that hide beetles, the
     known canopy detections are placed on, and the beetles, all within ``reach`` of it."""
+    obstacles = np.array(world.obstacles(), dtype=object)  # rows first, then posts and barrels
+    tree = shapely.STRtree(obstacles)
+    return {a.index: _area_view(obstacles, len(world.rows), tree, a, pests, reach) for a in areas}
+
+
+def _area_view(obstacles: np.ndarray, n_rows: int, tree: shapely.STRtree, area: Area, pests: Infestation,
+               reach: float) -> tuple:
     x0, y0, x1, y1 = area.rect
     window = shapely.box(x0 - reach, y0 - reach, x1 + reach, y1 + reach)
-    sight = shapely.union_all([g for g in world.obstacles() if g.intersects(window)])
-    rows = shapely.union_all([r.footprint for r in world.rows if r.footprint.intersects(window)])
+    near = np.sort(tree.query(window, predicate="intersects"))
+    sight = shapely.union_all(obstacles[near])
+    rows = shapely.union_all(obstacles[near[near < n_rows]])
     b = pests.beetle_xyz
     inside = (b[:, 0] >= x0 - reach) & (b[:, 0] <= x1 + reach) & (b[:, 1] >= y0 - reach) & (b[:, 1] <= y1 + reach)
     plants = np.unique(pests.beetle_plant[inside])
@@ -231,7 +239,7 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
     timings["fleet"] = time.perf_counter() - t0
 
     reach = max(c.max_range_m for c in config.rig)
-    views = {a.index: _area_view(full, a, pests, reach) for a in areas}
+    views = _area_views(full, areas, pests, reach)
     drone_of_area = {s.area: d for s, d in zip(fleet.sorties, fleet.drone_of)}
 
     def task(area: Area, sortie: int, first: int, drone: int) -> SortieTask:
@@ -330,20 +338,25 @@ def _run_wave(tasks: list[SortieTask], submit, as_completed, progress: bool, lab
             bar.close()
 
 
-def _drone_busy(fleet: FleetPlan, results: list[SortieResult], swap_s: float) -> np.ndarray:
-    busy = np.zeros(fleet.drones)
-    for r in results:
-        busy[r.drone] += float(r.metrics.get("flight_time_s", 0.0)) + swap_s
-    return busy
-
-
-def _flown_makespan(fleet: FleetPlan, results: list[SortieResult]) -> float:
-    """Time until the last drone lands: its flown sorties plus a battery swap between two."""
+def _drone_loads(fleet: FleetPlan, results: list[SortieResult]) -> tuple[np.ndarray, np.ndarray]:
+    """Per drone: seconds flown so far and sorties flown."""
     busy = np.zeros(fleet.drones)
     count = np.zeros(fleet.drones, dtype=int)
     for r in results:
         busy[r.drone] += float(r.metrics.get("flight_time_s", 0.0))
         count[r.drone] += 1
+    return busy, count
+
+
+def _drone_busy(fleet: FleetPlan, results: list[SortieResult], swap_s: float) -> np.ndarray:
+    """When each drone is free again: its flights and a battery swap after each."""
+    busy, count = _drone_loads(fleet, results)
+    return busy + swap_s * count
+
+
+def _flown_makespan(fleet: FleetPlan, results: list[SortieResult]) -> float:
+    """Time until the last drone lands: its flown sorties plus a battery swap between two."""
+    busy, count = _drone_loads(fleet, results)
     return float(np.max(busy + fleet.swap_s * np.maximum(count - 1, 0), initial=0.0))
 
 
