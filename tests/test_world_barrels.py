@@ -252,3 +252,27 @@ def test_barrel_errors_are_the_projects_clear_error(env3: World) -> None:
         with pytest.raises(BarrelPlacementError, match=word) as info:
             place_barrels(env3, None, wps, np.random.default_rng(0), **args)
         assert isinstance(info.value, VinescoutError)
+
+
+def test_no_barrel_leaves_a_gap_narrower_than_the_drone() -> None:
+    """A 1.25 m corridor: any barrel in it leaves at most 1.25 - 1.128 = 0.12 m, less than
+    the Crazyflie's 0.13 m. A point fits through (drone_radius=0 places one); the drone
+    does not, so with the default no barrel can go between the two waypoints."""
+    wall = VineRow((0.0, 1.75), (6.0, 1.75), 1.0)  # canopy y in [1.25, 2.25]
+    world = World((0.0, 0.0, 6.0, 2.25), rows=(wall,))
+    wps = np.array([[0.2, 0.625], [5.8, 0.625]])
+    placed = place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000, drone_radius=0.0)
+    assert len(placed.barrels) == 1
+    with pytest.raises(BarrelPlacementError, match="placed 0 of 1"):
+        place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000)
+
+
+def test_waypoints_cut_off_for_the_drone_are_refused() -> None:
+    """Two rows 0.12 m apart leave a slot a point passes (one free cell) and the drone does not."""
+    a = VineRow((3.0, 0.0), (3.0, 1.99), 0.4)
+    b = VineRow((3.0, 2.11), (3.0, 4.0), 0.4)
+    world = World((0.0, 0.0, 6.0, 4.0), rows=(a, b))
+    wps = np.array([[1.0, 2.0], [5.0, 2.0]])
+    assert place_barrels(world, 0, wps, np.random.default_rng(0), drone_radius=0.0).barrels == ()
+    with pytest.raises(BarrelPlacementError, match="not reachable .* drone of radius 0.065"):
+        place_barrels(world, 0, wps, np.random.default_rng(0))

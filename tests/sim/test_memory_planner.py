@@ -103,3 +103,63 @@ def test_a_closed_aisle_goes_stuck_then_recovery_then_base_station():
     assert kinds.index("recovery_turn") < kinds.index("global_replan")
     assert not r.collided
     assert r.end_reason in (EndReason.COMPLETE, EndReason.GAVE_UP, EndReason.PATH_END, EndReason.STUCK)
+
+
+def _measured_obstacle(wm, xy, half: int = 0) -> None:
+    """Write a remembered obstacle at world point ``xy`` (as many frames' hits would), over
+    the cell and ``half`` cells around it."""
+    r, c = wm.memory.grid.to_cell(np.asarray(xy, float))
+    wm.memory.logodds[r - half:r + half + 1, c - half:c + half + 1] = wm.memory.clamp
+
+
+def test_cells_flown_through_are_never_obstacles_in_the_local_map():
+    """A conservative hit or a grazing arc painted on the drone's own trail must not wall
+    it into a pocket: the trail stays free, the static map (a row) does not."""
+    world = aisle_world()
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    wm = make_planner("WM")
+    wm.reset(_mission(world, plan), np.random.default_rng(0))
+    sensor = ToFSensor(ToFSpec(), None)
+    for x in (2.0, 2.4, 2.8):  # flying east along the aisle leaves a trail
+        frame = sensor.scan(world, Pose(x, 1.4, 1.0, 0.0))
+        wm.local_map(Observation(0.0, frame.pose, frame, 1, np.zeros(5, bool), plan.path, 0.0, False))
+    _measured_obstacle(wm, (2.4, 1.4), half=1)  # over the trail
+    _measured_obstacle(wm, (2.4, 0.9), half=1)  # beside it
+    frame = sensor.scan(world, Pose(2.9, 1.4, 1.0, np.pi))  # turned back to look at the trail
+    obs = Observation(0.0, frame.pose, frame, 1, np.zeros(5, bool), plan.path, 0.0, False)
+    lm = wm.local_map(obs)
+    cls = lambda x, y: lm.classes[tuple(lm.from_world(np.array([[x, y]]))[0])]  # noqa: E731
+    on_trail = wm.memory.sample(lm, wm.memory.flown)
+    assert on_trail.sum() >= 5
+    assert not (lm.classes[on_trail] == CellClass.OBSTACLE).any()
+    assert cls(2.4, 0.9) == CellClass.OBSTACLE
+    wm.memory.flown[:] = True  # even a trail over the row (a pose estimate off by metres)
+    lm = wm.local_map(obs)
+    assert cls(2.4, 0.0) == CellClass.OBSTACLE  # leaves the rows known before the flight
+
+
+def test_the_base_station_opens_a_gap_the_grown_map_closes():
+    """Two barrels 0.25 m apart across the aisle's only way: grown by a cell for the drone's
+    width the map is closed, as measured it is not, so the base station still finds the gap
+    (and goes through it, the one way there is)."""
+    world = aisle_world()
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    wm = make_planner("WM")
+    wm.reset(_mission(world, plan), np.random.default_rng(0))
+    g = wm.memory.grid
+    rr, cc = np.nonzero(~wm.static)
+    xy = g.to_metric(np.stack([rr, cc], 1))
+    wall = (np.abs(xy[:, 0] - 6.0) < 0.06) & ~(np.abs(xy[:, 1] - 1.4) < 0.13)
+    wm.memory.logodds[rr[wall], cc[wall]] = wm.memory.clamp  # a wall across x = 6 with a 0.25 m slot
+    obs = Observation(0.0, Pose(3.5, 1.4, 1.0, 0.0), None, 3, np.zeros(5, bool), plan.path, 0.0, False)
+    res = wm._global_replan(obs, None)
+    assert res.kind == "global_replan", res.kind
+    at_wall = res.route[np.argmin(np.abs(res.route[:, 0] - 6.0)), :2]
+    assert abs(at_wall[1] - 1.4) < 0.15
+    # the slot measured shut as well (a conservative hit): closed, unless the drone has flown it
+    _measured_obstacle(wm, (6.0, 1.4), half=1)
+    assert wm._global_replan(obs, None).kind == "global_no_route"
+    for x in np.arange(5.0, 7.01, 0.1):
+        wm.memory.visit(np.array([x, 1.42]))
+    res = wm._global_replan(obs, None)
+    assert res.kind == "global_replan"

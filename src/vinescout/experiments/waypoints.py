@@ -37,7 +37,11 @@ PAPER_TABLE5: dict[int, dict[str, tuple[float, ...]]] = {
     3: {"B": (100, 30, 21, 20, 5), "R": (13, 10, 9, 9, 8), "W": (100, 100, 80, 77, 50), "S": (100, 32, 32, 32, 10)},
 }
 PAPER_DENSITIES: tuple[float, ...] = (0.0, 1.0, 2.0, 5.0, 10.0)
-DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM")
+KNOWN = "known"
+"""The reference flight, not a planner: the coverage plan made with the barrels on the map,
+followed blind (B without its stuck rule). What a drone that knew every barrel reaches in
+the same battery: the bound a planner that discovers them in flight is measured against."""
+DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM", KNOWN)
 
 COLUMNS: tuple[str, ...] = (
     "env", "density_pct", "planner", "seed", "backend", "barrels", "waypoints_total", "waypoints_reached",
@@ -75,7 +79,7 @@ class SweepSpec:
         if not self.densities or any(not (isinstance(d, (int, float)) and math.isfinite(d) and 0 <= d < 100)
                                      for d in self.densities):
             problems.append(f"densities must be barrel percentages in [0, 100), got {list(self.densities)}")
-        known = planner_names()
+        known = planner_names() + [KNOWN]
         bad = [p for p in self.planners if p not in known]
         if not self.planners or bad:
             problems.append(f"unknown planner(s) {bad or '(none given)'}; known: {', '.join(known)}")
@@ -107,16 +111,8 @@ def task_key(row: dict) -> tuple:
 
 
 @lru_cache(maxsize=8)
-def _scenario(env: int, density_pct: float, seed: int):
-    from vinescout.mission.scenario import ScenarioConfig, build_scenario
-
-    return build_scenario(ScenarioConfig(env=f"env{env}", barrel_percent=density_pct, seed=seed))
-
-
-@lru_cache(maxsize=8)
-def known_route_m(env: int, density_pct: float, seed: int) -> float:
-    """Length of the coverage flight planned with the barrels on the map: what a drone
-    that knew them would have to fly at least (against ``battery_s`` x 1 m/s)."""
+def known_plan(env: int, density_pct: float, seed: int):
+    """The coverage plan of a layout made with its barrels on the map (same waypoints)."""
     import warnings
 
     from vinescout.planning.coverage import CoverageBudgetWarning, plan_coverage
@@ -124,7 +120,24 @@ def known_route_m(env: int, density_pct: float, seed: int) -> float:
     sc = _scenario(env, density_pct, seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CoverageBudgetWarning)
-        return round(plan_coverage(sc.world, sc.plan.spec, known_barrels=True).length, 2)
+        plan = plan_coverage(sc.world, sc.plan.spec, known_barrels=True)
+    if not np.array_equal(plan.waypoints[:, :2], sc.plan.waypoints[:, :2]):
+        raise SweepError(f"env {env}, {density_pct:g} %, seed {seed}: the plan made with the barrels known has "
+                         "other waypoints than the episode's; the reference flight would score other points")
+    return plan
+
+
+@lru_cache(maxsize=8)
+def _scenario(env: int, density_pct: float, seed: int):
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+
+    return build_scenario(ScenarioConfig(env=f"env{env}", barrel_percent=density_pct, seed=seed))
+
+
+def known_route_m(env: int, density_pct: float, seed: int) -> float:
+    """Length of the coverage flight planned with the barrels on the map: what a drone
+    that knew them would have to fly at least (against ``battery_s`` x 1 m/s)."""
+    return round(known_plan(env, density_pct, seed).length, 2)
 
 
 def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
@@ -141,8 +154,13 @@ def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
     t0 = time.perf_counter()
     try:
         sc = _scenario(task["env"], task["density_pct"], task["seed"])
-        res = run_episode(sc.world, sc.plan, task["planner"], backend=task["backend"], seed=task["seed"],
-                          config=episode)
+        if task["planner"] == KNOWN:
+            from vinescout.sim.planners.blind import BlindPlanner
+
+            plan, planner = known_plan(task["env"], task["density_pct"], task["seed"]), BlindPlanner(None)
+        else:
+            plan, planner = sc.plan, task["planner"]
+        res = run_episode(sc.world, plan, planner, backend=task["backend"], seed=task["seed"], config=episode)
         m = res.metrics()
         row.update({k: m[k] for k in ("waypoints_total", "waypoints_reached", "waypoints_reached_pct",
                                       "waypoints_reached_exploring", "collided", "blocked", "end_reason",
@@ -375,7 +393,10 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
              "Each cell: mean % of waypoints reached over the seeds [min-max], the paper's value in "
              "parentheses (one layout per cell there). Reached = within "
              f"{spec.episode.reach_radius:g} m; end = last waypoint, collision, stuck, or "
-             f"{spec.episode.battery_s:g} s of battery.", ""]
+             f"{spec.episode.battery_s:g} s of battery."
+             + (f" `{KNOWN}` is not a planner but the reference: the coverage plan made with the barrels on "
+                "the map, flown blind (no stuck rule), i.e. what a drone that knew every barrel reaches in the "
+                "same battery." if KNOWN in spec.planners else ""), ""]
     head = ["area occupied [%]"] + [f"Env {e} {p}" for e in spec.envs for p in spec.planners]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for d in spec.densities:

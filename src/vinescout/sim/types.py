@@ -13,6 +13,7 @@ from enum import Enum
 import numpy as np
 
 from vinescout.geometry import Pose
+from vinescout.world.model import DRONE_RADIUS
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,7 @@ class EpisodeConfig:
     reach_radius: float = 0.3
     battery_s: float = 360.0
     exploring_s: float = 300.0
-    footprint_radius: float = 0.065
+    footprint_radius: float = DRONE_RADIUS
     pose_noise_xy: float = 0.0
     pose_noise_yaw: float = 0.0
     tof_noise: bool = True

@@ -3,7 +3,9 @@
 Barrels are cylinders of 1 m^2 footprint dropped uniformly at random in the map,
 "without overlapping waypoints and checking that there is always at least one path
 available to reach the next waypoint of the path". Here that is made exact on the same
-rasterized grid the planners use.
+rasterized grid the planners use, for a drone of the Crazyflie's width: connectivity is
+checked with every obstacle grown by the drone's half-width, so no "path" squeezes
+through a gap the drone's body cannot pass.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from scipy import ndimage
 
 from vinescout.errors import VinescoutError
 from vinescout.grid import L_CELL, GridSpec
-from vinescout.world.model import BARREL_AREA, BARREL_HEIGHT, BARREL_RADIUS, Circle, World
+from vinescout.world.model import BARREL_AREA, BARREL_HEIGHT, BARREL_RADIUS, DRONE_RADIUS, Circle, World
 from vinescout.world.raster import circle_cells, rasterize, world_grid
 
 WAYPOINT_CLEARANCE = 0.15
@@ -53,11 +55,13 @@ def _is_real(v: Any) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool)
 
 
-def _check_options(count: Any, radius: float, height: float, clearance: float, max_attempts: Any) -> None:
+def _check_options(count: Any, radius: float, height: float, clearance: float, max_attempts: Any,
+                   drone_radius: float = 0.0) -> None:
     """``BarrelPlacementError`` naming the first option that is not a usable value."""
     if count is not None and not (isinstance(count, numbers.Integral) and not isinstance(count, bool) and count >= 0):
         raise BarrelPlacementError(f"count must be an integer >= 0, got {count!r}")
-    for name, v, positive in (("radius", radius, True), ("height", height, True), ("clearance", clearance, False)):
+    for name, v, positive in (("radius", radius, True), ("height", height, True), ("clearance", clearance, False),
+                              ("drone_radius", drone_radius, False)):
         if not (_is_real(v) and math.isfinite(v) and (v > 0 if positive else v >= 0)):
             raise BarrelPlacementError(f"{name} must be a finite number {'> 0' if positive else '>= 0'}, got {v!r}")
     if max_attempts is not None and not (isinstance(max_attempts, numbers.Integral) and max_attempts >= 0):
@@ -76,6 +80,7 @@ def place_barrels(
     cell: float = L_CELL,
     radius: float = BARREL_RADIUS,
     height: float = BARREL_HEIGHT,
+    drone_radius: float = DRONE_RADIUS,
 ) -> World:
     """``world`` with barrels covering ``percent`` of its area (or exactly ``count`` of them).
 
@@ -89,8 +94,12 @@ def place_barrels(
 
     - it does not overlap the rows, the posts or the barrels placed before it;
     - its footprint stays ``clearance`` metres away from every waypoint;
-    - on the conservative raster (``cell``) of all obstacles, every waypoint ``i + 1``
-      stays reachable from waypoint ``i``.
+    - on the conservative raster (``cell``) of all obstacles grown by ``drone_radius``
+      (the drone's configuration space: rows and posts grown by whole cells, barrels by
+      their radius), every waypoint ``i + 1`` stays reachable from waypoint ``i``; the
+      waypoints' own cells count as free. A gap narrower than the drone (``2 *
+      drone_radius``) is therefore closed, and so is one a little wider where the cells
+      fall badly; ``drone_radius=0`` checks for a point.
 
     Reachability: the planners move on the 8-connected grid without corner cutting (a
     diagonal step needs both orthogonal neighbours free). Such a diagonal step can be
@@ -112,20 +121,24 @@ def place_barrels(
     """
     if (percent is None) == (count is None):
         raise BarrelPlacementError("give exactly one of percent or count")
-    _check_options(count, radius, height, clearance, max_attempts)
+    _check_options(count, radius, height, clearance, max_attempts, drone_radius)
     n = barrel_count(world, percent) if count is None else int(count)
     wp = _waypoints_xy(waypoints)
     base_world = world.with_barrels(())
     grid = world_grid(base_world, cell)
-    occ = rasterize(base_world, grid)
-    wp_cells = _check_waypoints(base_world, grid, occ, wp)
+    body = rasterize(base_world, grid)  # the obstacles themselves (waypoints must be off them)
+    occ = _grown(body, drone_radius, grid.cell)  # where the drone's centre cannot be
+    _check_waypoints(base_world, grid, body, wp)
+    wp_cells = grid.to_cell(wp) if len(wp) else np.zeros((0, 2), dtype=np.int64)
+    occ[wp_cells[:, 0], wp_cells[:, 1]] = False
+    _check_connected(occ, wp_cells, drone_radius)
     if n == 0:
         return base_world
 
     xmin, ymin, xmax, ymax = world.bounds
     if xmax - xmin < 2 * radius or ymax - ymin < 2 * radius:
         raise BarrelPlacementError(f"placed 0 of {n} barrels: the world is smaller than one barrel", 0, n)
-    free_area = float((~occ).sum()) * grid.cell**2
+    free_area = float((~body).sum()) * grid.cell**2
     need = n * math.pi * radius**2
     if need > free_area:
         raise BarrelPlacementError(
@@ -166,7 +179,7 @@ def place_barrels(
             continue
         if tree is not None and _touches_rows(tree, x, y, radius):
             continue
-        rs, cs, mask = circle_cells(grid, x, y, radius)
+        rs, cs, mask = circle_cells(grid, x, y, radius + drone_radius)
         window = occ[rs, cs]
         new = mask & ~window
         if new.any():
@@ -229,14 +242,28 @@ def _check_waypoints(world: World, grid: GridSpec, occ: np.ndarray, wp: np.ndarr
                 f"waypoint {i} at ({x:.3f}, {y:.3f}) is on an obstacle: its cell {tuple(int(v) for v in rc)} "
                 "is occupied by a row or a post, or sticks out of the field"
             )
-    if len(cells) > 1:
-        labels, _ = ndimage.label(~occ, structure=_FOUR)
-        lab = labels[cells[:, 0], cells[:, 1]]
-        bad = np.nonzero(lab[1:] != lab[:-1])[0]
-        if len(bad):
-            i = int(bad[0])
-            raise BarrelPlacementError(f"waypoint {i + 1} is not reachable from waypoint {i} even without barrels")
     return cells
+
+
+def _grown(occ: np.ndarray, drone_radius: float, cell: float) -> np.ndarray:
+    """``occ`` grown by ``drone_radius``, rounded up to whole cells (8-neighbour steps)."""
+    k = int(math.ceil(drone_radius / cell - 1e-9))
+    if k <= 0:
+        return occ.copy()
+    return ndimage.binary_dilation(occ, structure=np.ones((3, 3), dtype=bool), iterations=k)
+
+
+def _check_connected(occ: np.ndarray, cells: np.ndarray, drone_radius: float) -> None:
+    """Every waypoint reachable from the previous one on the free cells of ``occ``."""
+    if len(cells) < 2:
+        return
+    labels, _ = ndimage.label(~occ, structure=_FOUR)
+    lab = labels[cells[:, 0], cells[:, 1]]
+    bad = np.nonzero(lab[1:] != lab[:-1])[0]
+    if len(bad):
+        i = int(bad[0])
+        raise BarrelPlacementError(f"waypoint {i + 1} is not reachable from waypoint {i} even without barrels, "
+                                   f"for a drone of radius {drone_radius:g} m")
 
 
 def _touches_rows(tree: shapely.STRtree, x: float, y: float, radius: float) -> bool:

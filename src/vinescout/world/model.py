@@ -126,6 +126,8 @@ BARREL_AREA = 1.0
 BARREL_RADIUS = float(np.sqrt(BARREL_AREA / np.pi))
 BARREL_HEIGHT = 1.2
 """Taller than the 1 m flight altitude, so the ToF's horizontal ray row sees them."""
+DRONE_RADIUS = 0.065
+"""Half-width of the Crazyflie 2.1 with its propellers: the body a way between obstacles must fit."""
 
 Field = Polygon | MultiPolygon
 """A field outline: one polygon (holes allowed) or several disjoint ones."""

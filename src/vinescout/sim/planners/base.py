@@ -26,7 +26,7 @@ import numpy as np
 from vinescout.geometry import Pose
 from vinescout.sensing.tof import ToFFrame, ToFSpec
 from vinescout.sim.registry import Registry
-from vinescout.world.model import World
+from vinescout.world.model import DRONE_RADIUS, World
 
 
 class PlanStatus(str, Enum):
@@ -75,7 +75,7 @@ class MissionInfo:
     altitude: float
     reach_radius: float
     battery_s: float
-    footprint_radius: float = 0.065  # the drone's half-width with propellers
+    footprint_radius: float = DRONE_RADIUS  # the drone's half-width with propellers
 
 
 @dataclass(frozen=True, eq=False)

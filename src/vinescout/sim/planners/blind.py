@@ -12,6 +12,9 @@ class BlindPlanner:
     name = "B"
     stuck_timeout_s: float | None = 20.0
 
+    def __init__(self, stuck_timeout_s: float | None = 20.0) -> None:
+        self.stuck_timeout_s = stuck_timeout_s
+
     def reset(self, mission: MissionInfo, rng: np.random.Generator) -> PlanResult:
         return PlanResult(PlanStatus.NEW, mission.global_path, kind="global")
 

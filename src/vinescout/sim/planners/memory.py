@@ -16,7 +16,11 @@ the detour flip sides. The paper names the remedies and leaves them open; WM add
   ``stuck_after_s`` -> turn to a random heading and step forward into free space.
 * base-station replan: still stuck after ``recoveries`` tries -> A* on the global map
   (static map + everything measured so far, never the true barrels) from the drone to
-  the next waypoint; the drone flies that route with the same local checks.
+  the next waypoint; the drone flies that route with the same local checks. The map is
+  planned on with obstacles grown by a cell, for the drone's width; where that closes
+  every way, without the growth. Cells the drone has flown through are free in it
+  whatever the measurements say: the growth (and a conservative hit) must not wall off
+  a gap the drone has already passed.
 """
 
 from __future__ import annotations
@@ -55,6 +59,7 @@ class WorldMemory:
         self.grid = GridSpec.covering(x0 - margin, y0 - margin, x1 + margin, y1 + margin, cell)
         self.logodds = np.zeros(self.grid.shape, dtype=np.float32)
         self.seen = np.zeros(self.grid.shape, dtype=bool)
+        self.flown = np.zeros(self.grid.shape, dtype=bool)  # cells the drone's centre has been in
         self.hit, self.miss, self.clamp = hit, miss, clamp
         self._offsets: dict = {}
 
@@ -88,6 +93,16 @@ class WorldMemory:
         seen = self.seen.reshape(-1)
         seen[hit] = True
         seen[miss] = True
+
+    def visit(self, xy: np.ndarray) -> None:
+        """Mark the cell under the drone (and the straight line from the last mark)."""
+        xy = np.asarray(xy, dtype=float)
+        last = getattr(self, "_last_visit", None)
+        pts = xy[None] if last is None else last + np.linspace(0.0, 1.0, 5)[:, None] * (xy - last)
+        rc = self.grid.to_cell(pts)
+        rc = rc[self.grid.contains(rc)]
+        self.flown[rc[:, 0], rc[:, 1]] = True
+        self._last_visit = xy.copy()
 
     def obstacle_mask(self) -> np.ndarray:
         return self.logodds > 0
@@ -214,8 +229,13 @@ class MemoryPlanner(LocalAStarPlanner):
         arcs = build_local_map(row, frame.pose, None, spec=self._arc_spec, tof=self.mission.tof)
         fc = fresh.classes
         self.memory.update(fresh, arcs.classes == CellClass.OBSTACLE, fc == CellClass.FREE)
-        obstacle = (fc == CellClass.OBSTACLE) | self.memory.sample_obstacle(fresh) | self.memory.sample(fresh, self.static)
-        free = self.memory.sample_free(fresh) | (fc == CellClass.FREE)
+        self.memory.visit(obs.pose.xy)
+        static = self.memory.sample(fresh, self.static)
+        # where the drone has flown is free, whatever a grazing arc or a conservative hit
+        # painted there since: a drone wedged in a pocket can always back out along its trail
+        flown = self.memory.sample(fresh, self.memory.flown)
+        obstacle = ((fc == CellClass.OBSTACLE) | self.memory.sample_obstacle(fresh)) & ~flown | static
+        free = self.memory.sample_free(fresh) | (fc == CellClass.FREE) | flown
         path = polyline_mask(fresh.grid, world_to_body(obs.pose, self.mission.global_path[lo:hi + 1, :2]))
         classes = np.full(fc.shape, CellClass.UNKNOWN, dtype=np.uint8)
         classes[free] = CellClass.FREE
@@ -284,24 +304,20 @@ class MemoryPlanner(LocalAStarPlanner):
     def _global_replan(self, obs: Observation, lm: LocalMap) -> PlanResult:
         """A* on the world grid: static map + measured obstacles, W costs."""
         mem = self.memory
-        obstacle = self.static | mem.obstacle_mask()
-        # plan for the drone's 13 cm, not for a point: gaps under ~0.3 m are closed, so
-        # the way round goes where the drone fits
-        obstacle = obstacle | safety_ring(obstacle, 1)
-        classes = np.full(mem.grid.shape, CellClass.UNKNOWN, dtype=np.uint8)
-        classes[mem.free_mask()] = CellClass.FREE
-        classes[safety_ring(obstacle, self.map_spec.safety_cells)] = CellClass.SAFETY
-        classes[obstacle] = CellClass.OBSTACLE
-        costs = cell_costs(classes, "W", self.scheme)
+        measured = self.static | mem.obstacle_mask()
         src = tuple(int(v) for v in mem.grid.to_cell(obs.pose.xy))
         wps = self.mission.waypoints
         dst = tuple(int(v) for v in mem.grid.to_cell(wps[min(obs.next_waypoint, len(wps) - 1), :2]))
-        costs = costs.copy()
-        for c in (src, dst):  # the drone's and the waypoint's own cells are never refused
-            if not np.isfinite(costs[c]):
-                costs[c] = self.scheme.safety
-        res = astar(costs, src, dst)
         self.global_tries += 1
+        # for the drone's 13 cm, not for a point: first with every obstacle grown by a cell
+        # (gaps under ~0.3 m closed, the way round goes where the drone surely fits), then,
+        # if that closes every way, as measured; never over cells already flown through
+        for grow in (1, 0):
+            obstacle = measured | safety_ring(measured, grow) if grow else measured.copy()
+            obstacle &= ~(mem.flown & ~self.static)
+            res = astar(self._global_costs(obstacle, (src, dst)), src, dst)
+            if res.path is not None:
+                break
         if res.path is None:
             self.mode = "hold"
             return PlanResult(PlanStatus.NO_PLAN, kind="global_no_route", local_map=lm)
@@ -316,6 +332,20 @@ class MemoryPlanner(LocalAStarPlanner):
         return PlanResult(PlanStatus.NEW, route, kind="global_replan", local_map=lm,
                           info={"cost": round(float(res.cost), 3), "expanded": int(res.expanded),
                                 "cells": int(len(res.path))})
+
+    def _global_costs(self, obstacle: np.ndarray, ends: tuple) -> np.ndarray:
+        """W costs of the world grid for ``obstacle``; the ``ends`` (the drone's and the
+        waypoint's own cells) are never refused."""
+        mem = self.memory
+        classes = np.full(mem.grid.shape, CellClass.UNKNOWN, dtype=np.uint8)
+        classes[mem.free_mask() | mem.flown] = CellClass.FREE
+        classes[safety_ring(obstacle, self.map_spec.safety_cells)] = CellClass.SAFETY
+        classes[obstacle] = CellClass.OBSTACLE
+        costs = cell_costs(classes, "W", self.scheme).copy()
+        for c in ends:
+            if not np.isfinite(costs[c]):
+                costs[c] = self.scheme.safety
+        return costs
 
     # -- the loop's entry point -------------------------------------------------------------
 
