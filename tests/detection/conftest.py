@@ -37,3 +37,11 @@ def onnx_dir(tmp_path_factory, random_model, synth_dir) -> Path:
         warnings.simplefilter("ignore")
         export_all(random_model, d, sorted((synth_dir / "images").glob("*.jpg"))[:4])
     return d
+
+
+@pytest.fixture(scope="session")
+def demo_detector():
+    """The shipped demo model on ONNX Runtime (in the package; never skipped)."""
+    from vinescout.detection import Detector
+
+    return Detector("demo", threads=1)

@@ -115,11 +115,17 @@ def synth(
     out: Path = typer.Option(..., "--out", help="output folder (images/ + annotations.json)"),
     width: int = typer.Option(320, "--width", min=32, max=4096),
     height: int = typer.Option(240, "--height", min=32, max=4096),
+    photo_backgrounds: float = typer.Option(0.0, "--photo-backgrounds", callback=_number_in(0.0, 1.0),
+                                            help="share of images on a crop of a real photo (scikit-image's "
+                                                 "samples) instead of drawn leaves"),
+    photo_empty: float = typer.Option(0.5, "--photo-empty", callback=_number_in(0.0, 1.0),
+                                      help="share of the photo images with no beetle (negatives)"),
 ) -> None:
-    """Synthetic beetles on vine leaves (test/demo data, not field images); COCO JSON."""
+    """Synthetic beetles on vine leaves or real photos (test/demo data, not field images); COCO JSON."""
     from vinescout.detection.synth import SynthConfig, generate
 
-    path = generate(n, seed, out, SynthConfig(width=width, height=height), progress=n >= 200)
+    cfg = SynthConfig(width=width, height=height, photo_prob=photo_backgrounds, photo_empty_prob=photo_empty)
+    path = generate(n, seed, out, cfg, progress=n >= 200)
     typer.echo(str(path))
 
 

@@ -12,6 +12,7 @@ never pycocotools' ``-1`` placeholder, and ``no_ground_truth`` lists the classes
 from __future__ import annotations
 
 import contextlib
+import math
 import io
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -250,3 +251,50 @@ def evaluate(predict: Callable[[Sequence[Sample]], list[Prediction]], samples: S
              classes: Sequence[str] = CLASSES) -> tuple[dict, list[Prediction]]:
     preds = predict(samples)
     return coco_map(samples, preds, classes), preds
+
+
+@dataclass(frozen=True)
+class FalseAlarms:
+    """Detections on frames known to hold no beetle, at one score threshold."""
+
+    threshold: float
+    frames: int
+    detections: int
+    frames_with_any: int
+    per_class: dict[str, int]
+
+    @property
+    def per_frame(self) -> float:
+        return self.detections / self.frames if self.frames else math.nan
+
+    def to_dict(self) -> dict:
+        return {"threshold": self.threshold, "frames": self.frames, "detections": self.detections,
+                "per_frame": round(self.per_frame, 4), "frames_with_any": self.frames_with_any,
+                "per_class": dict(self.per_class)}
+
+
+def false_alarms(detector, images: Sequence, thresholds: Sequence[float] = (0.3, 0.5)) -> list[FalseAlarms]:
+    """Every detection on beetle-free ``images`` is a false alarm: counted per threshold and class.
+
+    Each image is run once at the lowest threshold; higher thresholds filter those scores.
+    """
+    from vinescout.detection.runtime import check_threshold
+
+    ts = sorted({check_threshold("score threshold", t) for t in thresholds})
+    if not ts:
+        raise OptionError("false_alarms needs at least one score threshold")
+    if len(images) == 0:
+        raise OptionError("false_alarms needs at least one beetle-free image")
+    scores, labels = [], []
+    for img in images:
+        d = detector.detect(img, score_thresh=ts[0])
+        scores.append(np.asarray(d.scores, dtype=float))
+        labels.append(np.asarray(d.labels, dtype=int))
+    out = []
+    for t in ts:
+        kept = [lab[s >= t] for s, lab in zip(scores, labels)]
+        per_class = {c: int(sum(int((k == i).sum()) for k in kept)) for i, c in enumerate(detector.classes)}
+        out.append(FalseAlarms(t, len(images), int(sum(len(k) for k in kept)), int(sum(len(k) > 0 for k in kept)),
+                               per_class))
+    return out
+

@@ -10,6 +10,9 @@ Each beetle is drawn top-down with the field marks that tell the species apart:
 
 Box sizes follow the paper's dataset: from about 1 % to about 45 % of the image area.
 Blur, light changes and partial occlusion by leaves are added. Output is COCO JSON.
+With ``photo_prob`` > 0 a share of the images is laid on a crop of a real photograph
+(:mod:`vinescout.detection.photos`) instead of drawn leaves, and a share of those holds no
+beetle: negatives that teach the detector what real texture is not a beetle.
 
 :func:`render_scene` draws a frame to order instead: each beetle at a given pixel centre,
 apparent body length (any size, down to a pixel or two) and heading, so the detector can
@@ -47,6 +50,10 @@ class SynthConfig:
     blur_prob: float = 0.3
     occlusion_prob: float = 0.25
     empty_prob: float = 0.03
+    photo_prob: float = 0.0
+    """Share of images on a real-photo background instead of drawn leaves."""
+    photo_empty_prob: float = 0.5
+    """Share of the real-photo images that hold no beetle (negatives)."""
 
     MIN_SIDE = 32
     MAX_SIDE = 4096
@@ -58,7 +65,8 @@ class SynthConfig:
             if isinstance(v, bool) or not isinstance(v, int) or not self.MIN_SIDE <= v <= self.MAX_SIDE:
                 raise OptionError(f"synthetic image {name} must be a whole number of pixels from {self.MIN_SIDE} "
                                   f"to {self.MAX_SIDE}, got {v!r}")
-        fracs = ("min_area_frac", "max_area_frac", "blur_prob", "occlusion_prob", "empty_prob")
+        fracs = ("min_area_frac", "max_area_frac", "blur_prob", "occlusion_prob", "empty_prob", "photo_prob",
+                 "photo_empty_prob")
         for name in fracs:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 1:
@@ -214,11 +222,20 @@ def _iou(a: list[float], b: list[float]) -> float:
 
 def make_image(rng: np.random.Generator, cfg: SynthConfig = SynthConfig()) -> tuple[Image.Image, list[tuple[list[float], int]]]:
     """One RGB image and its objects as ``[(box_xyxy, class_index), ...]``."""
-    img = draw_background(rng, cfg.width, cfg.height)
+    # the photo draw only happens when photos are asked for, so photo_prob=0 keeps every
+    # earlier image byte-identical
+    on_photo = cfg.photo_prob > 0 and rng.random() < cfg.photo_prob
+    if on_photo:
+        from vinescout.detection.photos import photo_background
+
+        img = photo_background(rng, cfg.width, cfg.height)
+    else:
+        img = draw_background(rng, cfg.width, cfg.height)
     objects: list[tuple[list[float], int]] = []
     counts = np.arange(1, cfg.max_objects + 1)
     weights = 0.5 ** (counts - 1.0)
-    n = 0 if rng.random() < cfg.empty_prob else int(rng.choice(counts, p=weights / weights.sum()))
+    empty = cfg.photo_empty_prob if on_photo else cfg.empty_prob
+    n = 0 if rng.random() < empty else int(rng.choice(counts, p=weights / weights.sum()))
     budget = 0.6
     lo, hi = math.log(cfg.min_area_frac), math.log(cfg.max_area_frac)
     for _ in range(n):
