@@ -276,3 +276,14 @@ def test_waypoints_cut_off_for_the_drone_are_refused() -> None:
     assert place_barrels(world, 0, wps, np.random.default_rng(0), drone_radius=0.0).barrels == ()
     with pytest.raises(BarrelPlacementError, match="not reachable .* drone of radius 0.065"):
         place_barrels(world, 0, wps, np.random.default_rng(0))
+
+
+def test_the_field_edge_is_a_wall_for_the_drone() -> None:
+    """A 1.25 m strip of field with nothing else in it: a barrel leaves at most 0.12 m to
+    an edge, less than the drone, which must stay in the field as the planners keep it."""
+    world = World((0.0, 0.0, 6.0, 1.25))
+    wps = np.array([[0.2, 0.625], [5.8, 0.625]])
+    assert len(place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000,
+                             drone_radius=0.0).barrels) == 1
+    with pytest.raises(BarrelPlacementError, match="placed 0 of 1"):
+        place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000)

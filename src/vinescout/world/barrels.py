@@ -97,8 +97,8 @@ def place_barrels(
     - on the conservative raster (``cell``) of all obstacles grown by ``drone_radius``
       (the drone's configuration space: rows and posts grown by whole cells, barrels by
       their radius), every waypoint ``i + 1`` stays reachable from waypoint ``i``; the
-      waypoints' own cells count as free. A gap narrower than the drone (``2 *
-      drone_radius``) is therefore closed, and so is one a little wider where the cells
+      waypoints' own cells count as free, the field's edge is a wall. A gap narrower
+      than the drone (``2 * drone_radius``) is therefore closed, and so is one a little wider where the cells
       fall badly; ``drone_radius=0`` checks for a point.
 
     Reachability: the planners move on the 8-connected grid without corner cutting (a
@@ -246,11 +246,18 @@ def _check_waypoints(world: World, grid: GridSpec, occ: np.ndarray, wp: np.ndarr
 
 
 def _grown(occ: np.ndarray, drone_radius: float, cell: float) -> np.ndarray:
-    """``occ`` grown by ``drone_radius``, rounded up to whole cells (8-neighbour steps)."""
+    """``occ`` grown by ``drone_radius``, rounded up to whole cells (8-neighbour steps).
+
+    The grid ends at the field's bounds, and the drone's body must stay in the field as
+    the planners keep it (they treat outside as an obstacle): the border cells are closed too.
+    """
     k = int(math.ceil(drone_radius / cell - 1e-9))
     if k <= 0:
         return occ.copy()
-    return ndimage.binary_dilation(occ, structure=np.ones((3, 3), dtype=bool), iterations=k)
+    grown = ndimage.binary_dilation(occ, structure=np.ones((3, 3), dtype=bool), iterations=k)
+    grown[:k, :] = grown[-k:, :] = True
+    grown[:, :k] = grown[:, -k:] = True
+    return grown
 
 
 def _check_connected(occ: np.ndarray, cells: np.ndarray, drone_radius: float) -> None:
