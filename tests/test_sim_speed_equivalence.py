@@ -469,7 +469,10 @@ class RouteTrackerNp:
 
     def command(self, state):
         self._project(state.x, state.y)
-        cx, cy, cyaw = carrot(self._point, self.progress, self.lookahead, self.length, state.x, state.y)
+        cx, cy, cyaw, passed = carrot(self._point, self.progress, self.lookahead, self.length, state.x, state.y)
+        if passed > self.progress:
+            self.progress = passed
+            self._k = max(0, min(int(np.searchsorted(self.cum, passed, side="right")) - 1, len(self.route) - 2))
         dx, dy = cx - state.x, cy - state.y
         dist = math.hypot(dx, dy)
         speed = min(self.cruise, self.gain * (self.length - self.progress + dist))

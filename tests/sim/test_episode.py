@@ -99,14 +99,20 @@ def test_same_seed_same_flight_and_noise_changes_it(aisle_plan):
 
 
 def test_yaw_faces_the_direction_of_travel_on_a_turn():
-    plan = straight_plan(0.5, 8.5, 1.4)
-    r = run_episode(aisle_world(barrels=((4.5, 1.4),)), plan, "W", seed=0)
+    """Env 1's coverage flight turns at every headland: the ToF keeps looking where the
+    drone goes."""
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+
+    sc = build_scenario(ScenarioConfig(env="env1", barrel_percent=0.0, seed=0))
+    r = run_episode(sc.world, sc.plan, "W", seed=0)
+    assert r.end_reason is EndReason.COMPLETE
     tr = r.trajectory
     v = np.diff(tr[:, 1:3], axis=0)
     moving = np.hypot(v[:, 0], v[:, 1]) > 0.015  # > 0.75 m/s
     heading = np.arctan2(v[moving, 1], v[moving, 0])
     err = np.angle(np.exp(1j * (heading - tr[:-1][moving, 4])))
-    assert np.percentile(abs(err), 95) < math.radians(30)
+    assert np.percentile(abs(err), 95) < math.radians(10)
+    assert abs(err).max() < math.radians(45)
 
 
 def test_footprint_checker_is_exact():
@@ -219,3 +225,31 @@ def test_a_finished_detour_is_left_at_once_not_at_the_next_frame():
         k += 1
     rejoins = [round(e.t / 0.02) for e in r.events if e.kind == "replan" and e.info.get("route") == "rejoin"]
     assert rejoins and any(s not in frame_steps for s in rejoins)
+
+
+def test_the_tracker_passes_a_spike_to_a_waypoint_and_back():
+    """A route that runs out to a waypoint and back along the same line (as a coverage plan
+    made around known barrels does): the closest-point projection sees the two legs as one,
+    so without counting the fold as flown the carrot flips between the tip and the return
+    leg, the yaw with it, and the drone hovers there until the battery ends."""
+    from vinescout.geometry import Pose
+    from vinescout.sensing.tof import ToFSpec
+    from vinescout.sim.backends.kinematic import KinematicBackend
+    from vinescout.sim.tracker import RouteTracker
+    from vinescout.world.model import World
+
+    xy = [(39.05, 8.15), (39.05, 8.35), (39.05, 8.55), (39.05, 8.65), (39.15, 8.75), (39.0, 8.8), (39.15, 8.75),
+          (39.05, 8.65), (38.95, 8.55), (38.85, 8.55), (38.75, 8.45)] + [(38.75 - 0.2 * i, 8.45) for i in range(1, 10)]
+    route = np.array([(x, y, 1.0, 0.0) for x, y in xy])
+    route[:, 3] = [math.pi / 2] * 4 + [2.8] * 3 + [-2.4] * 3 + [math.pi] * (len(xy) - 10)
+    config = EpisodeConfig()
+    be = KinematicBackend()
+    state = be.reset(World((30.0, 0.0, 40.0, 10.0)), Pose(39.05, 8.15, 1.0, math.pi / 2), config, ToFSpec(),
+                     np.random.default_rng(0))
+    tracker = RouteTracker(route, config.cruise_speed, config.lookahead)
+    for _ in range(int(20 / config.dt)):
+        if tracker.done(state):
+            break
+        state = be.step(tracker.command(state), config.dt)
+    assert tracker.done(state), (state.x, state.y, tracker.progress, tracker.length)
+    assert state.t < 10.0

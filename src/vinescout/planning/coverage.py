@@ -24,6 +24,7 @@ dense path by ``MAX_PATH_POINTS``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 import warnings
@@ -38,7 +39,7 @@ from vinescout.geometry import lookahead_yaw
 from vinescout.grid import L_CELL, CellClass, GridSpec, polyline_cells, safety_ring
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import CostScheme, cell_costs
-from vinescout.world.model import World
+from vinescout.world.model import DRONE_RADIUS, World
 from vinescout.world.raster import rasterize, world_grid
 
 MIN_WAYPOINT_SPACING = 0.1
@@ -524,6 +525,15 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
 
     grid = world_grid(world)
     occupied = rasterize(world, grid, include_barrels=known_barrels)
+    if known_barrels and world.barrels:
+        # for the drone's body, not a point: barrels grown by its half-width, as the layout
+        # was checked (world.barrels), so the known flight clears them (waypoints stay free)
+        fat = tuple(dataclasses.replace(b, radius=b.radius + DRONE_RADIUS) for b in world.barrels)
+        grown = rasterize(World(world.bounds, barrels=fat), grid, include_barrels=True)
+        wc = grid.to_cell(waypoints_xy)
+        ok = grid.contains(wc)
+        grown[wc[ok, 0], wc[ok, 1]] = False
+        occupied = occupied | grown
     costs = _costs(occupied, spec)
 
     notes: list[str] = []

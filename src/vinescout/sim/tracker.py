@@ -59,14 +59,19 @@ def turn_speed(point, progress: float, cruise: float) -> float:
 
 
 def carrot(point, progress: float, lookahead: float, length: float, x: float, y: float) -> tuple:
-    """(x, y, yaw) of the pursuit point ``lookahead`` along the route from ``progress``; where
-    the route folds back (a spike to a waypoint) so that it lies on the drone, further on."""
+    """(x, y, yaw, passed) of the pursuit point ``lookahead`` along the route from
+    ``progress``; where the route folds back (a spike to a waypoint) so that it lies on the
+    drone, further on. ``passed`` is the arc length of the last route point found on the
+    drone (``progress`` if none): the part of the route the drone has flown even though the
+    closest-point projection, which sees the fold's two legs as one, has not moved past it."""
     ahead = lookahead
+    passed = progress
     cx, cy, cyaw = point(progress + ahead)
     while math.hypot(cx - x, cy - y) < 0.5 * lookahead and progress + ahead < length:
+        passed = progress + ahead
         ahead += lookahead
         cx, cy, cyaw = point(progress + ahead)
-    return cx, cy, cyaw
+    return cx, cy, cyaw, passed
 
 
 class RouteTracker:
@@ -116,7 +121,12 @@ class RouteTracker:
     def command(self, state: DroneState) -> VelocityCommand:
         x, y = state.x, state.y
         self._project(x, y)
-        cx, cy, cyaw = carrot(self._point, self.progress, self.lookahead, self.length, x, y)
+        cx, cy, cyaw, passed = carrot(self._point, self.progress, self.lookahead, self.length, x, y)
+        if passed > self.progress:
+            # past a fold: without this the carrot flips between the spike's tip and the
+            # leg after it as the drone creeps, and the yaw (hence the speed) flips with it
+            self.progress = passed
+            self._k = max(0, min(int(np.searchsorted(self.cum, passed, side="right")) - 1, self._n - 2))
         dx, dy = cx - x, cy - y
         dist = math.hypot(dx, dy)
         # cruise, then a proportional approach to the end of the route, slower into turns
