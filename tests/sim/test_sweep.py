@@ -186,3 +186,23 @@ def test_a_killed_worker_loses_only_unfinished_episodes(tmp_path, monkeypatch):
         assert again.done_before == len(kept) and again.ran == 2 - len(kept)
     finally:
         PLANNERS.pop("test-dies")
+
+
+def test_the_known_reference_flies_the_plan_made_with_the_barrels(tmp_path):
+    """`known` flies the coverage plan made with the barrels on the map, blind: where B
+    crashes into the first barrel on its path, the known flight reaches every waypoint and
+    is scored on the episode's own waypoints; its route is longer than the barrel-free one."""
+    from vinescout.experiments.waypoints import KNOWN, _scenario, known_plan
+
+    rep = run_sweep(_small(densities=(10.0,), planners=("B", KNOWN)), tmp_path, workers=1, progress=False)
+    by = {r["planner"]: r for r in rep.rows}
+    assert by["B"]["collided"] == "true"
+    k = by[KNOWN]
+    assert (k["collided"], k["end_reason"], k["waypoints_reached"], k["waypoints_total"]) == ("false", "complete",
+                                                                                          "8", "8")
+    sc = _scenario(1, 10.0, 0)
+    plan = known_plan(1, 10.0, 0)
+    assert (plan.waypoints[:, :2] == sc.plan.waypoints[:, :2]).all()
+    assert plan.length > sc.plan.length
+    with pytest.raises(SweepError, match="unknown planner"):
+        SweepSpec(planners=("K",))
