@@ -14,9 +14,9 @@ Three sets of beetle-free 320x240 frames:
 - ``drawn leaves``: the synthetic generator's leaf backgrounds with no beetle.
 
 ``--baseline PATH`` runs a second model on the same frames and prints the ratio of false
-alarms (model / baseline); e.g. the previous demo model, extracted from the repository's
-history with ``git show e948a1a:src/vinescout/data/detector_int8.onnx > old.onnx``.
-Seeded; writes nothing unless ``--out``.
+alarms (model / baseline), e.g. ``--model runs/export_photo/detector_int8.onnx --baseline
+demo`` for a model trained with real-photo backgrounds against the shipped one
+(docs/detection.md). Seeded; writes nothing unless ``--out``.
 """
 
 from __future__ import annotations

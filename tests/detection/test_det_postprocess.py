@@ -45,3 +45,20 @@ def test_nms_matches_torchvision():
     scores = rng.random(300).astype(np.float32)
     ref = tv_nms(torch.from_numpy(boxes), torch.from_numpy(scores), 0.55).numpy()
     np.testing.assert_array_equal(nms(boxes, scores, 0.55), ref)
+
+
+def test_nms_keeps_degenerate_boxes_as_torchvision_does():
+    """Boxes clipped to zero area at the image edge: their IoU is 0 / 0; torchvision's nms
+    suppresses nothing on it, and neither may ours (nor warn)."""
+    import warnings
+
+    from torchvision.ops import nms as tv_nms
+
+    boxes = np.array([[0, 10, 0, 30], [0, 12, 0, 28], [5, 5, 40, 40], [0, 0, 0, 0], [6, 6, 40, 41]], np.float32)
+    scores = np.array([0.9, 0.8, 0.7, 0.6, 0.5], np.float32)
+    ref = tv_nms(torch.from_numpy(boxes), torch.from_numpy(scores), 0.55).numpy()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = nms(boxes, scores, 0.55)
+    np.testing.assert_array_equal(got, ref)
+    assert 1 in got and 4 not in got

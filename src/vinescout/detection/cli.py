@@ -457,6 +457,8 @@ def package(
     out: Path = typer.Option(..., "--out", help="destination, e.g. src/vinescout/data"),
     note: str = typer.Option("synthetic-data weights: trained only on `vinescout detect synth` images; "
                              "not validated on real beetles", "--note"),
+    false_alarms: Optional[Path] = typer.Option(None, "--false-alarms",
+                                                help="JSON from benchmarks/false_alarms.py --out, kept in the metadata"),
 ) -> None:
     """Copy the int8 model as the package's demo model with its metadata JSON."""
     import csv
@@ -486,6 +488,12 @@ def package(
                        "machine": _field(rep, report_json, "machine")},
         "export": _field(_read_json(export_dir / "export.json", "the export record"), export_dir / "export.json", "config"),
     }
+    data = Path(str(meta["recipe"].get("data", "")))
+    coco = data / "annotations.json" if data.is_dir() else data
+    if coco.is_file():  # how the training images were made (generator, seed, backgrounds)
+        meta["training_data"] = _field(_read_json(coco, "the training annotations"), coco, "info")
+    if false_alarms is not None:
+        meta["false_alarms"] = _read_json(false_alarms, "the false-alarm benchmark")
     atomic_write_bytes(out / DEMO_MODEL, src.read_bytes())
     atomic_write_json(out / DEMO_METADATA, meta)
     typer.echo(f"{out / DEMO_MODEL} ({meta['bytes'] / 1e6:.2f} MB), {out / DEMO_METADATA}")

@@ -97,8 +97,11 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou_thresh: float) -> np.ndarray:
         xx2 = np.minimum(boxes[i, 2], boxes[rest, 2])
         yy2 = np.minimum(boxes[i, 3], boxes[rest, 3])
         inter = np.clip(xx2 - xx1, 0, None) * np.clip(yy2 - yy1, 0, None)
-        iou = inter / (areas[i] + areas[rest] - inter)
-        order = rest[iou <= iou_thresh]
+        with np.errstate(invalid="ignore", divide="ignore"):  # two zero-area boxes: 0 / 0
+            iou = inter / (areas[i] + areas[rest] - inter)
+        # suppress only what overlaps more than the threshold: an undefined IoU (NaN, two
+        # boxes clipped to nothing at the image edge) suppresses nothing, as torchvision's nms
+        order = rest[~(iou > iou_thresh)]
     return np.asarray(keep, dtype=np.int64)
 
 
