@@ -173,3 +173,32 @@ def test_demo_model_metadata():
     assert model_meta["precision"] == "int8" and model_meta["float_stem_blocks"] == "2"
     maps = {r["precision"]: r["map50"] for r in meta["evaluation"]["rows"]}
     assert maps["int8"] >= max(0.79, maps["fp32"] - 0.02)
+
+
+def test_package_records_the_training_data_and_the_false_alarms(tmp_path, onnx_dir, synth_dir):
+    """The demo model's metadata says how its training images were made (generator seed and
+    settings, read from the data set) and carries the false-alarm benchmark given to it."""
+    import shutil
+
+    exp = tmp_path / "export"
+    exp.mkdir()
+    shutil.copy(onnx_dir / "detector_int8.onnx", exp / "detector_int8.onnx")
+    (exp / "export.json").write_text(json.dumps({"config": {"calib_n": 4}}))
+    rep = tmp_path / "deploy.json"
+    rep.write_text(json.dumps({"config": {"data": "test"}, "rows": [], "machine": {}}))
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"config": {"classes": ["a"], "input_wh": [320, 240],
+                                                            "data": str(synth_dir)},
+                                                 "seed": 0, "provenance": {}, "machine": {}}))
+    (run / "log.csv").write_text("epoch,time_s\n1,2.5\n")
+    fa = tmp_path / "fa.json"
+    fa.write_text(json.dumps({"sets": {"held-out photos": {}}}))
+    out = tmp_path / "pkg"
+    res = runner.invoke(app, ["detect", "package", "--export-dir", str(exp), "--report", str(rep), "--run", str(run),
+                              "--out", str(out), "--false-alarms", str(fa)])
+    assert res.exit_code == 0, res.output
+    meta = json.loads((out / "detector_int8.json").read_text())
+    assert meta["training_data"]["seed"] == 123 and meta["training_data"]["config"]["photo_prob"] == 0.0
+    assert meta["false_alarms"] == {"sets": {"held-out photos": {}}}
+    assert (out / "detector_int8.onnx").read_bytes() == (exp / "detector_int8.onnx").read_bytes()
