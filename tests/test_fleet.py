@@ -60,3 +60,23 @@ def test_bad_input_is_refused():
         assign_sorties([], 0)
     with pytest.raises(ValueError, match="finite"):
         split_sorties([float("nan")], [1.0], 300.0)
+
+
+def test_a_budget_too_small_to_search_still_gives_a_plan_and_says_it_is_not_proven():
+    """50 sorties on 25 drones (the every-aisle mission) with almost no search budget: the
+    longest-first assignment stands, never an exception; the same inputs give the same
+    plan (the budget is deterministic, not wall-clock)."""
+    rng = np.random.default_rng(3)
+    sorties = [Sortie(i, 0, 1, float(rng.uniform(150, 300)), float(rng.uniform(5, 60))) for i in range(50)]
+    plan = assign_sorties(sorties, 25, swap_s=60.0, time_limit_s=1e-9)
+    assert len(plan.drone_of) == 50 and set(plan.drone_of) <= set(range(25))
+    assert plan.makespan_s == pytest.approx(max(plan.busy_s()))
+    assert plan.lower_bound_s <= plan.makespan_s + 1e-9
+    durations = sorted((s.duration_s for s in sorties), reverse=True)
+    # longest-first on 2 sorties per drone pairs the i-th longest with the i-th shortest
+    assert plan.makespan_s <= max(durations[i] + durations[49 - i] for i in range(25)) + 60.0 + 1e-6
+    again = assign_sorties(sorties, 25, swap_s=60.0, time_limit_s=1e-9)
+    assert again.drone_of == plan.drone_of
+    full = assign_sorties(sorties, 25, swap_s=60.0, time_limit_s=2.0)
+    assert full.makespan_s <= plan.makespan_s + 1e-9
+    assert assign_sorties(sorties, 25, swap_s=60.0, time_limit_s=2.0).drone_of == full.drone_of

@@ -107,14 +107,38 @@ def assign_sorties(sorties: Sequence[Sortie], drones: int, *, swap_s: float = 60
     for d in range(k - 1):  # symmetry: drone d carries at least as much as drone d + 1
         m.add(sum(dur[j] * x[j][d] for j in range(n)) >= sum(dur[j] * x[j][d + 1] for j in range(n)))
     m.minimize(span)
+    greedy = _longest_first(dur, k)
+    for j in range(n):  # a feasible start: the search only improves on it
+        for d in range(k):
+            m.add_hint(x[j][d], greedy[j] == d)
+    for d in range(k):
+        m.add_hint(used[d], d in greedy)
     solver = cp_model.CpSolver()
-    solver.parameters.max_time_in_seconds = float(time_limit_s)
+    # a deterministic budget, so the same inputs give the same plan on any machine and
+    # under any load; the wall-clock cap only guards against a pathological model
+    solver.parameters.max_deterministic_time = float(time_limit_s)
+    solver.parameters.max_time_in_seconds = 20.0 * float(time_limit_s)
     solver.parameters.num_workers = 1  # deterministic for a seed
     solver.parameters.random_seed = int(seed)
     status = solver.solve(m)
-    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        raise RuntimeError(f"fleet assignment found no solution in {time_limit_s} s (status {solver.status_name(status)})")
-    drone_of = tuple(next(d for d in range(k) if solver.value(x[j][d])) for j in range(n))
-    plan = FleetPlan(tuple(sorties), drone_of, drones, 0.0, solver.best_objective_bound / 100.0,
-                     status == cp_model.OPTIMAL, swap_s)
+    if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        drone_of = tuple(next(d for d in range(k) if solver.value(x[j][d])) for j in range(n))
+        bound, optimal = solver.best_objective_bound / 100.0, status == cp_model.OPTIMAL
+    else:  # no solution within the budget: the longest-first assignment, not claimed optimal
+        drone_of = tuple(greedy)
+        bound, optimal = max(dur) / 100.0 - swap_s, False
+    plan = FleetPlan(tuple(sorties), drone_of, drones, 0.0, bound, optimal, swap_s)
     return FleetPlan(plan.sorties, drone_of, drones, max(plan.busy_s()), plan.lower_bound_s, plan.optimal, swap_s)
+
+
+def _longest_first(dur: Sequence[int], k: int) -> list[int]:
+    """Graham's longest-processing-time assignment of durations to ``k`` drones, drones
+    renumbered by decreasing load (the model's symmetry order)."""
+    load = [0] * k
+    drone = [0] * len(dur)
+    for j in sorted(range(len(dur)), key=lambda j: -dur[j]):
+        d = min(range(k), key=lambda d: load[d])
+        drone[j] = d
+        load[d] += dur[j]
+    rank = {d: r for r, d in enumerate(sorted(range(k), key=lambda d: -load[d]))}
+    return [rank[d] for d in drone]
