@@ -59,11 +59,15 @@ def main(argv: list[str] | None = None) -> int:
     from vinescout.detection import Detector
     from vinescout.detection.evaluate import false_alarms
 
-    models = {"model": Detector(a.model, threads=a.threads)}
-    if a.baseline:
-        models["baseline"] = Detector(a.baseline, threads=a.threads)
-    w, h = models["model"].input_wh
-    sets = frame_sets(w, h, a.train_frames, a.seed)
+    try:
+        models = {"model": Detector(a.model, threads=a.threads)}
+        if a.baseline:
+            models["baseline"] = Detector(a.baseline, threads=a.threads)
+        w, h = models["model"].input_wh
+        sets = frame_sets(w, h, a.train_frames, a.seed)
+    except ValueError as exc:  # the project's errors: a missing model, a missing photo package
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     result: dict = {"models": {k: d.describe() for k, d in models.items()}, "target_per_frame_at_0.5": TARGET,
                     "seed": a.seed, "sets": {}}
     for role, det in models.items():
