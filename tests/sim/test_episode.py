@@ -253,3 +253,25 @@ def test_the_tracker_passes_a_spike_to_a_waypoint_and_back():
         state = be.step(tracker.command(state), config.dt)
     assert tracker.done(state), (state.x, state.y, tracker.progress, tracker.length)
     assert state.t < 10.0
+
+
+def test_the_drone_turns_to_where_it_goes_when_the_route_yaw_points_elsewhere():
+    """A route whose yaw column looks back the way it came (a detour's last cells can): the
+    tracker turns the ToF to the direction of travel, so the drone flies on instead of
+    creeping sideways or stopping."""
+    from vinescout.geometry import Pose
+    from vinescout.sensing.tof import ToFSpec
+    from vinescout.sim.backends.kinematic import KinematicBackend
+    from vinescout.sim.tracker import RouteTracker
+    from vinescout.world.model import World
+
+    route = np.array([(x, 1.0, 1.0, math.pi) for x in np.arange(0.0, 6.01, 0.1)])  # east, yaw west
+    config = EpisodeConfig()
+    be = KinematicBackend()
+    state = be.reset(World((-1.0, -1.0, 8.0, 3.0)), Pose(0.0, 1.0, 1.0, 0.0), config, ToFSpec(),
+                     np.random.default_rng(0))
+    tracker = RouteTracker(route, config.cruise_speed, config.lookahead)
+    for _ in range(int(5.0 / config.dt)):
+        state = be.step(tracker.command(state), config.dt)
+    assert state.x > 4.0
+    assert abs(math.remainder(state.yaw, 2 * math.pi)) < math.radians(10)
