@@ -12,8 +12,8 @@ never pycocotools' ``-1`` placeholder, and ``no_ground_truth`` lists the classes
 from __future__ import annotations
 
 import contextlib
-import math
 import io
+import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -297,4 +297,3 @@ def false_alarms(detector, images: Sequence, thresholds: Sequence[float] = (0.3,
         out.append(FalseAlarms(t, len(images), int(sum(len(k) for k in kept)), int(sum(len(k) > 0 for k in kept)),
                                per_class))
     return out
-

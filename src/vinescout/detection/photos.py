@@ -66,10 +66,8 @@ def photo_background(rng: np.random.Generator, w: int, h: int,
     """A random crop of a random photo (random scale, mirrored half the time) resized to ``w`` × ``h``."""
     arr = load_photo(*photos[int(rng.integers(0, len(photos)))])
     ph, pw = arr.shape[:2]
-    aspect = w / h
-    full_w = min(pw, ph * aspect)  # the largest crop of the frame's aspect that fits
-    cw = full_w * float(rng.uniform(0.25, 1.0))
-    ch = cw / aspect
+    cw = _largest_crop_width(pw, ph, w, h) * float(rng.uniform(0.25, 1.0))
+    ch = cw / (w / h)
     x0 = float(rng.uniform(0, pw - cw))
     y0 = float(rng.uniform(0, ph - ch))
     img = Image.fromarray(arr).resize((w, h), Image.BILINEAR, box=(x0, y0, x0 + cw, y0 + ch))
@@ -98,7 +96,7 @@ def held_out_frames(w: int, h: int, scales: tuple[float, ...] = (1.0, 0.6, 0.35)
     for pkg, rel in HELD_OUT_PHOTOS:
         arr = load_photo(pkg, rel)
         ph, pw = arr.shape[:2]
-        full_w = min(pw, ph * w / h)
+        full_w = _largest_crop_width(pw, ph, w, h)
         img = Image.fromarray(arr)
         for s in scales:
             cw = int(round(full_w * s))
@@ -110,6 +108,11 @@ def held_out_frames(w: int, h: int, scales: tuple[float, ...] = (1.0, 0.6, 0.35)
                     crop = img.resize((w, h), Image.BILINEAR, box=(x, y, x + cw, y + ch))
                     frames.append(PhotoFrame(Path(rel).name, s, (x, y, x + cw, y + ch), crop))
     return frames
+
+
+def _largest_crop_width(pw: int, ph: int, w: int, h: int) -> float:
+    """Width of the largest crop of a ``w`` × ``h`` frame's aspect that fits a ``pw`` × ``ph`` photo."""
+    return min(pw, ph * (w / h))
 
 
 def _starts(total: int, window: int) -> list[int]:

@@ -364,13 +364,19 @@ def _drone_paths(path: Path, frame: GeoFrame | None, by_key: dict) -> None:
         _known(c, by_key, key, f"features[{i}]").planned = xy
 
 
-def _events(path: Path, by_key: dict) -> None:
-    c = _Check(path)
+def _known_sorties(c: _Check, path: Path, by_key: dict):
+    """(where, record, sortie) for each record of a per-sortie file's ``sorties`` list,
+    each one checked to name a sortie the trajectories hold."""
     doc = c.obj(read_json(path), "")
     for i, s in enumerate(c.list(c.key(doc, "sorties", ""), "sorties")):
         where = f"sorties[{i}]"
         c.obj(s, where)
-        sortie = _known(c, by_key, _sortie_key(c, s, where), where)
+        yield where, s, _known(c, by_key, _sortie_key(c, s, where), where)
+
+
+def _events(path: Path, by_key: dict) -> None:
+    c = _Check(path)
+    for where, s, sortie in _known_sorties(c, path, by_key):
         for j, e in enumerate(c.list(c.key(s, "events", where), f"{where}.events")):
             w = f"{where}.events[{j}]"
             c.obj(e, w)
@@ -382,11 +388,7 @@ def _events(path: Path, by_key: dict) -> None:
 
 def _local_maps(path: Path, by_key: dict) -> None:
     c = _Check(path)
-    doc = c.obj(read_json(path), "")
-    for i, s in enumerate(c.list(c.key(doc, "sorties", ""), "sorties")):
-        where = f"sorties[{i}]"
-        c.obj(s, where)
-        sortie = _known(c, by_key, _sortie_key(c, s, where), where)
+    for where, s, sortie in _known_sorties(c, path, by_key):
         maps = []
         for j, m in enumerate(c.list(c.key(s, "maps", where), f"{where}.maps")):
             w = f"{where}.maps[{j}]"

@@ -19,7 +19,7 @@ import shapely
 from scipy import ndimage
 
 from vinescout.errors import VinescoutError
-from vinescout.grid import L_CELL, GridSpec
+from vinescout.grid import L_CELL, GridSpec, safety_ring
 from vinescout.world.model import BARREL_AREA, BARREL_HEIGHT, BARREL_RADIUS, DRONE_RADIUS, Circle, World
 from vinescout.world.raster import circle_cells, rasterize, world_grid
 
@@ -56,7 +56,7 @@ def _is_real(v: Any) -> bool:
 
 
 def _check_options(count: Any, radius: float, height: float, clearance: float, max_attempts: Any,
-                   drone_radius: float = 0.0) -> None:
+                   drone_radius: float) -> None:
     """``BarrelPlacementError`` naming the first option that is not a usable value."""
     if count is not None and not (isinstance(count, numbers.Integral) and not isinstance(count, bool) and count >= 0):
         raise BarrelPlacementError(f"count must be an integer >= 0, got {count!r}")
@@ -98,8 +98,8 @@ def place_barrels(
       (the drone's configuration space: rows and posts grown by whole cells, barrels by
       their radius), every waypoint ``i + 1`` stays reachable from waypoint ``i``; the
       waypoints' own cells count as free, the field's edge is a wall. A gap narrower
-      than the drone (``2 * drone_radius``) is therefore closed, and so is one a little wider where the cells
-      fall badly; ``drone_radius=0`` checks for a point.
+      than the drone (``2 * drone_radius``) is therefore closed, and so is one a little
+      wider where the cells fall badly; ``drone_radius=0`` checks for a point.
 
     Reachability: the planners move on the 8-connected grid without corner cutting (a
     diagonal step needs both orthogonal neighbours free). Such a diagonal step can be
@@ -128,8 +128,7 @@ def place_barrels(
     grid = world_grid(base_world, cell)
     body = rasterize(base_world, grid)  # the obstacles themselves (waypoints must be off them)
     occ = _grown(body, drone_radius, grid.cell)  # where the drone's centre cannot be
-    _check_waypoints(base_world, grid, body, wp)
-    wp_cells = grid.to_cell(wp) if len(wp) else np.zeros((0, 2), dtype=np.int64)
+    wp_cells = _check_waypoints(base_world, grid, body, wp)
     occ[wp_cells[:, 0], wp_cells[:, 1]] = False
     _check_connected(occ, wp_cells, drone_radius)
     if n == 0:
@@ -246,7 +245,7 @@ def _check_waypoints(world: World, grid: GridSpec, occ: np.ndarray, wp: np.ndarr
 
 
 def _grown(occ: np.ndarray, drone_radius: float, cell: float) -> np.ndarray:
-    """``occ`` grown by ``drone_radius``, rounded up to whole cells (8-neighbour steps).
+    """``occ`` grown by ``drone_radius``, rounded up to whole cells (Chebyshev distance).
 
     The grid ends at the field's bounds, and the drone's body must stay in the field as
     the planners keep it (they treat outside as an obstacle): the border cells are closed too.
@@ -254,7 +253,7 @@ def _grown(occ: np.ndarray, drone_radius: float, cell: float) -> np.ndarray:
     k = int(math.ceil(drone_radius / cell - 1e-9))
     if k <= 0:
         return occ.copy()
-    grown = ndimage.binary_dilation(occ, structure=np.ones((3, 3), dtype=bool), iterations=k)
+    grown = occ | safety_ring(occ, k)
     grown[:k, :] = grown[-k:, :] = True
     grown[:, :k] = grown[:, -k:] = True
     return grown

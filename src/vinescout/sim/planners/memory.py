@@ -60,6 +60,7 @@ class WorldMemory:
         self.logodds = np.zeros(self.grid.shape, dtype=np.float32)
         self.seen = np.zeros(self.grid.shape, dtype=bool)
         self.flown = np.zeros(self.grid.shape, dtype=bool)  # cells the drone's centre has been in
+        self._last_visit: np.ndarray | None = None
         self.hit, self.miss, self.clamp = hit, miss, clamp
         self._offsets: dict = {}
 
@@ -97,7 +98,7 @@ class WorldMemory:
     def visit(self, xy: np.ndarray) -> None:
         """Mark the cell under the drone (and the straight line from the last mark)."""
         xy = np.asarray(xy, dtype=float)
-        last = getattr(self, "_last_visit", None)
+        last = self._last_visit
         pts = xy[None] if last is None else last + np.linspace(0.0, 1.0, 5)[:, None] * (xy - last)
         rc = self.grid.to_cell(pts)
         rc = rc[self.grid.contains(rc)]
@@ -312,9 +313,9 @@ class MemoryPlanner(LocalAStarPlanner):
         # for the drone's 13 cm, not for a point: first with every obstacle grown by a cell
         # (gaps under ~0.3 m closed, the way round goes where the drone surely fits), then,
         # if that closes every way, as measured; never over cells already flown through
+        passed = mem.flown & ~self.static
         for grow in (1, 0):
-            obstacle = measured | safety_ring(measured, grow) if grow else measured.copy()
-            obstacle &= ~(mem.flown & ~self.static)
+            obstacle = (measured | safety_ring(measured, grow)) & ~passed
             res = astar(self._global_costs(obstacle, (src, dst)), src, dst)
             if res.path is not None:
                 break
