@@ -488,10 +488,11 @@ def package(
                        "machine": _field(rep, report_json, "machine")},
         "export": _field(_read_json(export_dir / "export.json", "the export record"), export_dir / "export.json", "config"),
     }
-    data = Path(str(meta["recipe"].get("data", "")))
-    coco = data / "annotations.json" if data.is_dir() else data
-    if coco.is_file():  # how the training images were made (generator, seed, backgrounds)
-        meta["training_data"] = _field(_read_json(coco, "the training annotations"), coco, "info")
+    data = meta["recipe"].get("data")
+    if data:  # how the training images were made (generator, seed, backgrounds), if still there
+        coco = Path(data) / "annotations.json" if Path(data).is_dir() else Path(data)
+        if coco.is_file():
+            meta["training_data"] = _field(_read_json(coco, "the training annotations"), coco, "info")
     if false_alarms is not None:
         meta["false_alarms"] = _read_json(false_alarms, "the false-alarm benchmark")
     atomic_write_bytes(out / DEMO_MODEL, src.read_bytes())
