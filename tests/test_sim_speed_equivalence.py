@@ -420,7 +420,7 @@ def test_sensor_frames_equal_the_numpy_scan(spec):
 class RouteTrackerNp:
     """The numpy ``RouteTracker`` that the float version replaced."""
 
-    def __init__(self, route, cruise_speed, lookahead, gain=2.0):
+    def __init__(self, route, cruise_speed, lookahead, gain=2.0, seen_half_angle=math.radians(22.5)):
         r = np.asarray(route, dtype=float)
         self.route = r
         seg = np.linalg.norm(np.diff(r[:, :2], axis=0), axis=1) if len(r) > 1 else np.zeros(0)
@@ -431,6 +431,7 @@ class RouteTrackerNp:
         self.cruise = cruise_speed
         self.lookahead = lookahead
         self.gain = gain
+        self.seen_half_angle = seen_half_angle
 
     def _point(self, s):
         r, cum = self.route, self.cum
@@ -483,7 +484,8 @@ class RouteTrackerNp:
             if abs(float(wrap_angle(travel - cyaw))) > math.pi / 4:
                 yaw = travel
             yaw_err = abs(float(wrap_angle(travel - state.yaw)))
-            speed *= max(0.0, math.cos(min(yaw_err, math.pi / 2)))
+            half, stop = self.seen_half_angle, math.radians(60.0)
+            speed *= float(np.clip((stop - yaw_err) / (stop - half), 0.0, 1.0))
             vx, vy = speed * dx / dist, speed * dy / dist
         else:
             vx = vy = 0.0

@@ -275,3 +275,32 @@ def test_the_drone_turns_to_where_it_goes_when_the_route_yaw_points_elsewhere():
         state = be.step(tracker.command(state), config.dt)
     assert state.x > 4.0
     assert abs(math.remainder(state.yaw, 2 * math.pi)) < math.radians(10)
+
+
+def test_the_drone_moves_only_as_fast_as_its_heading_lets_the_tof_see_ahead():
+    """Full speed while the direction of travel lies in the 45 deg field of view, none from
+    60 deg off, linear in between."""
+    from vinescout.sim.tracker import BLIND_STOP, heading_speed_factor
+
+    half = math.radians(22.5)
+    assert heading_speed_factor(0.0, half) == 1.0
+    assert heading_speed_factor(half, half) == 1.0
+    assert heading_speed_factor(BLIND_STOP, half) == 0.0
+    assert heading_speed_factor(math.pi, half) == 0.0
+    mid = (half + BLIND_STOP) / 2
+    assert heading_speed_factor(mid, half) == pytest.approx(0.5)
+    assert heading_speed_factor(math.radians(45.0), half) < 0.45  # the cosine would allow 0.71
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_wm_turns_a_row_end_beside_a_barrel_without_sliding_into_it(seed):
+    """Env 1 at 10 % barrels: a barrel stands at the end of a row where the coverage path
+    turns into the next aisle. Moving sideways at the cosine of the heading error, the
+    drone slid round the row end into the barrel's flank before the ToF faced it (both
+    seeds collided); turning first, it sees the barrel and goes on."""
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+
+    sc = build_scenario(ScenarioConfig("env1", 10.0, seed))
+    r = run_episode(sc.world, sc.plan, "WM", seed=seed)
+    assert r.end_reason is not EndReason.COLLISION, r.metrics()
+    assert r.waypoints_reached >= 6, r.metrics()  # past the turn where it collided (after 5 and 4)

@@ -23,7 +23,7 @@ from vinescout.sensing.tof import ToFSpec
 from vinescout.sim.backends.base import DroneBackend, make_backend
 from vinescout.sim.planners.base import MissionInfo, Observation, Planner, PlanResult, PlanStatus, make_planner
 from vinescout.sim.tracker import RouteTracker
-from vinescout.sim.types import EndReason, EpisodeConfig, EpisodeResult, Event
+from vinescout.sim.types import WAYPOINTS_AHEAD, EndReason, EpisodeConfig, EpisodeResult, Event
 from vinescout.world.model import World
 
 
@@ -71,14 +71,15 @@ def run_episode(
     def apply(res: PlanResult, t: float, s) -> None:
         nonlocal tracker, last_map_t
         if res.status is PlanStatus.NEW:
-            tracker = RouteTracker(res.route, config.cruise_speed, config.lookahead)
+            tracker = RouteTracker(res.route, config.cruise_speed, config.lookahead, seen_half_angle=seen)
             if res.kind not in ("global",):
                 counts["replans"] += 1
                 events.append(Event(t, "replan", s.x, s.y, {"route": res.kind, **res.info}))
         elif res.status is PlanStatus.NO_PLAN:
             counts["no_plans"] += 1
             events.append(Event(t, "no_plan", s.x, s.y, dict(res.info)))
-            tracker = RouteTracker(np.array([[s.x, s.y, s.z, s.yaw]]), config.cruise_speed, config.lookahead)
+            tracker = RouteTracker(np.array([[s.x, s.y, s.z, s.yaw]]), config.cruise_speed, config.lookahead,
+                                   seen_half_angle=seen)
         replan_map = config.record_replan_maps and res.status is PlanStatus.NEW and res.kind != "global"
         if res.local_map is not None and (replan_map or (config.record_maps_every_s is not None
                                                          and t - last_map_t >= config.record_maps_every_s - 1e-9)):
@@ -86,6 +87,7 @@ def run_episode(
             last_map_t = t
 
     tracker: RouteTracker | None = None
+    seen = math.radians(tof.fov_deg) / 2.0
     first = pl.reset(mission, planner_rng)
     if first.status is not PlanStatus.NEW:
         raise ValueError(f"planner {pl.name!r}: reset() must return a NEW route, got {first.status.value}")
@@ -122,7 +124,7 @@ def run_episode(
         near = ((wx - state.x) ** 2 + (wy - state.y) ** 2) <= r2
         new = near & np.isnan(reached_t)
         if targets:  # in order: the target or the two after it (one may be missed), never
-            new[next_wp + 3:] = False  # a later one a closed tour passes at its start
+            new[next_wp + WAYPOINTS_AHEAD + 1:] = False  # a later one a closed tour passes at its start
         if new.any():
             for i in np.flatnonzero(new):
                 reached_t[i] = t

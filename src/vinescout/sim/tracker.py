@@ -4,7 +4,7 @@ The tracker keeps the arc length flown along the current route (monotone, projec
 in a short window ahead so a route that passes near itself does not jump), aims at a
 carrot ``lookahead`` metres further, and commands the cruise speed toward it, slowing
 down for the route's end and while the yaw is far from the direction of travel (the
-ToF looks forward, so the drone turns before it moves sideways).
+ToF looks forward, so the drone turns before it moves sideways: ``heading_speed_factor``).
 
 It runs at the control rate on a window of a few segments, where numpy's per-call
 overhead would cost more than the arithmetic itself: the closest point of the window and
@@ -74,8 +74,29 @@ def carrot(point, progress: float, lookahead: float, length: float, x: float, y:
     return cx, cy, cyaw, passed
 
 
+BLIND_STOP = math.radians(60.0)
+"""Angle between the heading and the direction of travel at which the drone stops moving
+and only turns. A closed-loop sweep (Env 1-3 at 10 % barrels, 10 layouts each, WM) chose
+it: with the speed falling as the cosine of that angle (moving sideways at 0.7 of cruise
+at 45 deg) the drone slid around row ends and barrel flanks it could not see and hit 6
+barrels in 30 flights; stopping at 75 deg, 2; at 60 deg, none."""
+
+
+def heading_speed_factor(yaw_err: float, seen_half_angle: float, stop: float = BLIND_STOP) -> float:
+    """Fraction of the speed allowed when the direction of travel is ``yaw_err`` rad off
+    the heading: 1 while it lies in the ToF's field of view (``seen_half_angle``, half
+    the horizontal field), falling linearly to 0 at ``stop``, 0 beyond. Moving where the
+    sensor does not look is moving into space that no frame has checked."""
+    if yaw_err <= seen_half_angle:
+        return 1.0
+    if yaw_err >= stop:
+        return 0.0
+    return (stop - yaw_err) / (stop - seen_half_angle)
+
+
 class RouteTracker:
-    def __init__(self, route: np.ndarray, cruise_speed: float, lookahead: float, gain: float = 2.0) -> None:
+    def __init__(self, route: np.ndarray, cruise_speed: float, lookahead: float, gain: float = 2.0,
+                 seen_half_angle: float = math.radians(22.5)) -> None:
         r = np.asarray(route, dtype=float)
         self.route = r
         d = np.diff(r[:, :2], axis=0) if len(r) > 1 else np.zeros((0, 2))
@@ -87,6 +108,7 @@ class RouteTracker:
         self.cruise = cruise_speed
         self.lookahead = lookahead
         self.gain = gain
+        self.seen_half_angle = seen_half_angle  # half the ToF's horizontal field of view
         # for the compiled per-step work: the route, and per segment its start,
         # direction and squared length
         self._n = len(r)
@@ -140,9 +162,10 @@ class RouteTracker:
             # forward-looking ToF sees where the drone moves (and no turn deadlocks).
             if abs(_wrap(travel - cyaw)) > math.pi / 4:
                 yaw = travel
-            # move at the speed the current heading allows: sideways slowly, backwards not
+            # move at the speed the current heading allows: where the ToF looks, at
+            # speed; sideways slowly; backwards not
             yaw_err = abs(_wrap(travel - state.yaw))
-            speed *= max(0.0, math.cos(min(yaw_err, math.pi / 2)))
+            speed *= heading_speed_factor(yaw_err, self.seen_half_angle)
             vx, vy = speed * dx / dist, speed * dy / dist
         else:
             vx = vy = 0.0

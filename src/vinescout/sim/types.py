@@ -66,6 +66,13 @@ class EndReason(str, Enum):
     ERROR = "error"  # the planner or backend raised
 
 
+WAYPOINTS_AHEAD = 2
+"""Waypoints after the target that also count when the drone comes within reach of them
+(``sim.episode``): one missed on the way does not stop the count, but a later one that a
+closed tour passes near its start does not count early. A planner that skips a waypoint
+it cannot reach stays within this window."""
+
+
 @dataclass(frozen=True)
 class Event:
     """Something that happened at time ``t`` at (x, y): a frame, a replan, a collision, ..."""

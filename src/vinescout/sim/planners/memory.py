@@ -21,6 +21,9 @@ the detour flip sides. The paper names the remedies and leaves them open; WM add
   every way, without the growth. Cells the drone has flown through are free in it
   whatever the measurements say: the growth (and a conservative hit) must not wall off
   a gap the drone has already passed.
+* skip: still stuck after the base station's tries (the waypoint lies inside an
+  unexpected obstacle, or behind one with no way round) -> aim at the next waypoint
+  instead of ending the flight; the skipped one stays missed and the replan says so.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from vinescout.sensing.localmap import LocalMap, build_local_map, local_map_from
 from vinescout.sensing.tof import RayScene, ToFSensor
 from vinescout.sim.planners.base import MissionInfo, Observation, PlanResult, PlanStatus, register_planner
 from vinescout.sim.planners.local_astar import LocalAStarPlanner
+from vinescout.sim.types import WAYPOINTS_AHEAD
 from vinescout.world.raster import rasterize
 
 
@@ -175,6 +179,8 @@ class MemoryPlanner(LocalAStarPlanner):
         self.recovery_phase: str | None = None
         self.base_route: np.ndarray | None = None
         self.base_along = np.zeros(0)
+        self.skip_to = 0  # the first waypoint not given up on
+        self.skipped: list[int] = []
         return super().reset(mission, rng)
 
     # -- progress and stuck ---------------------------------------------------------------
@@ -350,7 +356,26 @@ class MemoryPlanner(LocalAStarPlanner):
 
     # -- the loop's entry point -------------------------------------------------------------
 
+    def _skip(self, obs: Observation, lm: LocalMap, episode_next: int) -> PlanResult:
+        """Every remedy failed for this waypoint (inside an unexpected obstacle, or behind
+        one with no way round): aim at the next one instead of ending the flight, as far
+        as the episode still counts it (``WAYPOINTS_AHEAD``); the skipped one stays missed."""
+        k = obs.next_waypoint
+        if k + 1 >= len(self.mission.waypoints) or k + 1 > episode_next + WAYPOINTS_AHEAD:
+            return PlanResult(PlanStatus.GIVE_UP, kind="stuck", info={"next_waypoint": k})
+        self.skip_to = k + 1
+        self.skipped.append(k)
+        self.base_route = None
+        aimed = dataclasses.replace(obs, next_waypoint=k + 1)
+        self._stuck(aimed)  # progress toward the new target starts now
+        res = self._detour(aimed, lm)
+        return PlanResult(res.status, res.route, kind="skip_waypoint", info={"skipped": k, **res.info},
+                          local_map=lm)
+
     def update(self, obs: Observation) -> PlanResult:
+        episode_next = obs.next_waypoint
+        if self.skip_to > episode_next:  # aim past the waypoints given up on
+            obs = dataclasses.replace(obs, next_waypoint=self.skip_to)
         if obs.frame is None:
             return self._between_frames(obs)
         lm = self.local_map(obs)
@@ -363,5 +388,5 @@ class MemoryPlanner(LocalAStarPlanner):
                 return self._recover(obs, lm)
             if self.global_tries < self.global_replans:
                 return self._global_replan(obs, lm)
-            return PlanResult(PlanStatus.GIVE_UP, kind="stuck", info={"next_waypoint": obs.next_waypoint})
+            return self._skip(obs, lm, episode_next)
         return self._navigate(obs, lm)
