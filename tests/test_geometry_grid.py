@@ -88,3 +88,20 @@ def test_a_one_cell_detour_keeps_the_drones_yaw():
     m = Map(np.full((40, 40), CellClass.FREE, np.uint8), GridSpec((0.0, -2.0), (40, 40)), Pose(5.0, 5.0, 1.0, 2.5))
     p = replan(m, (5.0, 5.0))  # the target is the drone's own cell
     assert len(p.cells) == 1 and p.waypoints[0, 3] == 2.5
+
+
+def test_polyline_window_keeps_a_segment_longer_than_the_window():
+    """A rejoin route starts with one straight segment from the drone to the global path,
+    which can be longer than the 12 m checked ahead: the window must still hold that
+    segment (it held only its start, so an obstacle on it went unseen and the drone flew
+    into a vine row)."""
+    from vinescout.geometry import polyline_window
+
+    route = np.array([[20.0, 6.6], [36.0, 8.8], [35.9, 8.8]])
+    got = polyline_window(route, 2.5, 12.0)
+    np.testing.assert_array_equal(got, route[:2])
+    # a dense path: the vertex before the start and the first one past the end
+    dense = np.column_stack([np.arange(0.0, 10.01, 0.5), np.zeros(21)])
+    got = polyline_window(dense, 1.2, 3.0)
+    assert got[0, 0] == 1.0 and got[-1, 0] == 4.5
+    assert len(polyline_window(dense, 20.0, 3.0)) == 1  # past the end: the last vertex

@@ -75,7 +75,9 @@ def arc_lengths(xy: np.ndarray) -> np.ndarray:
 
 def polyline_window(path: np.ndarray, start: float, length: float, along: np.ndarray | None = None) -> np.ndarray:
     """The vertices of ``path`` (N, k) whose arc length lies in [start, start + length],
-    plus the vertex just before (so the first segment reaches back to ``start``).
+    plus the vertex just before and the one just after (so the first segment reaches back
+    to ``start`` and the last one on to ``start + length``: a route whose next segment is
+    longer than the window is still a segment, not a point).
 
     ``along``: the path's ``arc_lengths``, when the caller has them (a route is windowed at
     every frame; its lengths do not change)."""
@@ -84,4 +86,4 @@ def polyline_window(path: np.ndarray, start: float, length: float, along: np.nda
         return np.asarray(path)[:0]
     i0 = max(int(np.searchsorted(s, start, side="right")) - 1, 0)
     i1 = int(np.searchsorted(s, start + length, side="right"))
-    return np.asarray(path)[i0:max(i1, i0 + 1)]
+    return np.asarray(path)[i0:max(i1 + 1, i0 + 1)]
