@@ -304,3 +304,39 @@ def test_wm_turns_a_row_end_beside_a_barrel_without_sliding_into_it(seed):
     r = run_episode(sc.world, sc.plan, "WM", seed=seed)
     assert r.end_reason is not EndReason.COLLISION, r.metrics()
     assert r.waypoints_reached >= 6, r.metrics()  # past the turn where it collided (after 5 and 4)
+
+
+@pytest.mark.parametrize("planner", ["W", "WM"])
+def test_an_obstacle_between_the_drone_and_its_route_counts_as_blocking(planner, aisle_plan):
+    """Off its route, pure pursuit flies the line from the drone back onto it, not the
+    route's cells: a barrel face seen on that line (the drone grazed past it, the route
+    runs on its far side) must trigger a detour, though the route itself is clear."""
+    from vinescout.geometry import Pose, arc_lengths
+    from vinescout.grid import CellClass
+    from vinescout.sensing.localmap import LocalMap, LocalMapSpec
+    from vinescout.sim.planners.base import MissionInfo, Observation
+    from vinescout.sensing.tof import ToFSpec
+
+    world = aisle_world()
+    pl = make_planner(planner)
+    mission = MissionInfo(world, aisle_plan.path, aisle_plan.waypoints, aisle_plan.waypoint_index, ToFSpec(), 1.0,
+                          0.3, 360.0)
+    pl.reset(mission, np.random.default_rng(0))
+    pose = Pose(3.0, 1.0, 1.0, 0.0)  # 0.4 m right of the route (y = 1.4), heading along it
+    spec = LocalMapSpec()
+    classes = np.full(spec.grid.shape, CellClass.FREE, dtype=np.uint8)  # all seen free
+    xs = np.arange(-0.3, 1.6, 0.05)
+    wall = spec.grid.to_cell(np.column_stack([xs, np.full(len(xs), 0.2)]))  # 0.2 m to the left
+    classes[wall[:, 0], wall[:, 1]] = CellClass.OBSTACLE
+    lm = LocalMap(classes, spec.grid, pose, spec)
+    route = aisle_plan.path
+    obs = Observation(1.0, pose, None, 1, np.zeros(len(aisle_plan.waypoints), bool), route, 2.5, False,
+                      arc_lengths(route))
+    res = pl._navigate(obs, lm)
+    assert res.status in (PlanStatus.NEW, PlanStatus.NO_PLAN), res
+    # the same wall beyond the route, where the drone does not fly, leaves it alone
+    classes2 = np.full(spec.grid.shape, CellClass.FREE, dtype=np.uint8)
+    wall2 = spec.grid.to_cell(np.column_stack([xs, np.full(len(xs), 0.7)]))
+    classes2[wall2[:, 0], wall2[:, 1]] = CellClass.OBSTACLE
+    pl.reset(mission, np.random.default_rng(0))
+    assert pl._navigate(obs, LocalMap(classes2, spec.grid, pose, spec)).status is PlanStatus.KEEP

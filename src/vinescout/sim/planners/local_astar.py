@@ -100,7 +100,10 @@ class LocalAStarPlanner:
         if obs.route_done and self.mode == "detour":
             return self._rejoin(obs)
         ahead = polyline_window(obs.route, obs.route_progress, self.window_m, obs.route_along)
-        if path_blocked(lm, ahead):
+        # from where the drone is onto the route: off the route (after a turn, a gust, a
+        # grazing pass) pure pursuit flies that line, not the route's own cells
+        here = np.array([[obs.pose.x, obs.pose.y, *ahead[0, 2:]]])
+        if path_blocked(lm, np.vstack([here, ahead])):
             return self._detour(obs, lm)
         return PlanResult(PlanStatus.KEEP, local_map=lm)
 
