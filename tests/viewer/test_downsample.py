@@ -34,9 +34,13 @@ def test_a_loop_back_to_its_start_is_not_collapsed():
     assert simplify(xy, 0.1).tolist() == [0, 1, 2, 3]
 
 
+# micrometre coordinates: shapely's own distance to a 1e-240 m segment is inf (the
+# oracle's limit, not the thinning's)
+_COORD = st.floats(-50, 50).map(lambda v: round(v, 6))
+
+
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50)), min_size=0, max_size=60),
-       st.floats(0.001, 5.0))
+@given(st.lists(st.tuples(_COORD, _COORD), min_size=0, max_size=60), st.floats(0.001, 5.0))
 def test_every_dropped_point_lies_within_tolerance(points, tol):
     xy = np.array(points, dtype=float).reshape(-1, 2)
     keep = simplify(xy, tol)
@@ -58,3 +62,12 @@ def test_decimation_fits_the_budget_and_keeps_the_last_sample():
     assert decimate(0, 3).tolist() == []
     with pytest.raises(ValueError):
         decimation_step(10, 0)
+
+
+def test_a_vanishingly_short_segment_is_measured_without_dividing_by_zero():
+    import warnings
+
+    xy = np.array([[0.0, 0.0], [0.0, 5.0], [1e-240, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the squared length underflowed to 0: 0 / 0
+        assert simplify(xy, 1.0).tolist() == [0, 1, 2]

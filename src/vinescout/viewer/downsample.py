@@ -42,7 +42,7 @@ def simplify(xy: np.ndarray, tolerance: float) -> np.ndarray:
         else:
             d = np.abs(seg[0] * pts[:, 1] - seg[1] * pts[:, 0]) / length
             # beyond the segment's ends the distance is to the nearer end
-            u = (pts @ seg) / (length * length)
+            u = (pts @ (seg / length)) / length  # not / length**2: that underflows to 0 for a tiny segment
             d = np.where(u < 0, np.hypot(pts[:, 0], pts[:, 1]), d)
             d = np.where(u > 1, np.hypot(pts[:, 0] - seg[0], pts[:, 1] - seg[1]), d)
         k = int(np.argmax(d))
