@@ -37,7 +37,7 @@ from vinescout.sensing.tof import (
     cast_fan,
 )
 from vinescout.sim.backends.kinematic import FootprintChecker, KinematicBackend
-from vinescout.sim.tracker import RouteTracker, carrot, turn_speed
+from vinescout.sim.tracker import BLIND_STOP, RouteTracker, carrot, turn_speed
 from vinescout.sim.types import DroneState, EpisodeConfig, VelocityCommand
 
 DATA = Path(__file__).parent / "data"
@@ -484,7 +484,7 @@ class RouteTrackerNp:
             if abs(float(wrap_angle(travel - cyaw))) > math.pi / 4:
                 yaw = travel
             yaw_err = abs(float(wrap_angle(travel - state.yaw)))
-            half, stop = self.seen_half_angle, math.radians(60.0)
+            half, stop = self.seen_half_angle, BLIND_STOP
             speed *= float(np.clip((stop - yaw_err) / (stop - half), 0.0, 1.0))
             vx, vy = speed * dx / dist, speed * dy / dist
         else:

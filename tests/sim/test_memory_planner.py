@@ -33,8 +33,8 @@ def test_wm_passes_a_barrel_in_the_middle_of_the_aisle_where_w_does_not(bx, seed
     assert abs(wm.trajectory[i, 2] - 1.4) > BARREL_RADIUS + 0.065
 
 
-@pytest.mark.parametrize("seed, skips", [(0, [2]), (1, []), (2, [2])])
-def test_a_waypoint_inside_an_unexpected_barrel_is_skipped_not_the_flight_ended(seed, skips):
+@pytest.mark.parametrize("seed, expected", [(0, [2]), (1, []), (2, [2])])
+def test_a_waypoint_inside_an_unexpected_barrel_is_skipped_not_the_flight_ended(seed, expected):
     """Nothing on a real field keeps an unexpected obstacle off the waypoints. The barrel
     here stands on the third of five waypoints: WM tries its remedies, then aims at the
     next one, so the flight ends at the last waypoint with only that one missed, said in a
@@ -44,9 +44,8 @@ def test_a_waypoint_inside_an_unexpected_barrel_is_skipped_not_the_flight_ended(
     r = run_episode(aisle_world(barrels=((6.5, 1.4),)), plan, "WM", seed=seed)
     assert r.end_reason is EndReason.PATH_END, r.metrics()
     assert np.flatnonzero(np.isnan(r.reached_t)).tolist() == [2]
-    skips_expected = skips
-    skips = [e for e in r.events if e.kind in ("replan", "no_plan") and "skipped" in e.info]
-    assert [e.info["skipped"] for e in skips] == skips_expected
+    skipped = [e.info["skipped"] for e in r.events if e.kind in ("replan", "no_plan") and "skipped" in e.info]
+    assert skipped == expected
 
 
 def test_memory_keeps_a_surface_and_forgets_a_blip():

@@ -68,6 +68,8 @@ def run_episode(
         return Pose(s.x + config.pose_noise_xy * n[0], s.y + config.pose_noise_xy * n[1], s.z,
                     s.yaw + config.pose_noise_yaw * n[2])
 
+    seen = math.radians(tof.fov_deg) / 2.0  # where the tracker lets the drone move at speed
+
     def apply(res: PlanResult, t: float, s) -> None:
         nonlocal tracker, last_map_t
         if res.status is PlanStatus.NEW:
@@ -87,7 +89,6 @@ def run_episode(
             last_map_t = t
 
     tracker: RouteTracker | None = None
-    seen = math.radians(tof.fov_deg) / 2.0
     first = pl.reset(mission, planner_rng)
     if first.status is not PlanStatus.NEW:
         raise ValueError(f"planner {pl.name!r}: reset() must return a NEW route, got {first.status.value}")

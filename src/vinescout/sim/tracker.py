@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from vinescout.grid import _kernels
+from vinescout.sensing.tof import ToFSpec
 from vinescout.sim.types import DroneState, VelocityCommand
 
 _PI = math.pi
@@ -96,7 +97,7 @@ def heading_speed_factor(yaw_err: float, seen_half_angle: float, stop: float = B
 
 class RouteTracker:
     def __init__(self, route: np.ndarray, cruise_speed: float, lookahead: float, gain: float = 2.0,
-                 seen_half_angle: float = math.radians(22.5)) -> None:
+                 seen_half_angle: float = math.radians(ToFSpec.fov_deg) / 2.0) -> None:
         r = np.asarray(route, dtype=float)
         self.route = r
         d = np.diff(r[:, :2], axis=0) if len(r) > 1 else np.zeros((0, 2))

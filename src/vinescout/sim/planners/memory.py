@@ -179,8 +179,7 @@ class MemoryPlanner(LocalAStarPlanner):
         self.recovery_phase: str | None = None
         self.base_route: np.ndarray | None = None
         self.base_along = np.zeros(0)
-        self.skip_to = 0  # the first waypoint not given up on
-        self.skipped: list[int] = []
+        self.skip_to = 0  # the first waypoint not given up on (the events say which were)
         return super().reset(mission, rng)
 
     # -- progress and stuck ---------------------------------------------------------------
@@ -364,7 +363,6 @@ class MemoryPlanner(LocalAStarPlanner):
         if k + 1 >= len(self.mission.waypoints) or k + 1 > episode_next + WAYPOINTS_AHEAD:
             return PlanResult(PlanStatus.GIVE_UP, kind="stuck", info={"next_waypoint": k})
         self.skip_to = k + 1
-        self.skipped.append(k)
         self.base_route = None
         aimed = dataclasses.replace(obs, next_waypoint=k + 1)
         self._stuck(aimed)  # progress toward the new target starts now
