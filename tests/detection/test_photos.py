@@ -108,3 +108,100 @@ def test_false_alarms_are_the_detections_above_each_threshold(demo_detector):
         false_alarms(demo_detector, frames, (1.5,))
     with pytest.raises(OptionError):
         false_alarms(demo_detector, [], (0.5,))
+
+
+# -- a folder of one's own photos -------------------------------------------------------
+
+
+def _solid(path, rgb, size=(200, 150)):
+    from PIL import Image
+
+    Image.new("RGB", size, rgb).save(path)
+    return path
+
+
+def test_folder_photos_are_the_backgrounds_and_are_recorded(tmp_path):
+    """With a folder, every photo background is cut from its photos (here one red and one
+    blue picture: each negative is all red or all blue, and both occur), and the data set
+    names each photo with its sha256."""
+    import json
+
+    from vinescout.detection.synth import generate
+    from vinescout.provenance import file_sha256
+
+    d = tmp_path / "photos"
+    (d / "sub").mkdir(parents=True)
+    red = _solid(d / "red.png", (220, 20, 20))
+    blue = _solid(d / "sub" / "blue.jpg", (20, 20, 220))
+    (d / "notes.txt").write_text("not a photo")
+    entries = photos.folder_photos(str(d))
+    assert entries == ((photos.FOLDER, str(red)), (photos.FOLDER, str(blue)))
+    cfg = SynthConfig(photo_prob=1.0, photo_empty_prob=1.0, photo_dir=str(d), blur_prob=0.0)
+    seen = set()
+    for i in range(12):
+        img, objs = make_image(np.random.default_rng([9, i]), cfg)
+        a = np.asarray(img, float).reshape(-1, 3).mean(0)
+        assert objs == []
+        seen.add("red" if a[0] > 2 * a[2] else "blue" if a[2] > 2 * a[0] else "other")
+    assert seen == {"red", "blue"}
+    coco = json.loads(generate(2, 0, tmp_path / "out", cfg).read_text())
+    assert coco["info"]["config"]["photo_dir"] == str(d)
+    assert coco["info"]["photos"] == [{"photo": str(red), "sha256": file_sha256(red)},
+                                      {"photo": str(blue), "sha256": file_sha256(blue)}]
+
+
+def test_a_large_folder_photo_is_shrunk_when_loaded(tmp_path):
+    p = _solid(tmp_path / "big.png", (10, 200, 10), size=(4000, 1000))
+    arr = photos.load_photo(photos.FOLDER, str(p))
+    assert arr.shape == (400, photos.PHOTO_LONG_SIDE, 3)
+
+
+def test_bad_photo_folders_are_refused_naming_the_reason(tmp_path):
+    import shutil
+
+    with pytest.raises(OptionError, match="not found"):
+        photos.folder_photos(str(tmp_path / "nope"))
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "a.txt").write_text("x")
+    with pytest.raises(OptionError, match="no photo in it"):
+        photos.folder_photos(str(empty))
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    _solid(bad / "ok.png", (1, 2, 3))
+    (bad / "broken.jpg").write_bytes(b"\xff\xd8 not really a jpeg")
+    with pytest.raises(OptionError, match="broken.jpg.*not a readable image"):
+        photos.folder_photos(str(bad))
+    tiny = tmp_path / "tiny"
+    tiny.mkdir()
+    _solid(tiny / "t.png", (1, 2, 3), size=(40, 10))
+    with pytest.raises(OptionError, match="t.png is 40x10 pixels"):
+        photos.folder_photos(str(tiny))
+    leak = tmp_path / "leak"
+    leak.mkdir()
+    shutil.copyfile(photos.photo_path(*HELD_OUT_PHOTOS[0]), leak / "renamed.jpg")
+    with pytest.raises(OptionError, match="renamed.jpg is one of the held-out photos"):
+        photos.folder_photos(str(leak))
+    with pytest.raises(OptionError, match="photo_prob is 0"):
+        SynthConfig(photo_dir=str(bad))
+
+
+def test_synth_cli_takes_a_photo_folder(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from vinescout.cli import app
+
+    d = tmp_path / "p"
+    d.mkdir()
+    _solid(d / "g.png", (30, 160, 40))
+    ok = CliRunner().invoke(app, ["detect", "synth", "--n", "2", "--out", str(tmp_path / "o"), "--photo-dir", str(d),
+                                  "--photo-backgrounds", "1", "--empty", "0.5"])
+    assert ok.exit_code == 0, ok.output
+    cfg = json.loads((tmp_path / "o" / "annotations.json").read_text())["info"]["config"]
+    assert cfg["photo_dir"] == str(d) and cfg["empty_prob"] == 0.5 and cfg["photo_prob"] == 1.0
+    bad = CliRunner().invoke(app, ["detect", "synth", "--n", "2", "--out", str(tmp_path / "o2"),
+                                   "--photo-dir", str(tmp_path / "missing"), "--photo-backgrounds", "0.5"])
+    assert bad.exit_code == 2 and "photo folder" in bad.output and "not found" in bad.output
+    assert not (tmp_path / "o2" / "annotations.json").exists()

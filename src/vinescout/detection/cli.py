@@ -17,6 +17,7 @@ from typing import Any, Callable, Iterator, List, Optional
 
 import typer
 
+from vinescout.detection.synth import SynthConfig
 from vinescout.errors import VinescoutError
 
 app = typer.Typer(help="Pest detector: synthesize data, train, evaluate, export, run.", no_args_is_help=True)
@@ -120,11 +121,17 @@ def synth(
                                                  "samples) instead of drawn leaves"),
     photo_empty: float = typer.Option(0.5, "--photo-empty", callback=_number_in(0.0, 1.0),
                                       help="share of the photo images with no beetle (negatives)"),
+    photo_dir: Optional[Path] = typer.Option(None, "--photo-dir",
+                                             help="folder of your own beetle-free photos (canopy, soil, sky) to use "
+                                                  "instead of scikit-image's samples; needs --photo-backgrounds > 0"),
+    empty: float = typer.Option(SynthConfig.empty_prob, "--empty", callback=_number_in(0.0, 1.0),
+                                help="share of the drawn-leaf images with no beetle"),
 ) -> None:
     """Synthetic beetles on vine leaves or real photos (test/demo data, not field images); COCO JSON."""
-    from vinescout.detection.synth import SynthConfig, generate
+    from vinescout.detection.synth import generate
 
-    cfg = SynthConfig(width=width, height=height, photo_prob=photo_backgrounds, photo_empty_prob=photo_empty)
+    cfg = SynthConfig(width=width, height=height, photo_prob=photo_backgrounds, photo_empty_prob=photo_empty,
+                      photo_dir=str(photo_dir) if photo_dir is not None else None, empty_prob=empty)
     path = generate(n, seed, out, cfg, progress=n >= 200)
     typer.echo(str(path))
 

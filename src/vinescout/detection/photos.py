@@ -11,7 +11,10 @@ leaves fires on almost any real texture. Two disjoint sets are used:
   per frame are measured (``benchmarks/false_alarms.py``). None of them holds a beetle.
 
 Files are read straight from the installed packages' data folders (found without importing
-the packages), so nothing is downloaded.
+the packages), so nothing is downloaded. A folder of one's own photographs with no beetle in
+them (canopy, soil, sky of the field to be flown) replaces the sample photos
+(:func:`folder_photos`, ``SynthConfig.photo_dir``, ``vinescout detect synth --photo-dir``):
+the synthetic beetles are then laid on, and the negatives cut from, those photographs.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from vinescout.detection.errors import OptionError
+from vinescout.detection.errors import ImageError, OptionError
 
 TRAIN_PHOTOS: tuple[tuple[str, str], ...] = tuple(("skimage", f"data/{n}") for n in (
     "astronaut.png", "brick.png", "camera.png", "chelsea.png", "coffee.png", "coins.png", "grass.png",
@@ -41,6 +44,16 @@ HELD_OUT_PHOTOS: tuple[tuple[str, str], ...] = (
 
 _INSTALL = {"skimage": "scikit-image", "sklearn": "scikit-learn", "matplotlib": "matplotlib"}
 
+FOLDER = "folder"
+"""The ``package`` of a photo entry that is a file of a user's folder (``rel`` is its path)."""
+PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
+MAX_FOLDER_PHOTOS = 10_000
+"""Most photos :func:`folder_photos` takes from one folder (each is read whole when first drawn)."""
+PHOTO_LONG_SIDE = 1600
+"""Folder photos are shrunk to this many pixels on their long side when loaded: the
+smallest crop drawn (a quarter of the largest) still has about 320 px across, and a
+hundred 24-megapixel photos fit in memory (about 4 MB each once loaded)."""
+
 
 def photo_path(package: str, rel: str) -> Path:
     """Where an installed package keeps one of its sample photos; a clear error if it is absent."""
@@ -54,16 +67,88 @@ def photo_path(package: str, rel: str) -> Path:
     return p
 
 
-@lru_cache(maxsize=None)
+@lru_cache(maxsize=512)
 def load_photo(package: str, rel: str) -> np.ndarray:
-    """One sample photo as an RGB uint8 array (grey photos are repeated over the channels)."""
+    """One photo as an RGB uint8 array (grey photos are repeated over the channels): a
+    package's sample photo, or (``package`` :data:`FOLDER`) a folder photo read upright and
+    shrunk to :data:`PHOTO_LONG_SIDE`."""
+    if package == FOLDER:
+        from vinescout.detection.images import load_image
+
+        img = Image.fromarray(load_image(rel))
+        if max(img.size) > PHOTO_LONG_SIDE:
+            f = PHOTO_LONG_SIDE / max(img.size)
+            img = img.resize((max(1, round(img.size[0] * f)), max(1, round(img.size[1] * f))), Image.BILINEAR)
+        return np.asarray(img, dtype=np.uint8)
     with Image.open(photo_path(package, rel)) as im:
         return np.asarray(im.convert("RGB"), dtype=np.uint8)
 
 
+@lru_cache(maxsize=8)
+def folder_photos(folder: str, min_side: int = 32) -> tuple[tuple[str, str], ...]:
+    """The photos of ``folder`` (and its subfolders) as photo entries, sorted by path.
+
+    Every file is checked up front (header only), so a bad one is named before any image
+    is written: not a readable image, past the pixel limit, or smaller than ``min_side``
+    on a side. A file identical to one of the held-out photos is refused, since the
+    false-alarm benchmark must measure photos that training never saw.
+    """
+    from vinescout.detection.images import image_size
+    from vinescout.provenance import file_sha256
+
+    root = Path(folder)
+    if not root.is_dir():
+        raise OptionError(f"photo folder {root}: {'not a folder' if root.exists() else 'not found'}")
+    files = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
+    if not files:
+        raise OptionError(f"photo folder {root}: no photo in it (looked for {', '.join(PHOTO_SUFFIXES)})")
+    if len(files) > MAX_FOLDER_PHOTOS:
+        raise OptionError(f"photo folder {root}: {len(files)} photos, more than the limit of {MAX_FOLDER_PHOTOS}")
+    held = _held_out_hashes()
+    for p in files:
+        try:
+            w, h = image_size(p)
+        except FileNotFoundError as exc:
+            raise OptionError(str(exc)) from None
+        except ImageError as exc:
+            raise OptionError(f"photo folder: {exc}") from None
+        if min(w, h) < min_side:
+            raise OptionError(f"photo folder: {p} is {w}x{h} pixels; a background photo needs at least "
+                              f"{min_side} on each side")
+        if held and file_sha256(p) in held:
+            raise OptionError(f"photo folder: {p} is one of the held-out photos ({', '.join(sorted(held.values()))}) "
+                              "that the false-alarm benchmark keeps unseen; remove it from the folder")
+    return tuple((FOLDER, str(p)) for p in files)
+
+
+def _held_out_hashes() -> dict[str, str]:
+    """sha256 -> name of each held-out photo whose package is installed."""
+    from vinescout.provenance import file_sha256
+
+    out = {}
+    for pkg, rel in HELD_OUT_PHOTOS:
+        try:
+            out[file_sha256(photo_path(pkg, rel))] = Path(rel).name
+        except OptionError:
+            continue
+    return out
+
+
+def photo_manifest(entries: tuple[tuple[str, str], ...]) -> list[dict]:
+    """Name and sha256 of each photo of a set, for the provenance of a data set made from it."""
+    from vinescout.provenance import file_sha256
+
+    out = []
+    for pkg, rel in entries:
+        path = Path(rel) if pkg == FOLDER else photo_path(pkg, rel)
+        out.append({"photo": str(rel) if pkg == FOLDER else f"{pkg}:{rel}", "sha256": file_sha256(path)})
+    return out
+
+
 def photo_background(rng: np.random.Generator, w: int, h: int,
                      photos: tuple[tuple[str, str], ...] = TRAIN_PHOTOS) -> Image.Image:
-    """A random crop of a random photo (random scale, mirrored half the time) resized to ``w`` × ``h``."""
+    """A random crop of a random photo of ``photos`` (random scale, mirrored half the time)
+    resized to ``w`` × ``h``."""
     arr = load_photo(*photos[int(rng.integers(0, len(photos)))])
     ph, pw = arr.shape[:2]
     cw = _largest_crop_width(pw, ph, w, h) * float(rng.uniform(0.25, 1.0))

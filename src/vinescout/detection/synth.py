@@ -54,6 +54,9 @@ class SynthConfig:
     """Share of images on a real-photo background instead of drawn leaves."""
     photo_empty_prob: float = 0.5
     """Share of the real-photo images that hold no beetle (negatives)."""
+    photo_dir: str | None = None
+    """A folder of beetle-free photographs to use instead of scikit-image's sample photos
+    (:func:`vinescout.detection.photos.folder_photos`)."""
 
     MIN_SIDE = 32
     MAX_SIDE = 4096
@@ -75,6 +78,18 @@ class SynthConfig:
             raise OptionError(f"need 0 < min_area_frac <= max_area_frac, got {self.min_area_frac} and {self.max_area_frac}")
         if isinstance(self.max_objects, bool) or not isinstance(self.max_objects, int) or self.max_objects < 1:
             raise OptionError(f"max_objects must be a whole number >= 1, got {self.max_objects!r}")
+        if self.photo_dir is not None:
+            if not isinstance(self.photo_dir, str) or not self.photo_dir.strip():
+                raise OptionError(f"photo_dir must be a folder path, got {self.photo_dir!r}")
+            if self.photo_prob == 0:
+                raise OptionError(f"photo_dir {self.photo_dir!r} is given but photo_prob is 0, so none of its "
+                                  "photos would be used; set photo_prob (--photo-backgrounds) above 0")
+
+    def photos(self) -> tuple[tuple[str, str], ...]:
+        """The photo set backgrounds are drawn from: the folder's, else scikit-image's samples."""
+        from vinescout.detection.photos import TRAIN_PHOTOS, folder_photos
+
+        return folder_photos(self.photo_dir) if self.photo_dir is not None else TRAIN_PHOTOS
 
 
 def _jitter(rng: np.random.Generator, rgb: tuple[int, int, int], amount: int = 18) -> tuple[int, int, int]:
@@ -228,7 +243,7 @@ def make_image(rng: np.random.Generator, cfg: SynthConfig = SynthConfig()) -> tu
     if on_photo:
         from vinescout.detection.photos import photo_background
 
-        img = photo_background(rng, cfg.width, cfg.height)
+        img = photo_background(rng, cfg.width, cfg.height, cfg.photos())
     else:
         img = draw_background(rng, cfg.width, cfg.height)
     objects: list[tuple[list[float], int]] = []
@@ -460,6 +475,12 @@ def generate(n: int, seed: int, out_dir: str | Path, cfg: SynthConfig = SynthCon
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise OptionError(f"seed must be a whole number >= 0, got {seed!r}")
     out = Path(out_dir)
+    info = {"description": "vinescout synthetic beetles (test/demo data, not field images)", "seed": seed,
+            "config": cfg.__dict__}
+    if cfg.photo_prob > 0:  # which photographs the backgrounds were cut from (checked before any image)
+        from vinescout.detection.photos import photo_manifest
+
+        info["photos"] = photo_manifest(cfg.photos())
     (out / "images").mkdir(parents=True, exist_ok=True)
     images, anns = [], []
     it = range(n)
@@ -478,8 +499,7 @@ def generate(n: int, seed: int, out_dir: str | Path, cfg: SynthConfig = SynthCon
             anns.append({"id": len(anns) + 1, "image_id": i + 1, "category_id": cls + 1,
                          "bbox": [box[0], box[1], w, h], "area": w * h, "iscrowd": 0})
     coco = {
-        "info": {"description": "vinescout synthetic beetles (test/demo data, not field images)", "seed": seed,
-                 "config": cfg.__dict__},
+        "info": info,
         "images": images,
         "annotations": anns,
         "categories": [{"id": k + 1, "name": c} for k, c in enumerate(CLASSES)],
