@@ -82,3 +82,13 @@ def test_bad_settings_are_refused(kwargs, match):
 def test_more_plants_than_the_rows_hold_is_refused():
     with pytest.raises(PestSpecError, match="holds at most about"):
         generate_pests(generate_vineyard("env1"), PestSpec(hotspots=200), np.random.default_rng(0))
+
+
+def test_beetles_above_the_canopy_are_refused(env3):
+    """A height band past the canopy top would put beetles in the air, where the camera
+    model still 'sees' them on a face; the band's top may equal the canopy height."""
+    top = min(r.height for r in env3.rows)
+    with pytest.raises(PestSpecError, match="above the canopy"):
+        generate_pests(env3, PestSpec(min_height_m=3.0, max_height_m=4.0), np.random.default_rng(0))
+    inf = generate_pests(env3, PestSpec(min_height_m=top, max_height_m=top), np.random.default_rng(0))
+    assert np.all(inf.beetle_xyz[:, 2] == top)

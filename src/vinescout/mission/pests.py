@@ -159,6 +159,11 @@ def generate_pests(world: World, spec: PestSpec, rng: np.random.Generator) -> In
         return empty_infestation()
     if not world.rows:
         raise PestSpecError(f"field {world.name!r} has no vine rows to put pests on")
+    canopy = min(r.height for r in world.rows)
+    if spec.max_height_m > canopy:  # a beetle above the canopy sits on nothing the camera model knows
+        raise PestSpecError(f"pests: max_height_m ({spec.max_height_m:g} m) is above the canopy of field "
+                            f"{world.name!r} ({canopy:g} m, its lowest row); beetles sit on the canopy, so "
+                            f"keep the band [min_height_m, max_height_m] within 0-{canopy:g} m")
     starts = np.array([r.start for r in world.rows], dtype=float)
     ends = np.array([r.end for r in world.rows], dtype=float)
     lengths = np.linalg.norm(ends - starts, axis=1)
