@@ -11,7 +11,7 @@ import pytest
 
 from vinescout.mission.hotspots import score_hotspots
 from vinescout.mission.output import write_mission
-from vinescout.mission.run import MissionConfig, MissionError, run_mission
+from vinescout.mission.run import EXPLORED_WARN_PCT, MissionConfig, MissionError, run_mission
 from vinescout.planning.tractor import point_distances
 
 from .conftest import SMALL
@@ -141,6 +141,20 @@ def test_a_crashed_sortie_is_re_flown_and_what_is_left_is_listed(small_world):
         listed = sum(b - a_ + 1 for a_, b in a["unexplored_waypoints"])
         assert listed == a["waypoints"] - a["waypoints_reached"] == int((~reached).sum())
     assert m.report["unexplored_waypoints"] == sum(int((~r).sum()) for r in m.reached)
+    low = m.report["waypoints_reached_pct"] < EXPLORED_WARN_PCT
+    assert low == any("of the waypoints were explored" in w for w in m.report["warnings"])
+
+
+def test_a_mostly_unexplored_field_is_a_warning_not_hours_saved():
+    """Hours saved hold for what the drones saw: below 90 % explored the mission says so."""
+    from types import SimpleNamespace
+
+    from vinescout.mission.run import _exploration_notes
+
+    crashed = [SimpleNamespace(end_reason="collision"), SimpleNamespace(end_reason="battery")]
+    low = _exploration_notes([np.array([True] * 8 + [False] * 2), np.array([True] * 9 + [False] * 1)], crashed)
+    assert len(low) == 1 and "85.0 % of the waypoints were explored (3 of 20 not; 1 collisions in 2 sorties)" in low[0]
+    assert _exploration_notes([np.array([True] * 9 + [False])], crashed) == []
 
 
 def test_settings_are_checked():

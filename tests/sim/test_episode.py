@@ -158,9 +158,14 @@ def test_plan_result_validates_routes():
 
 
 def test_episode_config_refuses_bad_values():
-    for bad in ({"battery_s": math.nan}, {"cruise_speed": 0}, {"pose_noise_xy": -1}, {"battery_s": 1e9}):
+    for bad in ({"battery_s": math.nan}, {"cruise_speed": 0}, {"pose_noise_xy": -1}, {"battery_s": 1e9},
+                {"control_hz": 1e7}, {"max_replan_hz": 51.0}, {"cruise_speed": 1000.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             EpisodeConfig(**bad)
+    # the step budget: what would be allocated is refused before the loop starts
+    with pytest.raises(ValueError, match="control steps, more than MAX_EPISODE_STEPS"):
+        EpisodeConfig(battery_s=86400.0, control_hz=100.0)
+    EpisodeConfig(battery_s=86400.0, control_hz=50.0, max_replan_hz=50.0, cruise_speed=10.0)  # the limits themselves
 
 
 @pytest.mark.parametrize("env", ["env1", "env2", "env3"])

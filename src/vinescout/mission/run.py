@@ -302,6 +302,7 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
                              unreachable="skip")
     notes += [f"tractor: {w.message}" for w in caught if issubclass(w.category, UnreachableHotspotWarning)]
     timings["tractor"] = time.perf_counter() - t0
+    notes += _exploration_notes(reached, results)
 
     report = _report(config, full, areas, pests, fleet, results, reached, hmap, keep, reported, total, tplan,
                      notes, timings, time.perf_counter() - t_start)
@@ -358,6 +359,24 @@ def _flown_makespan(fleet: FleetPlan, results: list[SortieResult]) -> float:
     """Time until the last drone lands: its flown sorties plus a battery swap between two."""
     busy, count = _drone_loads(fleet, results)
     return float(np.max(busy + fleet.swap_s * np.maximum(count - 1, 0), initial=0.0))
+
+
+EXPLORED_WARN_PCT = 90.0
+"""Below this share of waypoints explored, the mission warns that its hotspot map, and so
+the tractor's hours saved, hold for the explored part of the field only."""
+
+
+def _exploration_notes(reached: list[np.ndarray], results: list[SortieResult]) -> list[str]:
+    """A warning when much of the field went unexplored: the tractor skips every place the
+    drones never saw, so 'hours saved' would otherwise read as a result for the whole field."""
+    n_wp = sum(len(g) for g in reached)
+    n_got = sum(int(g.sum()) for g in reached)
+    if not n_wp or 100.0 * n_got / n_wp >= EXPLORED_WARN_PCT:
+        return []
+    crashes = sum(r.end_reason == "collision" for r in results)
+    return [f"only {100.0 * n_got / n_wp:.1f} % of the waypoints were explored ({n_wp - n_got} of {n_wp} not; "
+            f"{crashes} collisions in {len(results)} sorties): hotspots in the unexplored part cannot be found, so "
+            "the tractor's route and the hours saved hold for the explored part of the field only"]
 
 
 def _reached_per_area(areas: list[Area], results: list[SortieResult]) -> list[np.ndarray]:

@@ -90,6 +90,15 @@ class Event:
 EVENT_KINDS = ("waypoint", "replan", "no_plan", "collision", "stuck", "geofence", "give_up", "end")
 
 
+MAX_CONTROL_HZ = 1000.0
+"""Highest control rate accepted (the Crazyflie's controller runs at 500 Hz-1 kHz)."""
+MAX_EPISODE_STEPS = 5_000_000
+"""Most control steps one episode may take (a day of flight at 50 Hz is 4.3 million); each
+step keeps a trajectory row, so this bounds an episode's memory (~1 GB)."""
+MAX_CRUISE_SPEED = 10.0
+"""Fastest cruise accepted, m/s: a Crazyflie-class drone flies a few m/s at most."""
+
+
 @dataclass(frozen=True)
 class EpisodeConfig:
     """The rules of one closed-loop flight (defaults: the paper's setting, see README).
@@ -140,6 +149,20 @@ class EpisodeConfig:
             problems.append(f"record_maps_every_s must be > 0 or None, got {r!r}")
         if self.battery_s > 24 * 3600:
             problems.append(f"battery_s must be at most 86400 s (one day of flight), got {self.battery_s}")
+        if not problems:
+            if self.control_hz > MAX_CONTROL_HZ:
+                problems.append(f"control_hz must be at most {MAX_CONTROL_HZ:g} Hz (the Crazyflie's own control "
+                                f"loop rate), got {self.control_hz:g}")
+            elif self.battery_s * self.control_hz > MAX_EPISODE_STEPS:
+                problems.append(f"battery_s x control_hz = {self.battery_s * self.control_hz:,.0f} control steps, "
+                                f"more than MAX_EPISODE_STEPS ({MAX_EPISODE_STEPS:,}; "
+                                "vinescout.sim.types.MAX_EPISODE_STEPS): lower one of them")
+            if self.max_replan_hz > self.control_hz:
+                problems.append(f"max_replan_hz ({self.max_replan_hz:g}) must not exceed control_hz "
+                                f"({self.control_hz:g}): the loop asks the planner at most once per control step")
+            if self.cruise_speed > MAX_CRUISE_SPEED:
+                problems.append(f"cruise_speed must be at most {MAX_CRUISE_SPEED:g} m/s (beyond a nano-drone's "
+                                f"reach; m/s, not km/h), got {self.cruise_speed:g}")
         if problems:
             raise ValueError("EpisodeConfig: " + "; ".join(problems))
 
