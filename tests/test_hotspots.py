@@ -42,6 +42,9 @@ def test_score_rules():
     assert score_hotspots(np.array([[0.0, 0.0]]), np.array([[2.0, 0.0]])).found == 1  # exactly 2 m counts
     assert score_hotspots(np.zeros((0, 2)), np.zeros((0, 2))).recall == 1.0
     assert score_hotspots(true, np.zeros((0, 2))).recall == 0.0
+    # nothing reported: nothing false, precision 1 (the tractor stays home, no false trip)
+    assert score_hotspots(true, np.zeros((0, 2))).precision == 1.0
+    assert score_hotspots(np.zeros((0, 2)), reported).precision == 0.0  # all false when there is nothing to find
 
 
 @settings(max_examples=40, deadline=None)
@@ -60,5 +63,8 @@ def test_bad_input_is_refused():
         merge_detections(np.array([[0.0, 0.0], [np.nan, 1.0]]))
     with pytest.raises(ValueError, match="radius"):
         merge_detections(np.zeros((2, 2)), radius=0.0)
+    for bad in ([1.0, np.nan], [1.0, -0.5], [1.0]):  # a score weights the centre: NaN, negative or missing is refused
+        with pytest.raises(ValueError, match="scores must be 2 finite values >= 0"):
+            merge_detections(np.zeros((2, 2)), np.array(bad))
     with pytest.raises(ValueError, match="shape"):
         score_hotspots(np.zeros((3, 3)), np.zeros((1, 2)))
