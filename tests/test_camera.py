@@ -183,3 +183,51 @@ def test_inputs_of_the_wrong_shape_are_refused():
         pixel_rays(WIDE, (0, 0, 1, 0), [[float("nan"), 1.0]])
     with pytest.raises(CameraError, match="target_clearance"):
         line_of_sight(ROWS, (0, 0), [[0, 1.1]], target_clearance=-1)
+
+
+def test_the_image_border_is_half_open():
+    """Pixel u lies in [0, W) and v in [0, H): a point imaged exactly on the right or bottom
+    edge is outside the frame (no pixel holds it), one on the left or top edge is inside."""
+    cam = CameraSpec(hfov_deg=60.0, yaw_deg=0.0)
+    f, d = cam.focal_px, 2.0
+    # u = W/2 - f y / d (body right is image right), v = H/2 - f dz / d
+    left_edge = [d, (cam.width_px / 2.0) * d / f, 1.0]
+    right_edge = [d, -(cam.width_px / 2.0) * d / f, 1.0]
+    top_edge = [d, 0.0, 1.0 + (cam.height_px / 2.0) * d / f]
+    bottom_edge = [d, 0.0, 1.0 - (cam.height_px / 2.0) * d / f]
+    pr = project(cam, (0, 0, 1, 0), [left_edge, right_edge, top_edge, bottom_edge])
+    assert pr.uv[:, 0][:2] == pytest.approx([0.0, cam.width_px], abs=1e-9)
+    assert pr.uv[:, 1][2:] == pytest.approx([0.0, cam.height_px], abs=1e-9)
+    # on the edge to rounding: decide by the exact comparison the model states
+    expect = [(0 <= u < cam.width_px) and (0 <= v < cam.height_px) for u, v in pr.uv]
+    assert pr.in_frame.tolist() == expect
+    pr2 = project(cam, (0, 0, 1, 0), [[d, -(cam.width_px / 2.0) * d / f - 1e-9, 1.0],
+                                      [d, 0.0, 1.0 - (cam.height_px / 2.0) * d / f - 1e-9]])
+    assert not pr2.in_frame.any()  # just past the right and bottom edges
+
+
+def test_a_target_closer_than_the_clearance_is_seen_whatever_lies_behind_the_camera():
+    """Within ``target_clearance`` of the camera nothing can stand between the two; the
+    shortened segment must not flip round behind the camera into another row."""
+    behind = [VineRow((-5.0, -0.35), (5.0, -0.35), 0.6).footprint]  # a row 5 cm behind the camera
+    cam_xy = (0.0, 0.0)
+    assert line_of_sight(behind, cam_xy, np.array([[0.0, 0.02]]), target_clearance=0.2).tolist() == [True]
+    assert line_of_sight(behind, cam_xy, np.array([[0.0, -0.5]]), target_clearance=0.2).tolist() == [False]
+
+
+def test_a_steep_ray_is_georeferenced_onto_a_face_close_by():
+    """A camera 0.2 m from a face, pitched down so that the ray reaches the ground 0.3 m
+    out horizontally: it still meets the face first, and the hit is where the face is."""
+    face_y = 1.1
+    pose = (0.0, face_y - 0.2, 0.3, 0.0)
+    cam = CameraSpec(hfov_deg=30.0, pitch_deg=-45.0)  # left camera, ray centre meets the ground 0.3 m out
+    xy = georeference(ROWS, cam, pose, [[160.0, 120.0]])
+    assert xy[0] == pytest.approx([0.0, face_y], abs=1e-6)
+
+
+def test_frame_times_survive_the_rounding_of_the_span():
+    """(t_end - t_start) x fps can land a hair below a whole number (0.2 s to 0.6 s at
+    10 fps is 3.9999999999999996 frame periods): the frame at t_end is still one."""
+    t = frame_times(0.2, 0.6, 10.0)
+    assert len(t) == 5 and t[-1] == pytest.approx(0.6)
+    assert len(frame_times(0.2, 2.9, 10.0)) == 28
