@@ -73,6 +73,28 @@ def test_a_row_between_camera_and_beetles_hides_them(flown):
     assert r.frames["popillia_in_view"] == 0
 
 
+def test_a_row_between_the_camera_and_a_face_turned_toward_it_hides_it(flown):
+    """Beetles on the face of the second row out from the aisle, the face that looks toward
+    the drone, pass the facing test and lie within the camera's 4 m; only the row in
+    between hides them (line of sight)."""
+    world, plan, pests, _ = flown
+    c, n = pests.plant_xy[0], pests.beetle_normal[0, :2]
+    aisle = c + n * 1.4  # the flown aisle's midline beside the cluster
+    second = [r for r in world.rows if abs(r.centerline.distance(shapely.Point(aisle)) - 4.2) < 0.05]
+    assert second, "no second row out from the aisle beside the cluster"
+    row = second[0]
+    cb = np.asarray(row.centerline.interpolate(row.centerline.project(shapely.Point(aisle))).coords[0])
+    m = np.sign(np.dot(aisle - cb, n)) * n  # outward normal of its face toward the drone
+    xy = pests.beetle_xyz[:, :2] - pests.beetle_xyz[0, :2] + cb + m * row.canopy_width / 2
+    hidden = Infestation(pests.plant_xy, pests.plant_row, pests.plant_species, pests.beetle_plant,
+                         np.column_stack([xy, pests.beetle_xyz[:, 2]]), np.column_stack([np.tile(m, (len(xy), 1)),
+                                                                                         np.zeros(len(xy))]),
+                         pests.beetle_length_m, pests.beetle_angle_deg)
+    assert abs(float(np.dot(aisle - xy[0], m))) == pytest.approx(4.2 - row.canopy_width / 2, abs=0.05)  # 3.9 m: in range
+    r = fly_sortie(_task(world, plan, hidden))
+    assert r.frames["popillia_in_view"] == 0
+
+
 def test_empty_frames_are_sampled_and_counted(flown):
     r = flown[3]
     assert r.frames["frames_empty_sampled"] == 6
