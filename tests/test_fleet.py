@@ -80,3 +80,22 @@ def test_a_budget_too_small_to_search_still_gives_a_plan_and_says_it_is_not_prov
     full = assign_sorties(sorties, 25, swap_s=60.0, time_limit_s=2.0)
     assert full.makespan_s <= plan.makespan_s + 1e-9
     assert assign_sorties(sorties, 25, swap_s=60.0, time_limit_s=2.0).drone_of == full.drone_of
+
+
+def test_the_round_trip_is_charged_once_and_a_whole_number_of_batteries_is_not_rounded_up():
+    """transit_s is the round trip (base -> area -> base), taken once from each battery;
+    a flight that is a whole number of batteries' worth up to float rounding (0.1 x 3 x 1000
+    is 300.00000000000006 s) needs exactly that many sorties, not one more."""
+    assert [x.parts for x in split_sorties([200.0], [100.0], 300.0)] == [1]
+    assert [x.parts for x in split_sorties([201.0], [100.0], 300.0)] == [2, 2]
+    tiny_excess = 0.1 * 3 * 1000  # 300.00000000000006
+    assert tiny_excess > 300.0 and tiny_excess / 100.0 > 3.0
+    assert len(split_sorties([tiny_excess], [0.0], 100.0)) == 3
+
+
+def test_an_optimal_plan_proves_its_makespan():
+    """When the solver proves optimality, its bound is the makespan itself: the swap after a
+    drone's last sortie is not part of the span (one drone, two 100 s sorties, 60 s swap: 260 s)."""
+    plan = assign_sorties([Sortie(0, 0, 1, 100.0, 0.0), Sortie(1, 0, 1, 100.0, 0.0)], 1, swap_s=60.0)
+    assert plan.optimal and plan.makespan_s == pytest.approx(260.0)
+    assert plan.lower_bound_s == pytest.approx(plan.makespan_s, abs=0.01)
