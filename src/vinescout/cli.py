@@ -371,7 +371,9 @@ def fly(
     with naming_options(_FLY_OPTIONS):
         given = _given_world(env, world)
         pct = _barrel_percent(barrels, 0.0 if given is not None else 5.0)
-        config = EpisodeConfig(battery_s=battery_s, exploring_s=min(300.0, battery_s), pose_noise_xy=pose_noise,
+        # the exploring share follows the battery; a bad battery is reported once, as itself
+        explore = min(300.0, battery_s) if battery_s > 0 else 300.0
+        config = EpisodeConfig(battery_s=battery_s, exploring_s=explore, pose_noise_xy=pose_noise,
                                record_maps_every_s=0.2 if gif else None)
         scenario = build_scenario(ScenarioConfig(env=env if given is None else str(world), barrel_percent=pct,
                                                  seed=seed), world=given)

@@ -36,6 +36,9 @@ def test_fly_bad_input_exits_2_with_a_clear_message(tmp_path):
         r = runner.invoke(app, ["fly", "--no-gif", "--out", str(tmp_path / "o"), *args])
         assert r.exit_code == 2 and words in r.output, (args, r.output)
         assert r.exception is None or isinstance(r.exception, SystemExit)
+    # a zero battery is one problem, reported as the option given (not also a derived setting)
+    r = runner.invoke(app, ["fly", "--no-gif", "--out", str(tmp_path / "o"), "--battery-s", "0"])
+    assert r.exit_code == 2 and "battery_s must be a finite number > 0" in r.output and "exploring_s" not in r.output
 
 
 def test_fly_records_the_world_file_by_content_hash(tmp_path):
