@@ -53,6 +53,9 @@ PHOTO_LONG_SIDE = 1600
 """Folder photos are shrunk to this many pixels on their long side when loaded: the
 smallest crop drawn (a quarter of the largest) still has about 320 px across, and a
 hundred 24-megapixel photos fit in memory (about 4 MB each once loaded)."""
+PHOTO_CACHE = 192
+"""Photos kept loaded (the most recently drawn): at most about 1 GB of folder photos. A
+larger folder still works, reading a photo again when it is drawn after it was dropped."""
 
 
 def photo_path(package: str, rel: str) -> Path:
@@ -67,7 +70,7 @@ def photo_path(package: str, rel: str) -> Path:
     return p
 
 
-@lru_cache(maxsize=512)
+@lru_cache(maxsize=PHOTO_CACHE)
 def load_photo(package: str, rel: str) -> np.ndarray:
     """One photo as an RGB uint8 array (grey photos are repeated over the channels): a
     package's sample photo, or (``package`` :data:`FOLDER`) a folder photo read upright and
