@@ -97,7 +97,6 @@ def folder_photos(folder: str, min_side: int = 32) -> tuple[tuple[str, str], ...
     false-alarm benchmark must measure photos that training never saw.
     """
     from vinescout.detection.images import image_size
-    from vinescout.provenance import file_sha256
 
     root = Path(folder)
     if not root.is_dir():
@@ -118,20 +117,27 @@ def folder_photos(folder: str, min_side: int = 32) -> tuple[tuple[str, str], ...
         if min(w, h) < min_side:
             raise OptionError(f"photo folder: {p} is {w}x{h} pixels; a background photo needs at least "
                               f"{min_side} on each side")
-        if held and file_sha256(p) in held:
+        if held and _sha256(str(p)) in held:
             raise OptionError(f"photo folder: {p} is one of the held-out photos ({', '.join(sorted(held.values()))}) "
                               "that the false-alarm benchmark keeps unseen; remove it from the folder")
     return tuple((FOLDER, str(p)) for p in files)
 
 
-def _held_out_hashes() -> dict[str, str]:
-    """sha256 -> name of each held-out photo whose package is installed."""
+@lru_cache(maxsize=MAX_FOLDER_PHOTOS)
+def _sha256(path: str) -> str:
+    """A photo's sha256, read once per process: the folder check and the data set's
+    manifest both need it."""
     from vinescout.provenance import file_sha256
 
+    return file_sha256(path)
+
+
+def _held_out_hashes() -> dict[str, str]:
+    """sha256 -> name of each held-out photo whose package is installed."""
     out = {}
     for pkg, rel in HELD_OUT_PHOTOS:
         try:
-            out[file_sha256(photo_path(pkg, rel))] = Path(rel).name
+            out[_sha256(str(photo_path(pkg, rel)))] = Path(rel).name
         except OptionError:
             continue
     return out
@@ -139,12 +145,10 @@ def _held_out_hashes() -> dict[str, str]:
 
 def photo_manifest(entries: tuple[tuple[str, str], ...]) -> list[dict]:
     """Name and sha256 of each photo of a set, for the provenance of a data set made from it."""
-    from vinescout.provenance import file_sha256
-
     out = []
     for pkg, rel in entries:
-        path = Path(rel) if pkg == FOLDER else photo_path(pkg, rel)
-        out.append({"photo": str(rel) if pkg == FOLDER else f"{pkg}:{rel}", "sha256": file_sha256(path)})
+        path = rel if pkg == FOLDER else str(photo_path(pkg, rel))
+        out.append({"photo": rel if pkg == FOLDER else f"{pkg}:{rel}", "sha256": _sha256(path)})
     return out
 
 

@@ -366,11 +366,15 @@ EXPLORED_WARN_PCT = 90.0
 the tractor's hours saved, hold for the explored part of the field only."""
 
 
+def _explored(reached: list[np.ndarray]) -> tuple[int, int]:
+    """(waypoints, waypoints reached) over all areas."""
+    return sum(len(g) for g in reached), sum(int(g.sum()) for g in reached)
+
+
 def _exploration_notes(reached: list[np.ndarray], results: list[SortieResult]) -> list[str]:
     """A warning when much of the field went unexplored: the tractor skips every place the
     drones never saw, so 'hours saved' would otherwise read as a result for the whole field."""
-    n_wp = sum(len(g) for g in reached)
-    n_got = sum(int(g.sum()) for g in reached)
+    n_wp, n_got = _explored(reached)
     if not n_wp or 100.0 * n_got / n_wp >= EXPLORED_WARN_PCT:
         return []
     crashes = sum(r.end_reason == "collision" for r in results)
@@ -454,8 +458,7 @@ def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, rep
     empty = frames.get("frames_empty_sampled", 0)
     fa_rate = frames.get("false_alarm_detections_on_empty", 0) / empty if empty else None
     frames_without = frames.get("frames", 0) - frames.get("frames_with_beetles", 0)
-    n_wp = sum(len(g) for g in reached)
-    n_got = sum(int(g.sum()) for g in reached)
+    n_wp, n_got = _explored(reached)
     ts = tplan.summary()
     tractor_h = ts["tractor_hours"]
     full_h = ts["full_coverage_hours"]
