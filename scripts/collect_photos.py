@@ -48,21 +48,27 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
 
     from vinescout.detection.photos import TRAIN_PHOTOS, photo_path
+    from vinescout.errors import VinescoutError
 
-    a.out.mkdir(parents=True, exist_ok=True)
-    n = 0
-    for pkg, rel in TRAIN_PHOTOS:
-        shutil.copyfile(photo_path(pkg, rel), a.out / f"{pkg}_{Path(rel).name}")
-        n += 1
+    # everything checked before the first file is copied, so a bad call leaves no half folder
+    if a.debian_root is not None and not a.debian_root.is_dir():
+        print(f"error: --debian-root {a.debian_root}: not a folder", file=sys.stderr)
+        return 2
+    if a.out.exists() and not a.out.is_dir():
+        print(f"error: --out {a.out}: exists and is not a folder", file=sys.stderr)
+        return 2
+    try:
+        copies = [(photo_path(pkg, rel), f"{pkg}_{Path(rel).name}") for pkg, rel in TRAIN_PHOTOS]
+    except VinescoutError as exc:  # scikit-image missing
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if a.debian_root is not None:
-        if not a.debian_root.is_dir():
-            print(f"error: --debian-root {a.debian_root}: not a folder", file=sys.stderr)
-            return 2
-        for p in debian_wallpapers(a.debian_root):
-            rel = p.relative_to(a.debian_root)
-            shutil.copyfile(p, a.out / ("_".join(rel.parts[3:]) or p.name))
-            n += 1
-    print(f"{n} photos in {a.out}")
+        copies += [(p, "_".join(p.relative_to(a.debian_root).parts[3:]) or p.name)
+                   for p in debian_wallpapers(a.debian_root)]
+    a.out.mkdir(parents=True, exist_ok=True)
+    for src, name in copies:
+        shutil.copyfile(src, a.out / name)
+    print(f"{len(copies)} photos in {a.out}")
     return 0
 
 

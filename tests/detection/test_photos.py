@@ -205,3 +205,34 @@ def test_synth_cli_takes_a_photo_folder(tmp_path):
                                    "--photo-dir", str(tmp_path / "missing"), "--photo-backgrounds", "0.5"])
     assert bad.exit_code == 2 and "photo folder" in bad.output and "not found" in bad.output
     assert not (tmp_path / "o2" / "annotations.json").exists()
+
+
+def test_collect_photos_script_picks_one_image_per_wallpaper_and_refuses_before_copying(tmp_path):
+    """scripts/collect_photos.py: the largest size of a Plasma wallpaper, no dark variant or
+    preview, plain backgrounds as they are; a bad --out or --debian-root copies nothing."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("collect_photos",
+                                                  Path(__file__).parents[2] / "scripts" / "collect_photos.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    root = tmp_path / "root"
+    imgs = root / "usr/share/wallpapers/Kite/contents/images"
+    imgs.mkdir(parents=True)
+    _solid(imgs / "800x600.png", (1, 2, 3), size=(80, 60))
+    big = _solid(imgs / "1600x1200.png", (1, 2, 3), size=(400, 300))
+    dark = root / "usr/share/wallpapers/Kite/contents/images_dark"
+    dark.mkdir()
+    _solid(dark / "1600x1200.png", (0, 0, 0))
+    _solid(root / "usr/share/wallpapers/Kite/contents/screenshot.png", (1, 2, 3))
+    (root / "usr/share/backgrounds").mkdir(parents=True)
+    plain = _solid(root / "usr/share/backgrounds" / "dune.jpg", (200, 180, 120))
+    assert mod.debian_wallpapers(root) == sorted([big, plain])
+    out = tmp_path / "out"
+    assert mod.main(["--out", str(out), "--debian-root", str(root)]) == 0
+    assert len(list(out.iterdir())) == len(TRAIN_PHOTOS) + 2
+    assert mod.main(["--out", str(tmp_path / "none"), "--debian-root", str(tmp_path / "missing")]) == 2
+    assert not (tmp_path / "none").exists()
+    (tmp_path / "file").write_text("x")
+    assert mod.main(["--out", str(tmp_path / "file")]) == 2
