@@ -156,3 +156,47 @@ def test_cuda_training_step_and_cpu_reload(synth_dir, tmp_path):
     assert res["epochs_done"] == 1
     model = load_trained(tmp_path / "model.pt")[0]  # a CUDA-trained model loads on the CPU
     assert next(model.parameters()).device.type == "cpu"
+
+
+def test_init_fine_tunes_from_a_vinescout_model(synth_dir, tmp_path):
+    import json
+
+    train(_cfg(synth_dir, tmp_path / "base", 1), progress=False)
+    base = torch.load(tmp_path / "base" / "model.pt", weights_only=True)["model"]
+    cfg = _cfg(synth_dir, tmp_path / "ft", 1)
+    cfg.init, cfg.lr, cfg.min_lr, cfg.seed = str(tmp_path / "base" / "model.pt"), 1e-12, 0.0, 9
+    train(cfg, progress=False)
+    ft = torch.load(tmp_path / "ft" / "model.pt", weights_only=True)["model"]
+    from vinescout.detection.model import build_model
+
+    fresh = build_model().state_dict()
+    params = [k for k in base if "running" not in k and "num_batches" not in k]
+    for k in params:  # a step of 1e-12 leaves the starting weights: the init's, class head included
+        torch.testing.assert_close(ft[k], base[k], atol=1e-6, rtol=0, msg=k)
+    assert any(not torch.allclose(fresh[k], base[k]) for k in params if "classification_head" in k)
+    inputs = json.loads((tmp_path / "ft" / "config.json").read_text())["provenance"]["inputs"]
+    from vinescout.provenance import file_sha256
+
+    assert inputs["init"]["sha256"] == file_sha256(tmp_path / "base" / "model.pt")
+
+
+def test_init_is_refused_when_it_does_not_fit(synth_dir, tmp_path):
+    from vinescout.detection.errors import ModelError, OptionError
+
+    train(_cfg(synth_dir, tmp_path / "base", 1), progress=False)
+    ck = torch.load(tmp_path / "base" / "model.pt", weights_only=True)
+    cfg = _cfg(synth_dir, tmp_path / "run", 1)
+    cfg.init = str(tmp_path / "base" / "model.pt")
+    cfg.pretrained = str(tmp_path / "base" / "model.pt")
+    with pytest.raises(OptionError, match="either init .* or pretrained"):
+        train(cfg, progress=False)
+    cfg.pretrained = None
+    torch.save({**ck, "classes": ["a", "b", "c"]}, tmp_path / "other.pt")
+    cfg.init = str(tmp_path / "other.pt")
+    with pytest.raises(ModelError, match=r"other.pt: trained for classes \['a', 'b', 'c'\]"):
+        train(cfg, progress=False)
+    torch.save(ck["model"], tmp_path / "bare.pt")
+    cfg.init = str(tmp_path / "bare.pt")
+    with pytest.raises(ModelError, match="bare.pt: not a vinescout checkpoint.*--pretrained"):
+        train(cfg, progress=False)
+    assert not (tmp_path / "run").exists()

@@ -149,6 +149,8 @@ def train(
     device: Optional[str] = typer.Option(None, "--device", help="cpu or cuda"),
     threads: Optional[int] = typer.Option(None, "--threads", min=1),
     pretrained: Optional[Path] = typer.Option(None, "--pretrained", help="local torchvision SSDLite COCO checkpoint"),
+    init: Optional[Path] = typer.Option(None, "--init", help="a vinescout model.pt to fine-tune (all its weights, "
+                                        "class head included); use a lower --lr than from scratch"),
     val_every: Optional[int] = typer.Option(None, "--val-every", min=0),
     max_steps_per_epoch: Optional[int] = typer.Option(None, "--max-steps-per-epoch", min=1),
     resume: bool = typer.Option(False, "--resume", help="continue from OUT/last.pt"),
@@ -161,7 +163,7 @@ def train(
 
     cfg = make_recipe(recipe.value, data=str(data), out=str(out), epochs=epochs, batch_size=batch_size, lr=lr,
                       seed=seed, device=device, threads=threads, pretrained=str(pretrained) if pretrained else None,
-                      val_every=val_every, max_steps_per_epoch=max_steps_per_epoch, skip_invalid=skip_invalid)
+                      init=str(init) if init else None, val_every=val_every, max_steps_per_epoch=max_steps_per_epoch, skip_invalid=skip_invalid)
     res = run_train(cfg, resume=resume, progress=progress)
     typer.echo(json.dumps(res["final"]))
 

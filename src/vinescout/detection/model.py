@@ -44,6 +44,9 @@ def build_model(
         if num_classes + 1 != COCO_NUM_CLASSES:
             _reset_class_head(model, num_classes + 1, input_wh)
     set_input_size(model, input_wh)
+    from vinescout.detection.loss import VinescoutSSD
+
+    model.__class__ = VinescoutSSD  # same modules and weights; only the training loss differs
     return model
 
 

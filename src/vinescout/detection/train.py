@@ -43,6 +43,7 @@ class TrainConfig:
     device: str = "cpu"
     threads: int | None = None
     pretrained: str | None = None
+    init: str | None = None  # a vinescout model.pt to start from, class head included (fine-tuning our own model)
     input_wh: tuple[int, int] = INPUT_WH
     train_frac: float = 0.8
     augment: bool = True
@@ -51,6 +52,7 @@ class TrainConfig:
     recipe: str = "paper"
     classes: tuple[str, ...] = field(default_factory=lambda: CLASSES)
     skip_invalid: bool = False  # skip (and count) invalid annotations instead of refusing the dataset
+    empty_negatives: bool = True  # beetle-free images train the background (see detection.loss)
 
 
 RECIPES: dict[str, dict] = {
@@ -110,6 +112,9 @@ def validate_config(cfg: TrainConfig) -> None:
     _real(cfg, "warmup_epochs", 0.0)
     _real(cfg, "warmup_start_factor", 0.0, 1.0, lo_open=True)
     _real(cfg, "train_frac", 0.0, 1.0, lo_open=True)
+    if cfg.init is not None and cfg.pretrained is not None:
+        raise OptionError("give either init (a vinescout model to fine-tune) or pretrained (a torchvision COCO "
+                          "checkpoint), not both")
     if cfg.optimizer not in ("sgd", "adamw"):
         raise OptionError(f"optimizer must be 'sgd' or 'adamw', got {cfg.optimizer!r}")
     try:
@@ -199,7 +204,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    model = build_model(len(cfg.classes), tuple(cfg.input_wh), cfg.pretrained).to(cfg.device)
+    model = build_model(len(cfg.classes), tuple(cfg.input_wh), cfg.pretrained)
+    if cfg.init is not None:
+        _load_init(model, cfg)
+    model.empty_negatives = bool(cfg.empty_negatives)
+    model = model.to(cfg.device)
     out = Path(cfg.out)  # created only once the data and the starting weights are known to be usable
     out.mkdir(parents=True, exist_ok=True)
     params = [p for p in model.parameters() if p.requires_grad]
@@ -222,7 +231,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         log = [r for r in _read_csv(out / "log.csv") if str(r.get("epoch", "")).isdigit() and int(r["epoch"]) <= start_epoch]
     from vinescout.detection.datasets import summarize
 
-    meta = run_record(cfg, packages=DETECTION_PACKAGES)
+    meta = run_record(cfg, packages=DETECTION_PACKAGES, inputs={"init": cfg.init, "pretrained": cfg.pretrained})
     meta.update({"num_train": len(train_s), "num_val": len(val_s), "data_issues": [str(i) for i in ds.issues[:200]],
                  "data_issue_counts": summarize(ds.issues)})
     atomic_write_json(out / "config.json", meta)
@@ -278,6 +287,28 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     result = {**meta, "final": log[-1] if log else None, "epochs_done": len(log)}
     atomic_write_json(out / "result.json", result)
     return result
+
+
+def _load_init(model, cfg: TrainConfig) -> None:
+    """Start from a vinescout checkpoint: same classes (in order) and input size, or refused."""
+    from vinescout.detection.model import load_torch_file
+    from vinescout.detection.model_format import check_classes, check_input_wh
+
+    path = Path(cfg.init)
+    ck = load_torch_file(path)
+    if not isinstance(ck, dict) or not isinstance(ck.get("model"), dict):
+        raise ModelError(f"{path}: not a vinescout checkpoint (no 'model' state dict); a torchvision COCO "
+                         "checkpoint goes to --pretrained")
+    saved = ck.get("config") if isinstance(ck.get("config"), dict) else {}
+    classes = check_classes(ck.get("classes") or saved.get("classes") or CLASSES, f"{path}: checkpoint")
+    wh = check_input_wh(ck.get("input_wh") or saved.get("input_wh") or INPUT_WH, f"{path}: checkpoint")
+    if tuple(classes) != tuple(cfg.classes) or tuple(wh) != tuple(cfg.input_wh):
+        raise ModelError(f"{path}: trained for classes {list(classes)} at {wh[0]}x{wh[1]}, but this run trains "
+                         f"{list(cfg.classes)} at {cfg.input_wh[0]}x{cfg.input_wh[1]}")
+    try:
+        model.load_state_dict(ck["model"])
+    except (RuntimeError, TypeError) as exc:
+        raise ModelError(f"{path}: checkpoint does not fit the detector ({str(exc).splitlines()[0]})") from None
 
 
 def _check_train_split(cfg: TrainConfig, train_s: list) -> None:
