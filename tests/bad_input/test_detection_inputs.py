@@ -616,6 +616,28 @@ def _checkpoint_with_pickled_code(tmp):
     return ["eval", "--model", str(tmp / "evil.pt"), "--data", str(_coco(tmp))]
 
 
+@case(2, "notes.pt: not a torch checkpoint", "neither torch's zip format nor a pickle")
+def _text_file_as_checkpoint(tmp):
+    (tmp / "notes.pt").write_text("weights are on the other disk\n")
+    return ["eval", "--model", str(tmp / "notes.pt"), "--data", str(_coco(tmp))]
+
+
+@case(2, "model.onnx: not a torch checkpoint", "not training")
+def _onnx_model_to_fine_tune(tmp):
+    (tmp / "model.onnx").write_bytes(b"\x08\x07\x12\x07pytorch")  # an ONNX protobuf's first fields
+    return ["train", "--data", str(_coco(tmp)), "--out", str(tmp / "run"), "--init", str(tmp / "model.onnx")]
+
+
+@case(2, "trained for classes", "but this run trains")
+def _init_for_other_classes(tmp):
+    import torch
+
+    from vinescout.detection.model import build_model
+
+    torch.save({"model": build_model(2).state_dict(), "classes": ["a", "b"]}, tmp / "two.pt")
+    return ["train", "--data", str(_coco(tmp)), "--out", str(tmp / "run"), "--init", str(tmp / "two.pt")]
+
+
 # ---------------------------------------------------------------- the corpus test
 
 

@@ -69,7 +69,13 @@ def load_torch_file(path: str | Path, map_location: str = "cpu") -> object:
 
     path = Path(path)
     if not path.is_file():
-        raise ModelError(f"checkpoint not found: {path}")
+        raise ModelError(f"checkpoint not found: {path}" + (" (a folder; name its model.pt)" if path.is_dir() else ""))
+    with path.open("rb") as f:
+        head = f.read(4)
+    if not (head.startswith(b"PK\x03\x04") or head.startswith(b"\x80")):  # torch's zip format, or a legacy pickle
+        raise ModelError(f"{path}: not a torch checkpoint (neither torch's zip format nor a pickle); expected a "
+                         "model.pt or last.pt written by `vinescout detect train`"
+                         + (" (an .onnx model is for prediction and evaluation, not training)" if path.suffix == ".onnx" else ""))
     try:
         return torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as exc:
