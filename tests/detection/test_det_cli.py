@@ -175,23 +175,38 @@ def test_demo_model_metadata():
     assert maps["int8"] >= max(0.79, maps["fp32"] - 0.02)
 
 
-def test_package_records_the_training_data_and_the_false_alarms(tmp_path, onnx_dir, synth_dir):
-    """The demo model's metadata says how its training images were made (generator seed and
-    settings, read from the data set) and carries the false-alarm benchmark given to it."""
+def _fake_run(run, data, epochs_s, init=None, **conf):
+    """A training folder in the schema `detect train` writes (run_record, log.csv)."""
+    from vinescout.provenance import DETECTION_PACKAGES, run_record
+
+    run.mkdir(parents=True)
+    (run / "model.pt").write_bytes(b"weights of " + run.name.encode())
+    cfg = {"classes": ["a"], "input_wh": [320, 240], "data": str(data), "init": init, "recipe": "demo", **conf}
+    meta = run_record({**cfg, "seed": 0}, packages=DETECTION_PACKAGES, inputs={"init": init})
+    (run / "config.json").write_text(json.dumps({**meta, "num_train": 1, "num_val": 1}))
+    (run / "log.csv").write_text("epoch,time_s\n" + "".join(f"{k + 1},{t}\n" for k, t in enumerate(epochs_s)))
+    return run
+
+
+def _package_inputs(tmp_path, onnx_dir):
     import shutil
+
+    from vinescout.provenance import run_record
 
     exp = tmp_path / "export"
     exp.mkdir()
     shutil.copy(onnx_dir / "detector_int8.onnx", exp / "detector_int8.onnx")
     (exp / "export.json").write_text(json.dumps({"config": {"calib_n": 4}}))
     rep = tmp_path / "deploy.json"
-    rep.write_text(json.dumps({"config": {"data": "test"}, "rows": [], "machine": {}}))
-    run = tmp_path / "run"
-    run.mkdir()
-    (run / "config.json").write_text(json.dumps({"config": {"classes": ["a"], "input_wh": [320, 240],
-                                                            "data": str(synth_dir)},
-                                                 "seed": 0, "provenance": {}, "machine": {}}))
-    (run / "log.csv").write_text("epoch,time_s\n1,2.5\n")
+    rep.write_text(json.dumps({**run_record({"data": "test"}), "rows": []}))
+    return exp, rep
+
+
+def test_package_records_the_training_data_and_the_false_alarms(tmp_path, onnx_dir, synth_dir):
+    """The demo model's metadata says how its training images were made (generator seed and
+    settings, read from the data set) and carries the false-alarm benchmark given to it."""
+    exp, rep = _package_inputs(tmp_path, onnx_dir)
+    run = _fake_run(tmp_path / "run", synth_dir, [2.5])
     fa = tmp_path / "fa.json"
     fa.write_text(json.dumps({"sets": {"held-out photos": {}}}))
     out = tmp_path / "pkg"
@@ -201,4 +216,32 @@ def test_package_records_the_training_data_and_the_false_alarms(tmp_path, onnx_d
     meta = json.loads((out / "detector_int8.json").read_text())
     assert meta["training_data"]["seed"] == 123 and meta["training_data"]["config"]["photo_prob"] == 0.0
     assert meta["false_alarms"] == {"sets": {"held-out photos": {}}}
+    assert meta["train_machine"] == json.loads((run / "config.json").read_text())["provenance"]["machine"]
+    assert meta["evaluation"]["machine"]["python"] and meta["epochs"] == 1 and meta["train_time_s"] == 2.5
     assert (out / "detector_int8.onnx").read_bytes() == (exp / "detector_int8.onnx").read_bytes()
+    assert sorted(p.name for p in out.iterdir()) == ["detector_int8.json", "detector_int8.onnx"]
+
+
+def test_package_follows_the_fine_tuning_chain(tmp_path, onnx_dir, synth_dir):
+    """A model fine-tuned with --init records every run behind it, oldest first, with the
+    total epochs and time; a chain that loops is refused."""
+    exp, rep = _package_inputs(tmp_path, onnx_dir)
+    a = _fake_run(tmp_path / "a", synth_dir, [10.0, 20.0], lr=2e-3)
+    b = _fake_run(tmp_path / "b", synth_dir, [5.0], init=str(a / "model.pt"), lr=3e-4)
+    c = _fake_run(tmp_path / "c", synth_dir, [1.0, 1.5], init=str(b / "model.pt"), lr=3e-4)
+    res = runner.invoke(app, ["detect", "package", "--export-dir", str(exp), "--report", str(rep), "--run", str(c),
+                              "--out", str(tmp_path / "pkg")])
+    assert res.exit_code == 0, res.output
+    meta = json.loads((tmp_path / "pkg" / "detector_int8.json").read_text())
+    assert [r["run"] for r in meta["lineage"]] == [str(a), str(b), str(c)]
+    assert [r["epochs"] for r in meta["lineage"]] == [2, 1, 2] and meta["epochs"] == 5
+    assert meta["train_time_s"] == 37.5 and len(meta["train_log"]) == 2
+    from vinescout.provenance import file_sha256
+
+    assert meta["lineage"][1]["init"]["sha256"] == file_sha256(a / "model.pt") and meta["lineage"][0]["init"] is None
+    # a run whose start is its own model: refused as a loop, nothing written
+    loop = _fake_run(tmp_path / "loop", synth_dir, [1.0], init=str(tmp_path / "loop" / "model.pt"))
+    res = runner.invoke(app, ["detect", "package", "--export-dir", str(exp), "--report", str(rep), "--run", str(loop),
+                              "--out", str(tmp_path / "pkg2")])
+    assert res.exit_code == 2 and "--init chain loops" in res.output, res.output
+    assert not (tmp_path / "pkg2").exists()

@@ -431,32 +431,6 @@ def report(
         typer.echo(text)
 
 
-def _read_json(path: Path, what: str) -> dict:
-    from vinescout.detection.errors import OptionError
-
-    try:
-        obj = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise OptionError(f"{what} not found: {path}") from None
-    except (ValueError, RecursionError) as exc:
-        raise OptionError(f"{path}: {what} is not valid JSON ({type(exc).__name__})") from None
-    if not isinstance(obj, dict):
-        raise OptionError(f"{path}: {what} must be a JSON object")
-    return obj
-
-
-def _field(obj: dict, path: Path, *keys: str) -> Any:
-    """``obj[k1][k2]...``, or an error naming the file and the missing field."""
-    from vinescout.detection.errors import OptionError
-
-    cur: Any = obj
-    for depth, k in enumerate(keys):
-        if not isinstance(cur, dict) or k not in cur:
-            raise OptionError(f"{path}: field {'.'.join(keys[:depth + 1])!r} is missing (is it the right file?)")
-        cur = cur[k]
-    return cur
-
-
 @app.command()
 @_friendly
 def package(
@@ -470,40 +444,13 @@ def package(
                                                 help="JSON from benchmarks/false_alarms.py --out, kept in the metadata"),
 ) -> None:
     """Copy the int8 model as the package's demo model with its metadata JSON."""
-    import csv
-
+    from vinescout.detection.package import package_metadata
     from vinescout.detection.runtime import DEMO_METADATA, DEMO_MODEL, Detector
-    from vinescout.io import atomic_write_bytes, atomic_write_json
+    from vinescout.io import json_writer, write_output_set
 
     src = export_dir / "detector_int8.onnx"
     Detector(src, threads=1)  # refuse a file that the runtime would refuse
-    rep = _read_json(report_json, "the report")
-    train_meta = _read_json(run_dir / "config.json", "the training config")
-    log = list(csv.DictReader((run_dir / "log.csv").open()))
-    meta = {
-        "note": note,
-        "file": DEMO_MODEL,
-        "bytes": src.stat().st_size,
-        "classes": _field(train_meta, run_dir / "config.json", "config", "classes"),
-        "input_wh": _field(train_meta, run_dir / "config.json", "config", "input_wh"),
-        "recipe": _field(train_meta, run_dir / "config.json", "config"),
-        "seed": _field(train_meta, run_dir / "config.json", "seed"),
-        "train_time_s": round(sum(float(r.get("time_s") or 0) for r in log), 1),
-        "epochs": len(log),
-        "train_log": log,
-        "versions": _field(train_meta, run_dir / "config.json", "provenance"),
-        "train_machine": _field(train_meta, run_dir / "config.json", "machine"),
-        "evaluation": {"data": _field(rep, report_json, "config", "data"), "rows": _field(rep, report_json, "rows"),
-                       "machine": _field(rep, report_json, "machine")},
-        "export": _field(_read_json(export_dir / "export.json", "the export record"), export_dir / "export.json", "config"),
-    }
-    data = meta["recipe"].get("data")
-    if data:  # how the training images were made (generator, seed, backgrounds), if still there
-        coco = Path(data) / "annotations.json" if Path(data).is_dir() else Path(data)
-        if coco.is_file():
-            meta["training_data"] = _field(_read_json(coco, "the training annotations"), coco, "info")
-    if false_alarms is not None:
-        meta["false_alarms"] = _read_json(false_alarms, "the false-alarm benchmark")
-    atomic_write_bytes(out / DEMO_MODEL, src.read_bytes())
-    atomic_write_json(out / DEMO_METADATA, meta)
+    meta = package_metadata(export_dir, report_json, run_dir, note, false_alarms)
+    model_bytes = src.read_bytes()
+    write_output_set(out, {DEMO_MODEL: lambda p: p.write_bytes(model_bytes), DEMO_METADATA: json_writer(meta)})
     typer.echo(f"{out / DEMO_MODEL} ({meta['bytes'] / 1e6:.2f} MB), {out / DEMO_METADATA}")
