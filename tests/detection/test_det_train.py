@@ -200,3 +200,25 @@ def test_init_is_refused_when_it_does_not_fit(synth_dir, tmp_path):
     with pytest.raises(ModelError, match="bare.pt: not a vinescout checkpoint.*--pretrained"):
         train(cfg, progress=False)
     assert not (tmp_path / "run").exists()
+
+
+def test_empty_negatives_switch_reaches_the_loss(tmp_path):
+    """On a set with beetle-free images, the switch changes the training loss; off, it is
+    torchvision's loss (which ignores those images), and the run records which."""
+    import json
+
+    from vinescout.detection.synth import SynthConfig, generate
+
+    data = tmp_path / "half_empty"
+    generate(6, 4, data, SynthConfig(empty_prob=0.5))
+    ann = json.loads((data / "annotations.json").read_text())
+    with_box = {a["image_id"] for a in ann["annotations"]}
+    assert 0 < len(with_box) < len(ann["images"])  # the set really mixes empty and annotated images
+    losses = {}
+    for on in (True, False):
+        cfg = recipe("demo", data=str(data), out=str(tmp_path / f"run_{on}"), epochs=1, batch_size=4,
+                     max_steps_per_epoch=1, seed=5, empty_negatives=on, train_frac=1.0)
+        train(cfg, progress=False)
+        losses[on] = float(next(csv.DictReader((tmp_path / f"run_{on}" / "log.csv").open()))["classification"])
+        assert json.loads((tmp_path / f"run_{on}" / "config.json").read_text())["config"]["empty_negatives"] is on
+    assert losses[True] > losses[False]

@@ -155,6 +155,9 @@ def train(
     max_steps_per_epoch: Optional[int] = typer.Option(None, "--max-steps-per-epoch", min=1),
     resume: bool = typer.Option(False, "--resume", help="continue from OUT/last.pt"),
     skip_invalid: bool = typer.Option(False, "--skip-invalid", help=SKIP_HELP),
+    empty_negatives: bool = typer.Option(True, "--empty-negatives/--no-empty-negatives",
+                                         help="beetle-free images train the background (off: torchvision's SSD loss, "
+                                              "which ignores them)"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Train the detector; checkpoint each epoch, CSV log, --resume after an interruption."""
@@ -163,7 +166,8 @@ def train(
 
     cfg = make_recipe(recipe.value, data=str(data), out=str(out), epochs=epochs, batch_size=batch_size, lr=lr,
                       seed=seed, device=device, threads=threads, pretrained=str(pretrained) if pretrained else None,
-                      init=str(init) if init else None, val_every=val_every, max_steps_per_epoch=max_steps_per_epoch, skip_invalid=skip_invalid)
+                      init=str(init) if init else None, val_every=val_every, max_steps_per_epoch=max_steps_per_epoch, skip_invalid=skip_invalid,
+                      empty_negatives=empty_negatives)
     res = run_train(cfg, resume=resume, progress=progress)
     typer.echo(json.dumps(res["final"]))
 
