@@ -227,7 +227,7 @@ def test_package_follows_the_fine_tuning_chain(tmp_path, onnx_dir, synth_dir):
     total epochs and time; a chain that loops is refused."""
     exp, rep = _package_inputs(tmp_path, onnx_dir)
     a = _fake_run(tmp_path / "a", synth_dir, [10.0, 20.0], lr=2e-3)
-    b = _fake_run(tmp_path / "b", synth_dir, [5.0], init=str(a / "model.pt"), lr=3e-4)
+    b = _fake_run(tmp_path / "b", synth_dir, [5.0], init=str(a / "model.pt"), lr=3e-4, empty_negatives=True)
     c = _fake_run(tmp_path / "c", synth_dir, [1.0, 1.5], init=str(b / "model.pt"), lr=3e-4)
     res = runner.invoke(app, ["detect", "package", "--export-dir", str(exp), "--report", str(rep), "--run", str(c),
                               "--out", str(tmp_path / "pkg")])
@@ -236,6 +236,7 @@ def test_package_follows_the_fine_tuning_chain(tmp_path, onnx_dir, synth_dir):
     assert [r["run"] for r in meta["lineage"]] == [str(a), str(b), str(c)]
     assert [r["epochs"] for r in meta["lineage"]] == [2, 1, 2] and meta["epochs"] == 5
     assert meta["train_time_s"] == 37.5 and len(meta["train_log"]) == 2
+    assert [r["empty_negatives"] for r in meta["lineage"]] == [False, True, False]  # absent: the old loss
     from vinescout.provenance import file_sha256
 
     assert meta["lineage"][1]["init"]["sha256"] == file_sha256(a / "model.pt") and meta["lineage"][0]["init"] is None

@@ -71,7 +71,9 @@ def _run_summary(run_dir: Path) -> dict:
     return {"run": str(run_dir), "recipe": conf.get("recipe"), "epochs": len(log), "lr": conf.get("lr"),
             "seed": meta.get("seed"), "data": conf.get("data"), "train_time_s": _train_time(log, run_dir / "log.csv"),
             "init": inputs.get("init") or (None if conf.get("init") is None else {"path": conf.get("init")}),
-            "pretrained": conf.get("pretrained")}
+            "pretrained": conf.get("pretrained"),
+            # runs older than the setting trained with torchvision's loss, which ignores empty images
+            "empty_negatives": bool(conf.get("empty_negatives", False))}
 
 
 def lineage(run_dir: Path) -> list[dict]:

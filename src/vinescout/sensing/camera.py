@@ -16,17 +16,19 @@ Popillia each (96-134 beetles per length), random places, headings and lighting,
 
     python benchmarks/detectability.py --lengths 4,6,8,12,16,20,24,26,28,30,32,34,36,38,40,44,48,56,80
 
-    length px  4-20   24    26    28    30    32    34    36    38-80
-    recall     <=.01  0.03  0.05  0.25  0.56  0.74  0.94  0.99  1.00
+    length px  4-24   26    28    30    32    34    36    38-80
+    recall     0.00   0.05  0.21  0.48  0.69  0.89  0.96  0.99-1.00
 
-No Popillia false alarm on 200 empty frames; <= 0.03 Popillia detections per frame of the
-two look-alike species at any size. Recall reaches 0.5 at 30 px and 0.8 between 32 and
-34 px. The cliff is where a beetle's box (legs included, ~1.1x the body) falls below the
-1 % of the image the demo model was trained on (~28 px sides): it is a property of that
-training set, and a model trained on smaller boxes would move it.
+One Popillia false alarm on 200 empty frames (0.005 per frame); no Popillia detection on
+the frames of the two look-alike species at any size. Recall reaches 0.5 just above 30 px
+and 0.8 between 32 and 34 px (the model trained on drawn leaves alone, shipped before:
+0.56 at 30, 0.74 at 32, 0.94 at 34 px). The cliff is where a beetle's box (legs included,
+~1.1x the body) falls below the 1 % of the image the demo model was trained on (~28 px
+sides): it is a property of that training set, and a model trained on smaller boxes would
+move it.
 
 The default rig (:data:`DEFAULT_RIG`) puts a 10 mm beetle at 1.1 m on
-:data:`DETECTABLE_LENGTH_PX` = 34 px (recall 0.94): two side-looking cameras (yaw +90 and
+:data:`DETECTABLE_LENGTH_PX` = 34 px (recall 0.89): two side-looking cameras (yaw +90 and
 -90, so the drone flying every other aisle images the rows on both sides), each with a
 ``hfov_deg`` = 4.9 deg lens (focal length 3739 px, vertical 3.7 deg). On the OV5647 that is
 a 320x240 window read at the native 1.4 um pitch behind a ~5 mm lens (the stock 3.6 mm
@@ -38,7 +40,7 @@ The consequences, stated plainly:
   of the row length, with 5.3 cm gaps between frames;
 * the vertical band seen is 7.1 cm, 0.96-1.04 m above ground when level at 1 m, of a
   canopy 1.8 m tall (pitching the camera moves the band, it does not widen it);
-* beetle size matters: 8 mm is 27 px (recall ~0.2), 11 mm is 37 px (~1.0);
+* beetle size matters: 8 mm is 27 px (recall ~0.1), 11 mm is 37 px (~0.98);
 * at 1 m/s the image moves 3400 px/s, so an exposure over ~0.3 ms smears a beetle by more
   than a pixel;
 * two detector streams at 6.8 fps are 13.6 inferences/s, double the paper's single
