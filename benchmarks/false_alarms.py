@@ -68,8 +68,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:  # the project's errors: a missing model, a missing photo package
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from vinescout.provenance import DETECTION_PACKAGES, provenance
+
     result: dict = {"models": {k: d.describe() for k, d in models.items()}, "target_per_frame_at_0.5": TARGET,
-                    "seed": a.seed, "sets": {}}
+                    "seed": a.seed, "train_frames": a.train_frames, "sets": {},
+                    "provenance": provenance(DETECTION_PACKAGES, inputs={k: d.path for k, d in models.items()})}
     for role, det in models.items():
         print(f"{role}: {det.describe()}")
     print(f"\n| frames | n | {' | '.join(f'{role} FA/frame @{t}' for role in models for t in THRESHOLDS)} |"

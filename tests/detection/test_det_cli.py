@@ -173,6 +173,14 @@ def test_demo_model_metadata():
     assert model_meta["precision"] == "int8" and model_meta["float_stem_blocks"] == "2"
     maps = {r["precision"]: r["map50"] for r in meta["evaluation"]["rows"]}
     assert maps["int8"] >= max(0.79, maps["fp32"] - 0.02)
+    # the false-alarm benchmark recorded for it: <= 0.05 per unseen real-photo frame at 0.5,
+    # with synthetic mAP >= 0.95, measured on the same file (its sha256)
+    fa = meta["false_alarms"]
+    at = {r["threshold"]: r for r in fa["sets"]["held-out photos"]["model"]}
+    assert at[0.5]["frames"] >= 100 and at[0.5]["per_frame"] <= 0.05 and maps["int8"] >= 0.95
+    from vinescout.provenance import file_sha256
+
+    assert fa["provenance"]["inputs"]["model"]["sha256"] == file_sha256(p)
 
 
 def _fake_run(run, data, epochs_s, init=None, **conf):
