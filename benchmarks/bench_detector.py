@@ -29,15 +29,15 @@ def main() -> None:
     a = ap.parse_args()
 
     from vinescout.detection.bench import MODES, benchmark
-    from vinescout.detection.train import run_metadata
     from vinescout.io import atomic_write_json
+    from vinescout.provenance import DETECTION_PACKAGES, run_record
 
     modes = [m.strip() for m in a.modes.split(",") if m.strip()]
     if not modes or any(m not in MODES for m in modes):
         ap.error(f"--modes takes a comma-separated subset of {', '.join(MODES)}")
     if a.int8_study and not (a.model_dir and a.calib):
         ap.error("--int8-study needs --model-dir and --calib")
-    res = run_metadata(vars(a))
+    res = run_record(vars(a), packages=DETECTION_PACKAGES, inputs={"model_dir": a.model_dir, "calib": a.calib})
     for mode in modes:
         r = benchmark(a.model_dir, threads=a.threads, runs=a.runs, warmup=a.warmup, mode=mode, rounds=a.repeats)
         best = {k: v["fps"] for k, v in r["detail"].items()}
