@@ -166,7 +166,8 @@ def train(
 
     cfg = make_recipe(recipe.value, data=str(data), out=str(out), epochs=epochs, batch_size=batch_size, lr=lr,
                       seed=seed, device=device, threads=threads, pretrained=str(pretrained) if pretrained else None,
-                      init=str(init) if init else None, val_every=val_every, max_steps_per_epoch=max_steps_per_epoch, skip_invalid=skip_invalid,
+                      init=str(init) if init else None, val_every=val_every,
+                      max_steps_per_epoch=max_steps_per_epoch, skip_invalid=skip_invalid,
                       empty_negatives=empty_negatives)
     res = run_train(cfg, resume=resume, progress=progress)
     typer.echo(json.dumps(res["final"]))

@@ -291,24 +291,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
 
 def _load_init(model, cfg: TrainConfig) -> None:
     """Start from a vinescout checkpoint: same classes (in order) and input size, or refused."""
-    from vinescout.detection.model import load_torch_file
-    from vinescout.detection.model_format import check_classes, check_input_wh
-
-    path = Path(cfg.init)
-    ck = load_torch_file(path)
-    if not isinstance(ck, dict) or not isinstance(ck.get("model"), dict):
-        raise ModelError(f"{path}: not a vinescout checkpoint (no 'model' state dict); a torchvision COCO "
-                         "checkpoint goes to --pretrained")
-    saved = ck.get("config") if isinstance(ck.get("config"), dict) else {}
-    classes = check_classes(ck.get("classes") or saved.get("classes") or CLASSES, f"{path}: checkpoint")
-    wh = check_input_wh(ck.get("input_wh") or saved.get("input_wh") or INPUT_WH, f"{path}: checkpoint")
+    trained, classes, wh = load_trained(cfg.init)
     if tuple(classes) != tuple(cfg.classes) or tuple(wh) != tuple(cfg.input_wh):
-        raise ModelError(f"{path}: trained for classes {list(classes)} at {wh[0]}x{wh[1]}, but this run trains "
+        raise ModelError(f"{cfg.init}: trained for classes {list(classes)} at {wh[0]}x{wh[1]}, but this run trains "
                          f"{list(cfg.classes)} at {cfg.input_wh[0]}x{cfg.input_wh[1]}")
-    try:
-        model.load_state_dict(ck["model"])
-    except (RuntimeError, TypeError) as exc:
-        raise ModelError(f"{path}: checkpoint does not fit the detector ({str(exc).splitlines()[0]})") from None
+    model.load_state_dict(trained.state_dict())
 
 
 def _check_train_split(cfg: TrainConfig, train_s: list) -> None:
@@ -348,11 +335,10 @@ def load_trained(path: str | Path, device: str = "cpu"):
     from vinescout.detection.model_format import check_classes, check_input_wh
 
     path = Path(path)
-    if not path.is_file():
-        raise ModelError(f"model file not found: {path}")
-    ck = load_torch_file(path, map_location=device)
+    ck = load_torch_file(path, map_location=device)  # refuses a missing file, a folder, a non-checkpoint
     if not isinstance(ck, dict) or not isinstance(ck.get("model"), dict):
-        raise ModelError(f"{path}: not a vinescout checkpoint (no 'model' state dict)")
+        raise ModelError(f"{path}: not a vinescout checkpoint (no 'model' state dict); a torchvision COCO "
+                         "checkpoint goes to `detect train --pretrained`")
     cfg = ck.get("config") if isinstance(ck.get("config"), dict) else {}
     classes = check_classes(ck.get("classes") or cfg.get("classes") or CLASSES, f"{path}: checkpoint")
     wh = check_input_wh(ck.get("input_wh") or cfg.get("input_wh") or INPUT_WH, f"{path}: checkpoint")
