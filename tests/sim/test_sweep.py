@@ -206,3 +206,38 @@ def test_the_known_reference_flies_the_plan_made_with_the_barrels(tmp_path):
     assert plan.length > sc.plan.length
     with pytest.raises(SweepError, match="unknown planner"):
         SweepSpec(planners=("K",))
+
+
+def test_the_oracle_row_is_the_best_route_any_order_within_the_battery(tmp_path):
+    """`oracle` is computed, not flown: every waypoint of Env 1 at 10 % on a route no longer
+    than the known flight's; with a battery of 8 s at 1 m/s, fewer, on a route within 8 m
+    whose exploring share is counted by the same budget rule."""
+    from vinescout.experiments.waypoints import ORACLE
+    from vinescout.sim.types import EpisodeConfig
+
+    rep = run_sweep(_small(planners=("known", ORACLE)), tmp_path, workers=1, progress=False)
+    by = {(r["planner"], float(r["density_pct"])): r for r in rep.rows}
+    o = by[(ORACLE, 10.0)]
+    assert float(o["distance_m"]) > float(by[(ORACLE, 0.0)]["distance_m"])  # the barrels are on its grid
+    assert (o["collided"], o["end_reason"], o["waypoints_reached"], o["waypoints_total"]) == ("false", "complete",
+                                                                                          "8", "8")
+    assert float(o["distance_m"]) <= float(o["known_route_m"]) and float(o["distance_m"]) > 15.0
+    assert "`oracle`" in table_markdown(rep.rows, _small(densities=(10.0,), planners=("known", ORACLE)))
+    short = EpisodeConfig(battery_s=16.0, exploring_s=8.0, cruise_speed=0.5)  # 8 m, 4 m exploring
+    rep = run_sweep(_small(densities=(10.0,), planners=(ORACLE,), episode=short), tmp_path / "short", workers=1,
+                    progress=False)
+    (o,) = rep.rows
+    assert 1 < int(o["waypoints_reached"]) < 8 and o["end_reason"] == "battery"
+    assert float(o["distance_m"]) <= 8.0 and float(o["flight_time_s"]) == pytest.approx(2 * float(o["distance_m"]), abs=0.002)
+    assert 1 <= int(o["waypoints_reached_exploring"]) < int(o["waypoints_reached"])
+
+
+def test_the_cli_default_planners_are_the_library_defaults():
+    import inspect
+
+    from vinescout.experiments import cli as xcli
+    from vinescout.experiments.waypoints import DEFAULT_PLANNERS
+
+    fn = next(f for name, f in inspect.getmembers(xcli, inspect.isfunction)
+              if "planners" in inspect.signature(f).parameters and "densities" in inspect.signature(f).parameters)
+    assert inspect.signature(fn).parameters["planners"].default.default == ",".join(DEFAULT_PLANNERS)

@@ -41,7 +41,14 @@ KNOWN = "known"
 """The reference flight, not a planner: the coverage plan made with the barrels on the map,
 followed blind (B without its stuck rule). What a drone that knew every barrel reaches in
 the same battery: the bound a planner that discovers them in flight is measured against."""
-DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM", KNOWN)
+ORACLE = "oracle"
+"""Not flown: the most waypoints any drone could reach in the battery, in any order, with
+every barrel known, turning on the spot at cruise speed (``planning.orienteering``). It
+separates what the layout allows from what a planner and the flight make of it."""
+ORACLE_TIME_LIMIT_S = 5.0
+"""OR-Tools' search time per oracle route (guided local search spends all of it)."""
+PSEUDO_PLANNERS: tuple[str, ...] = (KNOWN, ORACLE)
+DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM", KNOWN, ORACLE)
 
 COLUMNS: tuple[str, ...] = (
     "env", "density_pct", "planner", "seed", "backend", "barrels", "waypoints_total", "waypoints_reached",
@@ -79,7 +86,7 @@ class SweepSpec:
         if not self.densities or any(not (isinstance(d, (int, float)) and math.isfinite(d) and 0 <= d < 100)
                                      for d in self.densities):
             problems.append(f"densities must be barrel percentages in [0, 100), got {list(self.densities)}")
-        known = planner_names() + [KNOWN]
+        known = planner_names() + list(PSEUDO_PLANNERS)
         bad = [p for p in self.planners if p not in known]
         if not self.planners or bad:
             problems.append(f"unknown planner(s) {bad or '(none given)'}; known: {', '.join(known)}")
@@ -140,6 +147,36 @@ def known_route_m(env: int, density_pct: float, seed: int) -> float:
     return round(known_plan(env, density_pct, seed).length, 2)
 
 
+def oracle_visits(env: int, density_pct: float, seed: int, episode: EpisodeConfig):
+    """The ``ORACLE`` route of a layout: ``planning.orienteering.most_visits`` over the
+    waypoints' shortest paths on the grid the known flight is planned on (barrels grown by
+    the drone's half-width), within ``battery_s`` at ``cruise_speed``, from the first
+    waypoint. Returns (``Visits``, number of waypoints)."""
+    from vinescout.planning.coverage import flight_occupancy
+    from vinescout.planning.orienteering import grid_distances, most_visits
+    from vinescout.world.raster import world_grid
+
+    sc = _scenario(env, density_pct, seed)
+    grid = world_grid(sc.world)
+    xy = sc.plan.waypoints[:, :2]
+    blocked = flight_occupancy(sc.world, grid, xy, known_barrels=True)
+    d = grid_distances(blocked, grid.cell, grid.to_cell(xy))
+    budget = episode.battery_s * episode.cruise_speed
+    return most_visits(d, budget, 0, time_limit_s=ORACLE_TIME_LIMIT_S), len(xy)
+
+
+def _oracle_metrics(task: dict, episode: EpisodeConfig) -> dict:
+    """A results row's fields for the ``ORACLE`` (as if flown at cruise speed)."""
+    visits, n = oracle_visits(task["env"], task["density_pct"], task["seed"], episode)
+    explore = episode.exploring_s * episode.cruise_speed
+    return {"waypoints_total": n, "waypoints_reached": visits.count,
+            "waypoints_reached_pct": round(100.0 * visits.count / max(1, n), 2),
+            "waypoints_reached_exploring": sum(a <= explore for a in visits.arrival_m),
+            "collided": False, "blocked": False, "end_reason": "complete" if visits.count == n else "battery",
+            "flight_time_s": round(visits.length_m / episode.cruise_speed, 3), "distance_m": round(visits.length_m, 3),
+            "replans": 0, "no_plans": 0}
+
+
 def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
     """One episode as a results row; an exception becomes the row's ``error``.
 
@@ -154,18 +191,21 @@ def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
     t0 = time.perf_counter()
     try:
         sc = _scenario(task["env"], task["density_pct"], task["seed"])
-        if task["planner"] == KNOWN:
-            from vinescout.sim.planners.blind import BlindPlanner
-
-            plan, planner = known_plan(task["env"], task["density_pct"], task["seed"]), BlindPlanner(None)
+        if task["planner"] == ORACLE:
+            row.update(_oracle_metrics(task, episode))
         else:
-            plan, planner = sc.plan, task["planner"]
-        res = run_episode(sc.world, plan, planner, backend=task["backend"], seed=task["seed"], config=episode)
-        m = res.metrics()
-        row.update({k: m[k] for k in ("waypoints_total", "waypoints_reached", "waypoints_reached_pct",
-                                      "waypoints_reached_exploring", "collided", "blocked", "end_reason",
-                                      "flight_time_s", "distance_m", "replans", "no_plans")})
-        row["collision_with"] = m["collision_with"] or ""
+            if task["planner"] == KNOWN:
+                from vinescout.sim.planners.blind import BlindPlanner
+
+                plan, planner = known_plan(task["env"], task["density_pct"], task["seed"]), BlindPlanner(None)
+            else:
+                plan, planner = sc.plan, task["planner"]
+            res = run_episode(sc.world, plan, planner, backend=task["backend"], seed=task["seed"], config=episode)
+            m = res.metrics()
+            row.update({k: m[k] for k in ("waypoints_total", "waypoints_reached", "waypoints_reached_pct",
+                                          "waypoints_reached_exploring", "collided", "blocked", "end_reason",
+                                          "flight_time_s", "distance_m", "replans", "no_plans")})
+            row["collision_with"] = m["collision_with"] or ""
         row["barrels"] = len(sc.world.barrels)
         row["known_route_m"] = known_route_m(task["env"], task["density_pct"], task["seed"])
     except Exception as exc:  # recorded, the sweep goes on
@@ -396,7 +436,10 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
              f"{spec.episode.battery_s:g} s of battery."
              + (f" `{KNOWN}` is not a planner but the reference: the coverage plan made with the barrels on "
                 "the map, flown blind (no stuck rule), i.e. what a drone that knew every barrel reaches in the "
-                "same battery." if KNOWN in spec.planners else ""), ""]
+                "same battery." if KNOWN in spec.planners else "")
+             + (f" `{ORACLE}` is not flown: the most waypoints a route within the battery at cruise speed "
+                "visits in any order, every barrel known and turns taken on the spot (OR-Tools on the grid's "
+                "shortest paths): what the layout allows any drone." if ORACLE in spec.planners else ""), ""]
     head = ["area occupied [%]"] + [f"Env {e} {p}" for e in spec.envs for p in spec.planners]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for d in spec.densities:

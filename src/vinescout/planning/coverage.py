@@ -524,17 +524,7 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
     waypoints_xy = _waypoints(ordered, spec.waypoint_spacing)
 
     grid = world_grid(world)
-    occupied = rasterize(world, grid, include_barrels=known_barrels)
-    if known_barrels and world.barrels:
-        # for the drone's body, not a point: barrels grown by its half-width, as the layout
-        # was checked (world.barrels), so the known flight clears them (waypoints stay free)
-        fat = tuple(dataclasses.replace(b, radius=b.radius + DRONE_RADIUS) for b in world.barrels)
-        grown = rasterize(World(world.bounds, barrels=fat), grid, include_barrels=True)
-        wc = grid.to_cell(waypoints_xy)
-        ok = grid.contains(wc)
-        grown[wc[ok, 0], wc[ok, 1]] = False
-        occupied = occupied | grown
-    costs = _costs(occupied, spec)
+    costs = _costs(flight_occupancy(world, grid, waypoints_xy, known_barrels), spec)
 
     notes: list[str] = []
     cells = grid.to_cell(waypoints_xy)
@@ -575,6 +565,21 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
             stacklevel=2,
         )
     return plan
+
+
+def flight_occupancy(world: World, grid: GridSpec, waypoints_xy: np.ndarray, known_barrels: bool) -> np.ndarray:
+    """Cells a coverage flight may not enter: rows, posts and outside the field, and with
+    ``known_barrels`` the barrels grown by the drone's half-width (as the layout was
+    checked, so a flight planned on it clears them), the waypoints' own cells kept free."""
+    occupied = rasterize(world, grid, include_barrels=known_barrels)
+    if known_barrels and world.barrels:
+        fat = tuple(dataclasses.replace(b, radius=b.radius + DRONE_RADIUS) for b in world.barrels)
+        grown = rasterize(World(world.bounds, barrels=fat), grid, include_barrels=True)
+        wc = grid.to_cell(np.asarray(waypoints_xy, dtype=float).reshape(-1, 2))
+        ok = grid.contains(wc)
+        grown[wc[ok, 0], wc[ok, 1]] = False
+        occupied = occupied | grown
+    return occupied
 
 
 def _check_one_part(world: World, flown: list[Aisle]) -> None:
