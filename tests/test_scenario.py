@@ -26,3 +26,16 @@ def test_same_seed_same_world_other_seed_other_world():
     assert a.world.barrels == b.world.barrels
     assert a.world.barrels != c.world.barrels
     np.testing.assert_array_equal(a.plan.path, c.plan.path)  # barrels are unknown to the global plan
+
+
+def test_the_passage_margin_reaches_the_barrel_placement():
+    """The scenario's passage rule is the one its barrels are placed with: the body-only
+    rule (0) keeps layouts the default's wider passage refuses, so the layouts differ."""
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+    from vinescout.world.barrels import PASSAGE_MARGIN
+
+    assert ScenarioConfig().passage_margin == PASSAGE_MARGIN
+    wide = build_scenario(ScenarioConfig("env3", 10.0, 0))
+    body = build_scenario(ScenarioConfig("env3", 10.0, 0, passage_margin=0.0))
+    assert len(wide.world.barrels) == len(body.world.barrels) == 160
+    assert wide.world.barrels != body.world.barrels

@@ -9,7 +9,8 @@ import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from vinescout.world.barrels import WAYPOINT_CLEARANCE, BarrelPlacementError, barrel_count, place_barrels
+from vinescout.world.barrels import (PASSAGE_MARGIN, WAYPOINT_CLEARANCE, BarrelPlacementError, barrel_count,
+                                     place_barrels)
 from vinescout.world.model import BARREL_HEIGHT, BARREL_RADIUS, VineRow, World
 from vinescout.world.raster import rasterize, world_grid
 from vinescout.world.vineyard import generate_vineyard
@@ -132,14 +133,15 @@ def test_existing_barrels_are_replaced(env3: World) -> None:
 
 
 def test_narrow_corridor_is_never_blocked() -> None:
-    """A 1.5 m corridor (a wall of canopy above it): a barrel nearly closes it, so the
-    reachability check decides; the end waypoints must stay connected."""
-    wall = VineRow((0.0, 2.0), (6.0, 2.0), 1.0)  # canopy y in [1.5, 2.5]
-    world = World((0.0, 0.0, 6.0, 2.5), rows=(wall,))
-    wps = np.array([[0.25, 0.75], [5.75, 0.75]])
+    """A 1.8 m corridor (a wall of canopy above it): a barrel leaves 0.67 m, nearly closing
+    the 0.33 m passage the default keeps (the wall and the edge grown by whole cells), so
+    the reachability check decides; the end waypoints must stay connected."""
+    wall = VineRow((0.0, 2.3), (6.0, 2.3), 1.0)  # canopy y in [1.8, 2.8]
+    world = World((0.0, 0.0, 6.0, 2.8), rows=(wall,))
+    wps = np.array([[0.25, 0.9], [5.75, 0.9]])
     for seed in range(6):
-        result = place_barrels(world, None, wps, np.random.default_rng(seed), count=3, max_attempts=3000)
-        assert_valid(world, result, wps, 3)
+        result = place_barrels(world, None, wps, np.random.default_rng(seed), count=2, max_attempts=3000)
+        assert_valid(world, result, wps, 2)
 
 
 def test_too_many_barrels_raise_quickly() -> None:
@@ -261,10 +263,28 @@ def test_no_barrel_leaves_a_gap_narrower_than_the_drone() -> None:
     wall = VineRow((0.0, 1.75), (6.0, 1.75), 1.0)  # canopy y in [1.25, 2.25]
     world = World((0.0, 0.0, 6.0, 2.25), rows=(wall,))
     wps = np.array([[0.2, 0.625], [5.8, 0.625]])
-    placed = place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000, drone_radius=0.0)
+    placed = place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000, drone_radius=0.0,
+                           passage_margin=0.0)
     assert len(placed.barrels) == 1
     with pytest.raises(BarrelPlacementError, match="placed 0 of 1"):
+        place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000, passage_margin=0.0)
+
+
+def test_the_passage_left_keeps_a_margin_beside_the_drone() -> None:
+    """A 1.45 m corridor: a barrel in it leaves at most 1.45 - 1.128 = 0.32 m, more than the
+    drone's 0.13 m but less than the 0.33 m passage the default margin keeps (0.065 + 0.10
+    each side): the body-only rule places one, the default none."""
+    wall = VineRow((0.0, 1.95), (6.0, 1.95), 1.0)  # canopy y in [1.45, 2.45]
+    world = World((0.0, 0.0, 6.0, 2.45), rows=(wall,))
+    wps = np.array([[0.2, 0.725], [5.8, 0.725]])
+    placed = place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000,
+                           passage_margin=0.0)
+    (b,) = placed.barrels
+    gap = max(b.y - b.radius, 1.45 - (b.y + b.radius))
+    assert 0.13 <= gap < 0.33  # the slot the body-only rule accepts
+    with pytest.raises(BarrelPlacementError, match="placed 0 of 1"):
         place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000)
+    assert PASSAGE_MARGIN == 0.10
 
 
 def test_waypoints_cut_off_for_the_drone_are_refused() -> None:
@@ -273,9 +293,10 @@ def test_waypoints_cut_off_for_the_drone_are_refused() -> None:
     b = VineRow((3.0, 2.11), (3.0, 4.0), 0.4)
     world = World((0.0, 0.0, 6.0, 4.0), rows=(a, b))
     wps = np.array([[1.0, 2.0], [5.0, 2.0]])
-    assert place_barrels(world, 0, wps, np.random.default_rng(0), drone_radius=0.0).barrels == ()
-    with pytest.raises(BarrelPlacementError, match="not reachable .* drone of radius 0.065"):
-        place_barrels(world, 0, wps, np.random.default_rng(0))
+    assert place_barrels(world, 0, wps, np.random.default_rng(0), drone_radius=0.0,
+                         passage_margin=0.0).barrels == ()
+    with pytest.raises(BarrelPlacementError, match="not reachable .* passage 0.13 m wide"):
+        place_barrels(world, 0, wps, np.random.default_rng(0), passage_margin=0.0)
 
 
 def test_the_field_edge_is_a_wall_for_the_drone() -> None:
@@ -284,6 +305,6 @@ def test_the_field_edge_is_a_wall_for_the_drone() -> None:
     world = World((0.0, 0.0, 6.0, 1.25))
     wps = np.array([[0.2, 0.625], [5.8, 0.625]])
     assert len(place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000,
-                             drone_radius=0.0).barrels) == 1
+                             drone_radius=0.0, passage_margin=0.0).barrels) == 1
     with pytest.raises(BarrelPlacementError, match="placed 0 of 1"):
-        place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000)
+        place_barrels(world, None, wps, np.random.default_rng(0), count=1, max_attempts=2000, passage_margin=0.0)

@@ -146,7 +146,7 @@ _SCENARIO_OPTIONS = {"percent": "--barrels", "preset": "--env"}
 _PLAN_OPTIONS = {**_SCENARIO_OPTIONS, "aisles_per_pass": "--aisles-per-pass", "waypoint_spacing": "--spacing",
                  "exploring_budget": "--budget"}
 _FLY_OPTIONS = {**_SCENARIO_OPTIONS, "planner": "--planner", "backend": "--backend", "battery_s": "--battery-s",
-                "exploring_s": "--battery-s", "pose_noise_xy": "--pose-noise"}
+                "exploring_s": "--battery-s", "pose_noise_xy": "--pose-noise", "passage_margin": "--passage-margin"}
 _TRACTOR_OPTIONS = {"preset": "--env", "speed": "--speed", "treatment_s": "--treatment-s", "tractors": "--tractors",
                     "capacity": "--capacity", "entrance": "--entrance", "time_limit_s": "--time-limit-s"}
 
@@ -352,6 +352,8 @@ def fly(
     seed: int = typer.Option(0, help="Seed of the barrels, the sensor noise and the planner."),
     battery_s: float = _float(360.0, "--battery-s", help="Flight time before the battery ends [s]."),
     pose_noise: float = _float(0.0, "--pose-noise", help="Std of the pose estimate's x/y error [m]."),
+    passage_margin: float = _float(0.10, "--passage-margin", help="Room each side of the drone in the passage "
+                                   "the random barrels must leave [m] (0: a gap the body fits)."),
     gif: bool = typer.Option(True, "--gif/--no-gif", help="Also write the animation."),
     out: Path = _out("out/fly"),
     as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON."),
@@ -376,7 +378,7 @@ def fly(
         config = EpisodeConfig(battery_s=battery_s, exploring_s=explore, pose_noise_xy=pose_noise,
                                record_maps_every_s=0.2 if gif else None)
         scenario = build_scenario(ScenarioConfig(env=env if given is None else str(world), barrel_percent=pct,
-                                                 seed=seed), world=given)
+                                                 seed=seed, passage_margin=passage_margin), world=given)
         result = fly_episode(scenario, planner, backend=backend, seed=seed, config=config)
     paths = write_flight(out, scenario, result, provenance(("numpy", "shapely", "numba"), inputs={"world": world}),
                          gif=gif)

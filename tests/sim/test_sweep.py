@@ -241,3 +241,14 @@ def test_the_cli_default_planners_are_the_library_defaults():
     fn = next(f for name, f in inspect.getmembers(xcli, inspect.isfunction)
               if "planners" in inspect.signature(f).parameters and "densities" in inspect.signature(f).parameters)
     assert inspect.signature(fn).parameters["planners"].default.default == ",".join(DEFAULT_PLANNERS)
+
+
+def test_the_layout_rule_is_part_of_the_results_file_identity(tmp_path):
+    """Episodes on body-only layouts are another configuration: a results file of one is
+    not resumed by a sweep of the other."""
+    assert SweepSpec(passage_margin=0.0).config_hash() != SweepSpec().config_hash()
+    run_sweep(_small(densities=(0.0,), planners=("B",), passage_margin=0.0), tmp_path, workers=1, progress=False)
+    with pytest.raises(SweepError, match="another episode configuration"):
+        run_sweep(_small(densities=(0.0,), planners=("B",)), tmp_path, workers=1, progress=False)
+    with pytest.raises(SweepError, match="passage_margin"):
+        SweepSpec(passage_margin=-0.1)

@@ -35,6 +35,9 @@ def waypoints(
     backend: str = typer.Option("kinematic", "--backend", help="kinematic or mujoco."),
     battery_s: float = typer.Option(360.0, "--battery-s", callback=finite_option,
                                     help="Flight time before the battery ends [s]."),
+    passage_margin: float = typer.Option(0.10, "--passage-margin", callback=finite_option,
+                                         help="Room each side of the drone in the passage every layout keeps [m] "
+                                              "(0: a gap the body fits)."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: local processes)."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: CPU count)."),
     out: Path = _out("Output folder (its waypoints.csv is appended to and resumed; other files are left alone)."),
@@ -56,7 +59,8 @@ def waypoints(
     try:
         spec = SweepSpec(envs=parse_list(envs, int, "--envs"), densities=parse_list(densities, float, "--densities"),
                          planners=parse_list(planners, str, "--planners"), seeds=seeds, backend=backend,
-                         episode=EpisodeConfig(battery_s=battery_s, exploring_s=min(300.0, battery_s)))
+                         episode=EpisodeConfig(battery_s=battery_s, exploring_s=min(300.0, battery_s)),
+                         passage_margin=passage_margin)
     except ValueError as exc:  # name the options the user typed, not the fields
         raise VinescoutError(_sweep_options(str(exc))) from exc
     report = run_sweep(spec, out, scheduler=scheduler, workers=workers, progress=progress)
@@ -75,7 +79,8 @@ def waypoints(
 def _sweep_options(message: str) -> str:
     """``SweepSpec`` joins its problems with "; " and names fields: prefix each by its option."""
     options = (("envs", "--envs"), ("densities", "--densities"), ("planner", "--planners"), ("seeds", "--seeds"),
-               ("backend", "--backend"), ("battery_s", "--battery-s"), ("exploring_s", "--battery-s"))
+               ("backend", "--backend"), ("battery_s", "--battery-s"), ("exploring_s", "--battery-s"),
+               ("passage_margin", "--passage-margin"))
     parts = []
     for part in message.split("; "):
         opt = next((o for field, o in options if field in part and o not in part), None)

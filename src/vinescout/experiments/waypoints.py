@@ -76,6 +76,8 @@ class SweepSpec:
     seeds: int = 5
     backend: str = "kinematic"
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    passage_margin: float = field(default_factory=lambda: _default_passage_margin())
+    """The layouts' passage rule (``world.barrels.PASSAGE_MARGIN``): part of the config hash."""
 
     def __post_init__(self) -> None:
         from vinescout.sim.planners.base import planner_names
@@ -90,6 +92,9 @@ class SweepSpec:
         bad = [p for p in self.planners if p not in known]
         if not self.planners or bad:
             problems.append(f"unknown planner(s) {bad or '(none given)'}; known: {', '.join(known)}")
+        pm = self.passage_margin
+        if isinstance(pm, bool) or not (isinstance(pm, (int, float)) and math.isfinite(pm) and 0 <= pm <= 1.0):
+            problems.append(f"passage_margin must be a number of metres in [0, 1], got {pm!r}")
         if not (isinstance(self.seeds, int) and self.seeds >= 1):
             problems.append(f"seeds must be a count >= 1, got {self.seeds!r}")
         if self.backend not in ("kinematic", "mujoco"):
@@ -104,13 +109,26 @@ class SweepSpec:
             raise SweepError("; ".join(problems))
 
     def tasks(self) -> list[dict]:
-        return [{"env": e, "density_pct": float(d), "planner": p, "seed": s, "backend": self.backend}
+        return [{"env": e, "density_pct": float(d), "planner": p, "seed": s, "backend": self.backend,
+                 "passage_margin": float(self.passage_margin)}
                 for e in self.envs for d in self.densities for s in range(self.seeds) for p in self.planners]
 
     def config_hash(self) -> str:
         """Hash of everything that changes an episode's outcome except its own key."""
-        blob = json.dumps({"episode": asdict(self.episode)}, sort_keys=True)
+        blob = json.dumps({"episode": asdict(self.episode), "passage_margin": float(self.passage_margin)},
+                          sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def _default_passage_margin() -> float:
+    from vinescout.world.barrels import PASSAGE_MARGIN
+
+    return PASSAGE_MARGIN
+
+
+def _margin(task: dict) -> float:
+    """The task's passage rule (a task written before the rule existed: the default)."""
+    return float(task.get("passage_margin", _default_passage_margin()))
 
 
 def task_key(row: dict) -> tuple:
@@ -118,13 +136,13 @@ def task_key(row: dict) -> tuple:
 
 
 @lru_cache(maxsize=8)
-def known_plan(env: int, density_pct: float, seed: int):
+def known_plan(env: int, density_pct: float, seed: int, passage_margin: float | None = None):
     """The coverage plan of a layout made with its barrels on the map (same waypoints)."""
     import warnings
 
     from vinescout.planning.coverage import CoverageBudgetWarning, plan_coverage
 
-    sc = _scenario(env, density_pct, seed)
+    sc = _scenario(env, density_pct, seed, passage_margin)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CoverageBudgetWarning)
         plan = plan_coverage(sc.world, sc.plan.spec, known_barrels=True)
@@ -135,19 +153,21 @@ def known_plan(env: int, density_pct: float, seed: int):
 
 
 @lru_cache(maxsize=8)
-def _scenario(env: int, density_pct: float, seed: int):
+def _scenario(env: int, density_pct: float, seed: int, passage_margin: float | None = None):
     from vinescout.mission.scenario import ScenarioConfig, build_scenario
 
-    return build_scenario(ScenarioConfig(env=f"env{env}", barrel_percent=density_pct, seed=seed))
+    pm = _default_passage_margin() if passage_margin is None else float(passage_margin)
+    return build_scenario(ScenarioConfig(env=f"env{env}", barrel_percent=density_pct, seed=seed, passage_margin=pm))
 
 
-def known_route_m(env: int, density_pct: float, seed: int) -> float:
+def known_route_m(env: int, density_pct: float, seed: int, passage_margin: float | None = None) -> float:
     """Length of the coverage flight planned with the barrels on the map: what a drone
     that knew them would have to fly at least (against ``battery_s`` x 1 m/s)."""
-    return round(known_plan(env, density_pct, seed).length, 2)
+    return round(known_plan(env, density_pct, seed, passage_margin).length, 2)
 
 
-def oracle_visits(env: int, density_pct: float, seed: int, episode: EpisodeConfig):
+def oracle_visits(env: int, density_pct: float, seed: int, episode: EpisodeConfig,
+                  passage_margin: float | None = None):
     """The ``ORACLE`` route of a layout: ``planning.orienteering.most_visits`` over the
     waypoints' shortest paths on the grid the known flight is planned on (barrels grown by
     the drone's half-width), within ``battery_s`` at ``cruise_speed``, from the first
@@ -156,7 +176,7 @@ def oracle_visits(env: int, density_pct: float, seed: int, episode: EpisodeConfi
     from vinescout.planning.orienteering import grid_distances, most_visits
     from vinescout.world.raster import world_grid
 
-    sc = _scenario(env, density_pct, seed)
+    sc = _scenario(env, density_pct, seed, passage_margin)
     grid = world_grid(sc.world)
     xy = sc.plan.waypoints[:, :2]
     blocked = flight_occupancy(sc.world, grid, xy, known_barrels=True)
@@ -167,7 +187,7 @@ def oracle_visits(env: int, density_pct: float, seed: int, episode: EpisodeConfi
 
 def _oracle_metrics(task: dict, episode: EpisodeConfig) -> dict:
     """A results row's fields for the ``ORACLE`` (as if flown at cruise speed)."""
-    visits, n = oracle_visits(task["env"], task["density_pct"], task["seed"], episode)
+    visits, n = oracle_visits(task["env"], task["density_pct"], task["seed"], episode, _margin(task))
     explore = episode.exploring_s * episode.cruise_speed
     return {"waypoints_total": n, "waypoints_reached": visits.count,
             "waypoints_reached_pct": round(100.0 * visits.count / max(1, n), 2),
@@ -190,14 +210,15 @@ def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
     row.update({"config_hash": config_hash, "vinescout": package_version(), "git": git_revision() or ""})
     t0 = time.perf_counter()
     try:
-        sc = _scenario(task["env"], task["density_pct"], task["seed"])
+        pm = _margin(task)
+        sc = _scenario(task["env"], task["density_pct"], task["seed"], pm)
         if task["planner"] == ORACLE:
             row.update(_oracle_metrics(task, episode))
         else:
             if task["planner"] == KNOWN:
                 from vinescout.sim.planners.blind import BlindPlanner
 
-                plan, planner = known_plan(task["env"], task["density_pct"], task["seed"]), BlindPlanner(None)
+                plan, planner = known_plan(task["env"], task["density_pct"], task["seed"], pm), BlindPlanner(None)
             else:
                 plan, planner = sc.plan, task["planner"]
             res = run_episode(sc.world, plan, planner, backend=task["backend"], seed=task["seed"], config=episode)
@@ -207,7 +228,7 @@ def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
                                           "flight_time_s", "distance_m", "replans", "no_plans")})
             row["collision_with"] = m["collision_with"] or ""
         row["barrels"] = len(sc.world.barrels)
-        row["known_route_m"] = known_route_m(task["env"], task["density_pct"], task["seed"])
+        row["known_route_m"] = known_route_m(task["env"], task["density_pct"], task["seed"], pm)
     except Exception as exc:  # recorded, the sweep goes on
         last = traceback.extract_tb(exc.__traceback__)[-1]
         row["error"] = f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})"

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from vinescout.planning.coverage import CoverageBudgetWarning, CoveragePlan, CoverageSpec, plan_coverage
-from vinescout.world.barrels import barrel_count, place_barrels
+from vinescout.world.barrels import PASSAGE_MARGIN, barrel_count, place_barrels
 from vinescout.world.model import World
 from vinescout.world.vineyard import generate_vineyard
 
@@ -26,6 +26,9 @@ class ScenarioConfig:
     barrel_percent: float = 2.0
     seed: int = 0
     coverage: CoverageSpec = field(default_factory=CoverageSpec)
+    passage_margin: float = PASSAGE_MARGIN
+    """Room each side of the drone that the path the barrels must leave keeps (m;
+    ``world.barrels.PASSAGE_MARGIN``; 0: a gap the body fits is enough)."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -65,7 +68,8 @@ def build_scenario(config: ScenarioConfig = ScenarioConfig(), world: World | Non
     notes += list(plan.notes)
     if barrel_count(static, config.barrel_percent) > 0:
         rng = np.random.default_rng(config.seed)
-        full = place_barrels(static, config.barrel_percent, plan.waypoints[:, :2], rng)
+        full = place_barrels(static, config.barrel_percent, plan.waypoints[:, :2], rng,
+                             passage_margin=config.passage_margin)
     else:  # keep the barrels a given world already has
         full = static if world is None else world
     return Scenario(config=config, world=full, plan=plan, warnings=tuple(notes))

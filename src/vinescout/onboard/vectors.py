@@ -227,7 +227,9 @@ def record_encounters(seed: int = 0, seeds_per_cell: int = 2, per_world: int = 1
         for density in (0, 1, 2, 5, 10):
             for sd in range(seeds_per_cell if density else 1):
                 rng = np.random.default_rng([seed, ei, density, sd])
-                world = place_barrels(base, float(density), plan.waypoints, rng) if density else base
+                # the layouts the shipped vectors were recorded on (before the passage margin)
+                world = (place_barrels(base, float(density), plan.waypoints, rng, passage_margin=0.0)
+                         if density else base)
                 stations: list[tuple[int, int]] = []  # (path index of the pose, index the target follows)
                 if density:
                     import shapely

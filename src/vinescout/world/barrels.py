@@ -3,9 +3,10 @@
 Barrels are cylinders of 1 m^2 footprint dropped uniformly at random in the map,
 "without overlapping waypoints and checking that there is always at least one path
 available to reach the next waypoint of the path". Here that is made exact on the same
-rasterized grid the planners use, for a drone of the Crazyflie's width: connectivity is
-checked with every obstacle grown by the drone's half-width, so no "path" squeezes
-through a gap the drone's body cannot pass.
+rasterized grid the planners use, for a drone of the Crazyflie's width flying with some
+room on either side: connectivity is checked with every obstacle grown by the drone's
+half-width plus ``PASSAGE_MARGIN``, so the path that must exist is a passage a drone
+can fly, not a gap its body fits into with a centimetre to spare.
 """
 
 from __future__ import annotations
@@ -26,6 +27,18 @@ from vinescout.world.raster import circle_cells, rasterize, world_grid
 WAYPOINT_CLEARANCE = 0.15
 """Metres between a barrel's footprint and any waypoint. Larger than the diagonal of a
 0.1 m cell (0.1414 m), so a barrel never touches the cell a waypoint lies in."""
+
+PASSAGE_MARGIN = 0.10
+"""Metres of room on each side of the drone's body that the guaranteed path keeps
+(passages at least 2 x (0.065 + 0.10) = 0.33 m wide). Why not 0: the check for the body
+alone let barrels leave a 14 cm slot as an aisle's only way through, 1 cm wider than the
+Crazyflie; a drone that holds its position to a few centimetres and sees the barrels
+through 5.6 deg ToF cones treats such a slot as a wall, and so do the planners' safety
+rings. In Env 3 at 10 %, 20 layouts each (``vinescout reproduce waypoints --envs 3
+--densities 10 --planners WM,known,oracle --seeds 20 [--passage-margin 0]``), WM reached
+51 % of the waypoints on body-only layouts (one collision, one flight given up) and 67 %
+with this margin (none); the oracle 97 % and 99 %. ``passage_margin=0`` gives the
+body-only layouts."""
 
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
@@ -56,12 +69,12 @@ def _is_real(v: Any) -> bool:
 
 
 def _check_options(count: Any, radius: float, height: float, clearance: float, max_attempts: Any,
-                   drone_radius: float) -> None:
+                   drone_radius: float, passage_margin: float = 0.0) -> None:
     """``BarrelPlacementError`` naming the first option that is not a usable value."""
     if count is not None and not (isinstance(count, numbers.Integral) and not isinstance(count, bool) and count >= 0):
         raise BarrelPlacementError(f"count must be an integer >= 0, got {count!r}")
     for name, v, positive in (("radius", radius, True), ("height", height, True), ("clearance", clearance, False),
-                              ("drone_radius", drone_radius, False)):
+                              ("drone_radius", drone_radius, False), ("passage_margin", passage_margin, False)):
         if not (_is_real(v) and math.isfinite(v) and (v > 0 if positive else v >= 0)):
             raise BarrelPlacementError(f"{name} must be a finite number {'> 0' if positive else '>= 0'}, got {v!r}")
     if max_attempts is not None and not (isinstance(max_attempts, numbers.Integral) and max_attempts >= 0):
@@ -81,6 +94,7 @@ def place_barrels(
     radius: float = BARREL_RADIUS,
     height: float = BARREL_HEIGHT,
     drone_radius: float = DRONE_RADIUS,
+    passage_margin: float = PASSAGE_MARGIN,
 ) -> World:
     """``world`` with barrels covering ``percent`` of its area (or exactly ``count`` of them).
 
@@ -94,12 +108,13 @@ def place_barrels(
 
     - it does not overlap the rows, the posts or the barrels placed before it;
     - its footprint stays ``clearance`` metres away from every waypoint;
-    - on the conservative raster (``cell``) of all obstacles grown by ``drone_radius``
-      (the drone's configuration space: rows and posts grown by whole cells, barrels by
-      their radius), every waypoint ``i + 1`` stays reachable from waypoint ``i``; the
-      waypoints' own cells count as free, the field's edge is a wall. A gap narrower
-      than the drone (``2 * drone_radius``) is therefore closed, and so is one a little
-      wider where the cells fall badly; ``drone_radius=0`` checks for a point.
+    - on the conservative raster (``cell``) of all obstacles grown by ``drone_radius +
+      passage_margin`` (the configuration space of a drone with that room on each side:
+      rows and posts grown by whole cells, barrels by their radius), every waypoint
+      ``i + 1`` stays reachable from waypoint ``i``; the waypoints' own cells count as
+      free, the field's edge is a wall. A passage narrower than ``2 * (drone_radius +
+      passage_margin)`` is therefore closed, and so is one a little wider where the cells
+      fall badly; both 0 check for a point.
 
     Reachability: the planners move on the 8-connected grid without corner cutting (a
     diagonal step needs both orthogonal neighbours free). Such a diagonal step can be
@@ -121,16 +136,17 @@ def place_barrels(
     """
     if (percent is None) == (count is None):
         raise BarrelPlacementError("give exactly one of percent or count")
-    _check_options(count, radius, height, clearance, max_attempts, drone_radius)
+    _check_options(count, radius, height, clearance, max_attempts, drone_radius, passage_margin)
+    reach = drone_radius + passage_margin  # the half-width of the passage that must stay open
     n = barrel_count(world, percent) if count is None else int(count)
     wp = _waypoints_xy(waypoints)
     base_world = world.with_barrels(())
     grid = world_grid(base_world, cell)
     body = rasterize(base_world, grid)  # the obstacles themselves (waypoints must be off them)
-    occ = _grown(body, drone_radius, grid.cell)  # where the drone's centre cannot be
+    occ = _grown(body, reach, grid.cell)  # where the passage's centre line cannot be
     wp_cells = _check_waypoints(base_world, grid, body, wp)
     occ[wp_cells[:, 0], wp_cells[:, 1]] = False
-    _check_connected(occ, wp_cells, drone_radius)
+    _check_connected(occ, wp_cells, reach)
     if n == 0:
         return base_world
 
@@ -178,7 +194,7 @@ def place_barrels(
             continue
         if tree is not None and _touches_rows(tree, x, y, radius):
             continue
-        rs, cs, mask = circle_cells(grid, x, y, radius + drone_radius)
+        rs, cs, mask = circle_cells(grid, x, y, radius + reach)
         window = occ[rs, cs]
         new = mask & ~window
         if new.any():
@@ -259,7 +275,7 @@ def _grown(occ: np.ndarray, drone_radius: float, cell: float) -> np.ndarray:
     return grown
 
 
-def _check_connected(occ: np.ndarray, cells: np.ndarray, drone_radius: float) -> None:
+def _check_connected(occ: np.ndarray, cells: np.ndarray, reach: float) -> None:
     """Every waypoint reachable from the previous one on the free cells of ``occ``."""
     if len(cells) < 2:
         return
@@ -269,7 +285,8 @@ def _check_connected(occ: np.ndarray, cells: np.ndarray, drone_radius: float) ->
     if len(bad):
         i = int(bad[0])
         raise BarrelPlacementError(f"waypoint {i + 1} is not reachable from waypoint {i} even without barrels, "
-                                   f"for a drone of radius {drone_radius:g} m")
+                                   f"through a passage {2 * reach:g} m wide (the drone's width plus "
+                                   "passage_margin on each side)")
 
 
 def _touches_rows(tree: shapely.STRtree, x: float, y: float, radius: float) -> bool:
