@@ -47,6 +47,26 @@ def test_synth_and_eval_json_contract(tmp_path, onnx_dir):
             assert im.format == "PNG" and min(im.size) > 100
 
 
+def test_synth_box_sizes_and_counts_follow_the_options(tmp_path):
+    """Small beetles for training a small-object detector: every box within the asked share
+    of the image area (the sprite's box after rotation: a few pixels of rounding), at most
+    --max-objects per image; the config recorded; min above max refused by name."""
+    out = tmp_path / "small"
+    res = runner.invoke(app, ["detect", "synth", "--n", "12", "--seed", "3", "--out", str(out), "--empty", "0",
+                              "--min-box-area", "0.002", "--max-box-area", "0.004", "--max-objects", "6"])
+    assert res.exit_code == 0, res.output
+    coco = json.loads((out / "annotations.json").read_text())
+    area = np.array([a["bbox"][2] * a["bbox"][3] for a in coco["annotations"]]) / (320 * 240)
+    assert len(area) > 12 and area.min() > 0.0015 and area.max() < 0.005
+    per_image = np.bincount([a["image_id"] for a in coco["annotations"]])
+    assert per_image.max() <= 6 and per_image.max() > 3
+    assert coco["info"]["config"]["min_area_frac"] == 0.002 and coco["info"]["config"]["max_objects"] == 6
+    bad = runner.invoke(app, ["detect", "synth", "--n", "2", "--out", str(tmp_path / "bad"),
+                              "--min-box-area", "0.05", "--max-box-area", "0.01"])
+    assert bad.exit_code == 2 and "min_area_frac" in bad.output and "Traceback" not in bad.output
+    assert not (tmp_path / "bad" / "annotations.json").exists()
+
+
 def test_predict_draws_and_names_the_model(tmp_path, onnx_dir, synth_dir):
     img = sorted((synth_dir / "images").glob("*.jpg"))[0]
     model = onnx_dir / "detector_fp32.onnx"

@@ -126,12 +126,23 @@ def synth(
                                                   "instead of scikit-image's samples; needs --photo-backgrounds > 0"),
     empty: float = typer.Option(SynthConfig.empty_prob, "--empty", callback=_number_in(0.0, 1.0),
                                 help="share of the drawn-leaf images with no beetle"),
+    min_box_area: float = typer.Option(SynthConfig.min_area_frac, "--min-box-area",
+                                       callback=_number_in(0.0, 1.0, lo_open=True),
+                                       help="smallest beetle box as a share of the image area (0.01: the "
+                                            "paper's smallest, ~28 px sides at 320x240)"),
+    max_box_area: float = typer.Option(SynthConfig.max_area_frac, "--max-box-area",
+                                       callback=_number_in(0.0, 1.0, lo_open=True),
+                                       help="largest beetle box as a share of the image area; sizes are drawn "
+                                            "log-uniformly between the two"),
+    max_objects: int = typer.Option(SynthConfig.max_objects, "--max-objects", min=1, max=50,
+                                    help="most beetles in one image"),
 ) -> None:
     """Synthetic beetles on vine leaves or real photos (test/demo data, not field images); COCO JSON."""
     from vinescout.detection.synth import generate
 
     cfg = SynthConfig(width=width, height=height, photo_prob=photo_backgrounds, photo_empty_prob=photo_empty,
-                      photo_dir=str(photo_dir) if photo_dir is not None else None, empty_prob=empty)
+                      photo_dir=str(photo_dir) if photo_dir is not None else None, empty_prob=empty,
+                      min_area_frac=min_box_area, max_area_frac=max_box_area, max_objects=max_objects)
     path = generate(n, seed, out, cfg, progress=n >= 200)
     typer.echo(str(path))
 
