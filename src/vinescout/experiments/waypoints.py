@@ -166,23 +166,30 @@ def known_route_m(env: int, density_pct: float, seed: int, passage_margin: float
     return round(known_plan(env, density_pct, seed, passage_margin).length, 2)
 
 
-def oracle_visits(env: int, density_pct: float, seed: int, episode: EpisodeConfig,
-                  passage_margin: float | None = None):
-    """The ``ORACLE`` route of a layout: ``planning.orienteering.most_visits`` over the
-    waypoints' shortest paths on the grid the known flight is planned on (barrels grown by
-    the drone's half-width), within ``battery_s`` at ``cruise_speed``, from the first
-    waypoint. Returns (``Visits``, number of waypoints)."""
+def oracle_distances(env: int, density_pct: float, seed: int, passage_margin: float | None = None) -> np.ndarray:
+    """Shortest path lengths (m) between a layout's waypoints on the grid the known flight
+    is planned on (barrels grown by the drone's half-width): what the ``ORACLE`` orders."""
     from vinescout.planning.coverage import flight_occupancy
-    from vinescout.planning.orienteering import grid_distances, most_visits
+    from vinescout.planning.orienteering import grid_distances
     from vinescout.world.raster import world_grid
 
     sc = _scenario(env, density_pct, seed, passage_margin)
     grid = world_grid(sc.world)
     xy = sc.plan.waypoints[:, :2]
     blocked = flight_occupancy(sc.world, grid, xy, known_barrels=True)
-    d = grid_distances(blocked, grid.cell, grid.to_cell(xy))
+    return grid_distances(blocked, grid.cell, grid.to_cell(xy))
+
+
+def oracle_visits(env: int, density_pct: float, seed: int, episode: EpisodeConfig,
+                  passage_margin: float | None = None, time_limit_s: float = ORACLE_TIME_LIMIT_S):
+    """The ``ORACLE`` route of a layout: ``planning.orienteering.most_visits`` over
+    ``oracle_distances``, within ``battery_s`` at ``cruise_speed``, from the first
+    waypoint. Returns (``Visits``, number of waypoints)."""
+    from vinescout.planning.orienteering import most_visits
+
+    d = oracle_distances(env, density_pct, seed, passage_margin)
     budget = episode.battery_s * episode.cruise_speed
-    return most_visits(d, budget, 0, time_limit_s=ORACLE_TIME_LIMIT_S), len(xy)
+    return most_visits(d, budget, 0, time_limit_s=time_limit_s), len(d)
 
 
 def _oracle_metrics(task: dict, episode: EpisodeConfig) -> dict:
