@@ -365,8 +365,9 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None, worke
         latest = latest_rows(results.rows)
         foreign = {r["config_hash"] for r in latest.values() if r["config_hash"] != chash}
         if foreign:
-            raise SweepError(f"{results.path} holds episodes of another episode configuration "
-                             f"(hash {sorted(foreign)} != {chash}); use another --out")
+            raise SweepError(f"{results.path} holds episodes of another episode configuration (the episode "
+                             f"settings or the layouts' --passage-margin; hash {sorted(foreign)} != {chash}); "
+                             "use another --out")
         tasks = spec.tasks()
         done = {k for k, r in latest.items() if not r["error"]}
         todo = [t for t in tasks if task_key(t) not in done]
