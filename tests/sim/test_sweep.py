@@ -252,3 +252,12 @@ def test_the_layout_rule_is_part_of_the_results_file_identity(tmp_path):
         run_sweep(_small(densities=(0.0,), planners=("B",)), tmp_path, workers=1, progress=False)
     with pytest.raises(SweepError, match="passage_margin"):
         SweepSpec(passage_margin=-0.1)
+
+
+def test_the_layout_rule_reaches_the_episodes(tmp_path):
+    """The rule is the one the sweep's layouts are placed with: Env 2 at 10 %, seed 0, has
+    another layout under each rule, and the known flight's route length says so."""
+    spec = dict(envs=(2,), densities=(10.0,), planners=("known",), seeds=1)
+    body = run_sweep(SweepSpec(**spec, passage_margin=0.0), tmp_path / "body", workers=1, progress=False).rows
+    wide = run_sweep(SweepSpec(**spec), tmp_path / "wide", workers=1, progress=False).rows
+    assert float(body[0]["known_route_m"]) != float(wide[0]["known_route_m"])
