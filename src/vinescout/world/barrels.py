@@ -31,8 +31,8 @@ WAYPOINT_CLEARANCE = 0.15
 PASSAGE_MARGIN = 0.10
 """Metres of room on each side of the drone's body that the guaranteed path keeps
 (passages at least 2 x (0.065 + 0.10) = 0.33 m wide). Why not 0: the check for the body
-alone let barrels leave a 14 cm slot as an aisle's only way through, 1 cm wider than the
-Crazyflie; a drone that holds its position to a few centimetres and sees the barrels
+alone lets a barrel leave a slot barely wider than the Crazyflie's 13 cm as an aisle's
+only way through; a drone that holds its position to a few centimetres and sees the barrels
 through 5.6 deg ToF cones treats such a slot as a wall, and so do the planners' safety
 rings. In Env 3 at 10 %, 20 layouts each (``vinescout reproduce waypoints --envs 3
 --densities 10 --planners WM,known,oracle --seeds 20 [--passage-margin 0]``), WM reached
