@@ -163,3 +163,16 @@ def test_one_vehicle_without_capacity_is_solve_tour():
 def test_fleet_bad_inputs(kw, needle):
     with pytest.raises(ValueError, match=needle):
         solve_fleet(np.ones((3, 3)) - np.eye(3), **kw)
+
+
+def test_greedy_descent_gives_the_same_tour_every_time_and_bad_names_are_refused():
+    """A simulation that solves tours in its loop needs the same tour for the same matrix,
+    whatever the machine's load: greedy descent stops at its first local optimum."""
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(0, 100, (40, 2))
+    d = np.hypot(*(pts[:, None] - pts[None]).transpose(2, 0, 1))
+    a = solve_tour(d, 0, time_limit_s=5.0, metaheuristic="GREEDY_DESCENT")
+    b = solve_tour(d, 0, time_limit_s=5.0, metaheuristic="GREEDY_DESCENT")
+    assert a == b and sorted(a) == list(range(40)) and a[0] == 0
+    with pytest.raises(ValueError, match="metaheuristic"):
+        solve_tour(d, 0, metaheuristic="TABU")

@@ -347,7 +347,7 @@ def fly(
     world: Optional[Path] = typer.Option(None, "--world", help="Fly this GeoJSON field instead of a preset."),
     barrels: Optional[float] = _float(None, help="Area covered by random barrels, in % (default 5 for a "
                                       "preset, 0 for --world)."),
-    planner: str = typer.Option("W", help="B, R, W, S, reactive, WM (or any registered planner)."),
+    planner: str = typer.Option("W", help="B, R, W, S, reactive, WM, WMO (or any registered planner)."),
     backend: str = typer.Option("kinematic", help="kinematic or mujoco."),
     seed: int = typer.Option(0, help="Seed of the barrels, the sensor noise and the planner."),
     battery_s: float = _float(360.0, "--battery-s", help="Flight time before the battery ends [s]."),

@@ -5,6 +5,8 @@ drone has not measured."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -178,3 +180,43 @@ def test_the_base_station_opens_a_gap_the_grown_map_closes():
         wm.memory.visit(np.array([x, 1.42]))
     res = wm._global_replan(obs, None)
     assert res.kind == "global_replan"
+
+
+def test_wmo_reorders_round_a_closed_aisle_and_reaches_more_than_wm():
+    """Env 3 at 10 %, seed 17: an aisle closes and WM goes round to the waypoint past it;
+    WMO's base station takes a shorter order of the waypoints left (at least 20 m shorter
+    on its map), reaches waypoints out of the plan's order, and more of them in the
+    battery. The same seed gives the same flight (the order is solved deterministically)."""
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+
+    sc = build_scenario(ScenarioConfig("env3", 10.0, 17))
+    wm = run_episode(sc.world, sc.plan, "WM", seed=17)
+    wmo = run_episode(sc.world, sc.plan, "WMO", seed=17)
+    assert wmo.waypoints_reached >= wm.waypoints_reached + 10
+    assert not wmo.collided and not wm.collided
+    reorders = [e for e in wmo.events if e.kind == "replan" and "reordered" in e.info]
+    assert reorders
+    order = [e.info["index"] for e in wmo.events if e.kind == "waypoint"]
+    assert order != sorted(order)  # visited out of the plan's order
+    again = run_episode(sc.world, sc.plan, "WMO", seed=17)
+    assert np.array_equal(again.reached_t, wmo.reached_t, equal_nan=True)
+
+
+def test_wmo_aims_past_reached_waypoints_but_not_past_all_before_a_far_one():
+    """WMO scores any waypoint whenever reached, so a leg that crosses a waypoint far ahead
+    in its order says nothing of those before it: the target stays; one within the
+    episode's window ahead moves it on, as the in-order rule does."""
+    from vinescout.sim.planners.memory_order import OrderingMemoryPlanner
+
+    p = OrderingMemoryPlanner()
+    p.order = np.array([3, 0, 1, 2, 4, 5, 6, 7, 8, 9])
+    p.cursor = 0
+    obs = Observation(0.0, Pose(0, 0, 1, 0), None, 0, np.zeros(10, dtype=bool), np.zeros((1, 4)), 0.0, False)
+    reached = np.zeros(10, dtype=bool)
+    reached[3] = True  # the first in the flown order
+    assert p._in_order(dataclasses.replace(obs, reached=reached)).next_waypoint == 1
+    reached[9] = True  # far ahead in the flown order (position 9)
+    out = p._in_order(dataclasses.replace(obs, reached=reached))
+    assert out.next_waypoint == 1 and out.reached[9] and out.reached[0]
+    reached[2] = True  # position 3, within the window after the target: 0 and 1 are missed
+    assert p._in_order(dataclasses.replace(obs, reached=reached)).next_waypoint == 4

@@ -48,7 +48,7 @@ separates what the layout allows from what a planner and the flight make of it."
 ORACLE_TIME_LIMIT_S = 5.0
 """OR-Tools' search time per oracle route (guided local search spends all of it)."""
 PSEUDO_PLANNERS: tuple[str, ...] = (KNOWN, ORACLE)
-DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM", KNOWN, ORACLE)
+DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM", "WMO", KNOWN, ORACLE)
 
 COLUMNS: tuple[str, ...] = (
     "env", "density_pct", "planner", "seed", "backend", "barrels", "waypoints_total", "waypoints_reached",

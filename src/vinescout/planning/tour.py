@@ -29,6 +29,11 @@ COST_SCALE = 100.0
 """Integer costs per metre: centimetres."""
 MAX_COST = 2**53 / 8
 """Largest scaled arc cost accepted (a sum of up to 2000 of them stays exact in int64)."""
+METAHEURISTICS = ("GUIDED_LOCAL_SEARCH", "GREEDY_DESCENT")
+"""Guided local search improves until the time limit (the default: best tours, but what it
+finds depends on the machine's load); greedy descent stops at the first local optimum,
+so the same matrix always gives the same tour (a simulation that solves tours in the
+loop needs that)."""
 FIRST_SOLUTIONS = ("PATH_CHEAPEST_ARC", "SAVINGS", "CHRISTOFIDES", "PARALLEL_CHEAPEST_INSERTION",
                    "LOCAL_CHEAPEST_INSERTION", "GLOBAL_CHEAPEST_ARC", "AUTOMATIC")
 
@@ -41,12 +46,14 @@ def solve_tour(
     first_solution: str = "PATH_CHEAPEST_ARC",
     exact_max_nodes: int = EXACT_MAX_NODES,
     max_nodes: int = MAX_NODES,
+    metaheuristic: str = "GUIDED_LOCAL_SEARCH",
 ) -> list[int]:
     """The shortest closed tour from ``depot`` through every node, as node indices.
 
     The list starts at ``depot`` and holds each node once; the return to the depot is
     implied. Exact (Held-Karp) for up to ``exact_max_nodes`` nodes, else OR-Tools with
-    ``first_solution`` and guided local search for ``time_limit_s`` seconds. The matrix
+    ``first_solution`` and guided local search for ``time_limit_s`` seconds (or greedy
+    descent, deterministic, with ``time_limit_s`` as a cap: ``METAHEURISTICS``). The matrix
     may be asymmetric (entry [i, j] is the cost of driving from i to j).
     """
     d = _check_matrix(distance_matrix, depot, max_nodes)
@@ -54,12 +61,15 @@ def solve_tour(
     if not (isinstance(time_limit_s, (int, float)) and math.isfinite(time_limit_s) and time_limit_s > 0):
         raise ValueError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
     _check_strategy(first_solution)
+    if metaheuristic not in METAHEURISTICS:
+        raise ValueError(f"metaheuristic must be one of {', '.join(METAHEURISTICS)}, got {metaheuristic!r}")
     n = len(d)
     if n <= 2:
         return [depot] + [i for i in range(n) if i != depot]
     if n <= exact_max_nodes:
         return held_karp(d, depot)
-    return _ortools_routes(d, depot, vehicles=1, time_limit_s=time_limit_s, first_solution=first_solution)[0]
+    return _ortools_routes(d, depot, vehicles=1, time_limit_s=time_limit_s, first_solution=first_solution,
+                           metaheuristic=metaheuristic)[0]
 
 
 def tour_length(distance_matrix: np.ndarray, tour: list[int] | tuple[int, ...]) -> float:
@@ -254,6 +264,7 @@ def _ortools_routes(
     capacity: float | None = None,
     refills: int = 0,
     span_weight: float = 0.0,
+    metaheuristic: str = "GUIDED_LOCAL_SEARCH",
 ) -> list[list[int]]:
     """Solve with OR-Tools routing; nodes n.. n+refills-1 are optional copies of the depot."""
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
@@ -282,7 +293,7 @@ def _ortools_routes(
                 load.SlackVar(manager.NodeToIndex(i)).SetValue(0)  # only refills reset the load
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, first_solution)
-    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    params.local_search_metaheuristic = getattr(routing_enums_pb2.LocalSearchMetaheuristic, metaheuristic)
     params.time_limit.FromMilliseconds(max(1, int(round(time_limit_s * 1000))))
     solution = routing.SolveWithParameters(params)
     if solution is None:

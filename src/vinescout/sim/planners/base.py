@@ -108,7 +108,7 @@ class Planner(Protocol):
 
 
 PLANNERS = Registry("planner", tuple(f"vinescout.sim.planners.{m}" for m in
-                                     ("blind", "random_walk", "local_astar", "memory", "reactive")))
+                                     ("blind", "random_walk", "local_astar", "memory", "memory_order", "reactive")))
 
 
 def register_planner(name: str):
