@@ -66,6 +66,12 @@ class SweepError(VinescoutError):
     """A sweep that cannot run as asked (bad option, foreign results file, ...)."""
 
 
+def _default_passage_margin() -> float:
+    from vinescout.world.barrels import PASSAGE_MARGIN
+
+    return PASSAGE_MARGIN
+
+
 @dataclass(frozen=True)
 class SweepSpec:
     """What to run. ``seeds`` is a count: seeds 0 .. seeds - 1."""
@@ -76,7 +82,7 @@ class SweepSpec:
     seeds: int = 5
     backend: str = "kinematic"
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
-    passage_margin: float = field(default_factory=lambda: _default_passage_margin())
+    passage_margin: float = field(default_factory=_default_passage_margin)
     """The layouts' passage rule (``world.barrels.PASSAGE_MARGIN``): part of the config hash."""
 
     def __post_init__(self) -> None:
@@ -118,12 +124,6 @@ class SweepSpec:
         blob = json.dumps({"episode": asdict(self.episode), "passage_margin": float(self.passage_margin)},
                           sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
-
-
-def _default_passage_margin() -> float:
-    from vinescout.world.barrels import PASSAGE_MARGIN
-
-    return PASSAGE_MARGIN
 
 
 def _margin(task: dict) -> float:

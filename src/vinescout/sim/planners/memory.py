@@ -307,20 +307,24 @@ class MemoryPlanner(LocalAStarPlanner):
         return PlanResult(PlanStatus.NEW, route, kind="recovery_step", info={"length": round(float(free_len), 3)},
                           local_map=lm)
 
+    def _base_station_obstacles(self, grow: int) -> np.ndarray:
+        """What the base station plans around: the static map and every measured obstacle,
+        grown by ``grow`` cells, never over cells the drone has already flown through."""
+        measured = self.static | self.memory.obstacle_mask()
+        return (measured | safety_ring(measured, grow)) & ~(self.memory.flown & ~self.static)
+
     def _global_replan(self, obs: Observation, lm: LocalMap) -> PlanResult:
         """A* on the world grid: static map + measured obstacles, W costs."""
         mem = self.memory
-        measured = self.static | mem.obstacle_mask()
         src = tuple(int(v) for v in mem.grid.to_cell(obs.pose.xy))
         wps = self.mission.waypoints
         dst = tuple(int(v) for v in mem.grid.to_cell(wps[min(obs.next_waypoint, len(wps) - 1), :2]))
         self.global_tries += 1
         # for the drone's 13 cm, not for a point: first with every obstacle grown by a cell
         # (gaps under ~0.3 m closed, the way round goes where the drone surely fits), then,
-        # if that closes every way, as measured; never over cells already flown through
-        passed = mem.flown & ~self.static
+        # if that closes every way, as measured
         for grow in (1, 0):
-            obstacle = (measured | safety_ring(measured, grow)) & ~passed
+            obstacle = self._base_station_obstacles(grow)
             res = astar(self._global_costs(obstacle, (src, dst)), src, dst)
             if res.path is not None:
                 break

@@ -30,7 +30,6 @@ import dataclasses
 import numpy as np
 
 from vinescout.geometry import arc_lengths, lookahead_yaw
-from vinescout.grid import safety_ring
 from vinescout.planning.astar import astar
 from vinescout.planning.orienteering import grid_distances
 from vinescout.planning.tour import solve_tour
@@ -88,7 +87,6 @@ class OrderingMemoryPlanner(MemoryPlanner):
         obs = self._in_order(obs)
         if obs.next_waypoint >= len(self.order):
             return KEEP  # every waypoint of the order passed; the episode ends on its own rules
-        self._reached = obs.reached
         return super().update(obs)
 
     def _skip(self, obs: Observation, lm, episode_next: int) -> PlanResult:
@@ -107,23 +105,17 @@ class OrderingMemoryPlanner(MemoryPlanner):
             return res
         return super()._global_replan(obs, lm)
 
-    def _known_obstacles(self) -> np.ndarray:
-        mem = self.memory
-        measured = self.static | mem.obstacle_mask()
-        grown = measured | safety_ring(measured, 1)
-        return grown & ~(mem.flown & ~self.static)
-
     def _reorder(self, obs: Observation) -> PlanResult | None:
         """Order the waypoints left as an open tour from the drone and plan through them;
         None when nothing is left to order (WM's own replan then)."""
-        reached = self._reached
+        reached = obs.reached  # in the flown order (``update`` made ``obs`` so)
         left = np.flatnonzero(~reached)  # positions in the flown order, missed ones included
         if len(left) < 2:
             return None
         mem = self.memory
         wps = self.plan_mission.waypoints[self.order[left], :2]
         cells = mem.grid.to_cell(np.vstack([obs.pose.xy[None], wps]))
-        blocked = self._known_obstacles()
+        blocked = self._base_station_obstacles(1)
         blocked[cells[:, 0], cells[:, 1]] = False  # the drone's and the waypoints' own cells
         d = grid_distances(blocked, mem.grid.cell, cells)
         d = np.where(np.isfinite(d), d, UNREACHABLE_M)
@@ -137,14 +129,13 @@ class OrderingMemoryPlanner(MemoryPlanner):
         seq = [k - 1 for k in tour if 0 < k < n]  # indices into ``left``
         if _length(d, seq) > _length(d, range(len(left))) - self.reorder_gain_m:
             return None  # not clearly shorter than the order flown: WM's own replan
+        k0 = len(reached) - len(left)  # the reached ones keep the front of the order
         new_order = np.concatenate([self.order[np.flatnonzero(reached)], self.order[left[seq]]])
-        path, index = self._path_through(obs, self.plan_mission.waypoints[new_order[len(new_order) - len(seq):], :2],
-                                         blocked)
+        path, index = self._path_through(obs, self.plan_mission.waypoints[new_order[k0:], :2], blocked)
         if path is None:
             return None
         self.order = new_order
         self.reorders += 1
-        k0 = len(new_order) - len(seq)
         self.cursor = k0
         wi = np.concatenate([np.zeros(k0, dtype=np.int64), index])
         self.mission = dataclasses.replace(self.plan_mission, global_path=path,
