@@ -222,3 +222,42 @@ def test_empty_negatives_switch_reaches_the_loss(tmp_path):
         losses[on] = float(next(csv.DictReader((tmp_path / f"run_{on}" / "log.csv").open()))["classification"])
         assert json.loads((tmp_path / f"run_{on}" / "config.json").read_text())["config"]["empty_negatives"] is on
     assert losses[True] > losses[False]
+
+
+def test_anchor_scales_are_trained_recorded_and_resumed(synth_dir, tmp_path):
+    import json
+
+    from vinescout.detection.errors import ModelError
+    from vinescout.detection.model import anchor_scales
+    from vinescout.detection.postprocess import ANCHOR_PRESETS, STANDARD_SCALES
+    from vinescout.detection.train import load_trained
+
+    small = ANCHOR_PRESETS["small"]
+    cfg = _cfg(synth_dir, tmp_path / "run", 1)
+    cfg.anchor_scales = "small"
+    train(cfg, progress=False)
+    assert tuple(torch.load(tmp_path / "run" / "model.pt", weights_only=True)["anchor_scales"]) == small
+    assert tuple(json.loads((tmp_path / "run" / "config.json").read_text())["config"]["anchor_scales"]) == small
+    for name in ("model.pt", "last.pt"):
+        assert anchor_scales(load_trained(tmp_path / "run" / name)[0]) == small
+    again = _cfg(synth_dir, tmp_path / "run", 2)  # anchor scales left at the standard ones
+    with pytest.raises(ModelError, match=r"last.pt: trained with anchor scales \[0.05, .*asks for \[0.2, "):
+        train(again, resume=True, progress=False)
+    again.anchor_scales = list(small)
+    train(again, resume=True, progress=False)
+    assert torch.load(tmp_path / "run" / "last.pt", weights_only=True)["epoch"] == 2
+    old = torch.load(tmp_path / "run" / "model.pt", weights_only=True)
+    del old["anchor_scales"]
+    torch.save(old, tmp_path / "old.pt")  # a model.pt from before the scales were recorded
+    assert anchor_scales(load_trained(tmp_path / "old.pt")[0]) == STANDARD_SCALES
+
+
+def test_cli_refuses_unknown_anchor_scales(synth_dir, tmp_path):
+    from typer.testing import CliRunner
+
+    from vinescout.cli import app
+
+    r = CliRunner().invoke(app, ["detect", "train", "--data", str(synth_dir), "--out", str(tmp_path / "run"),
+                                 "--anchors", "tiny"])
+    assert r.exit_code == 2 and "anchor scales 'tiny' is neither a preset (standard, small)" in r.output
+    assert not (tmp_path / "run").exists()

@@ -169,6 +169,9 @@ def train(
     empty_negatives: bool = typer.Option(True, "--empty-negatives/--no-empty-negatives",
                                          help="beetle-free images train the background (off: torchvision's SSD loss, "
                                               "which ignores them)"),
+    anchors: Optional[str] = typer.Option(None, "--anchors", help="default-box scales: standard (SSDLite's, smallest "
+                                          "box 64x48 px), small (16x12 px, for small beetles) or 7 numbers "
+                                          "separated by commas"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Train the detector; checkpoint each epoch, CSV log, --resume after an interruption."""
@@ -179,7 +182,7 @@ def train(
                       seed=seed, device=device, threads=threads, pretrained=str(pretrained) if pretrained else None,
                       init=str(init) if init else None, val_every=val_every,
                       max_steps_per_epoch=max_steps_per_epoch, skip_invalid=skip_invalid,
-                      empty_negatives=empty_negatives)
+                      empty_negatives=empty_negatives, anchor_scales=anchors)
     res = run_train(cfg, resume=resume, progress=progress)
     typer.echo(json.dumps(res["final"]))
 

@@ -54,7 +54,7 @@ def export_onnx(model, path: str | Path, classes: Sequence[str] = CLASSES, input
     import onnx
     import torch
 
-    from vinescout.detection.model import RawSSD
+    from vinescout.detection.model import RawSSD, anchor_scales
 
     raw = RawSSD(model).eval()
     w, h = input_wh
@@ -67,7 +67,7 @@ def export_onnx(model, path: str | Path, classes: Sequence[str] = CLASSES, input
     from vinescout.detection.graph_rewrite import fold_input_scale
 
     fold_input_scale(m)  # exact: the normalisation's "/ std" lives in the first conv's weights
-    set_metadata(m, classes, input_wh, "fp32")
+    set_metadata(m, classes, input_wh, "fp32", anchor_scales=anchor_scales(model))
     return _save_onnx(m, Path(path))
 
 
@@ -79,7 +79,7 @@ def convert_fp16(src: str | Path, dst: str | Path) -> Path:
     with warnings.catch_warnings():  # "number truncated to 1e-07" for tiny weights: expected in fp16
         warnings.simplefilter("ignore")
         m16 = float16.convert_float_to_float16(m, keep_io_types=True)
-    set_metadata(m16, spec.classes, spec.input_wh, "fp16")
+    set_metadata(m16, spec.classes, spec.input_wh, "fp16", anchor_scales=spec.anchor_scales)
     return _save_onnx(m16, Path(dst))
 
 
@@ -183,7 +183,8 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
                         calibrate_method={"minmax": CalibrationMethod.MinMax, "entropy": CalibrationMethod.Entropy,
                                           "percentile": CalibrationMethod.Percentile}[calibrate_method])
         q = onnx.load(str(out))
-    set_metadata(q, spec.classes, wh, "int8", float_stem_blocks=str(int(float_stem_blocks)))
+    set_metadata(q, spec.classes, wh, "int8", anchor_scales=spec.anchor_scales,
+                 float_stem_blocks=str(int(float_stem_blocks)))
     return _save_onnx(q, Path(dst))
 
 

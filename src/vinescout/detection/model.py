@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
+from typing import Sequence
 
 import torch
 from torch import nn
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
 from vinescout.detection.errors import ModelError
+from vinescout.detection.model_format import check_anchor_scales
+from vinescout.detection.postprocess import ASPECT_RATIOS, NUM_MAPS, STANDARD_SCALES
 
 COCO_NUM_CLASSES = 91  # torchvision's COCO label space, background included
 
@@ -22,12 +25,16 @@ def build_model(
     num_classes: int = len(CLASSES),
     input_wh: tuple[int, int] = INPUT_WH,
     pretrained: str | Path | None = None,
+    anchor_scales: Sequence[float] | str = STANDARD_SCALES,
 ) -> nn.Module:
     """Build the detector for ``num_classes`` insect classes (+ background).
 
     ``pretrained``: a local torchvision SSDLite COCO checkpoint; its backbone and box
     regression head are kept and the class head is re-initialised for our classes.
-    Nothing is ever downloaded.
+    Nothing is ever downloaded. ``anchor_scales``: the default boxes' scales
+    (:mod:`vinescout.detection.postprocess`); they change no weight's shape, so any
+    checkpoint loads under any scales (its box regressions are then relative to anchors it
+    was not trained with, until fine-tuned).
     """
     from torchvision.models.detection import ssdlite320_mobilenet_v3_large
 
@@ -44,6 +51,7 @@ def build_model(
         if num_classes + 1 != COCO_NUM_CLASSES:
             _reset_class_head(model, num_classes + 1, input_wh)
     set_input_size(model, input_wh)
+    set_anchor_scales(model, anchor_scales)
     from vinescout.detection.loss import VinescoutSSD
 
     model.__class__ = VinescoutSSD  # same modules and weights; only the training loss differs
@@ -56,6 +64,19 @@ def set_input_size(model: nn.Module, input_wh: tuple[int, int]) -> None:
     model.transform.fixed_size = (w, h)
     model.transform.min_size = (min(w, h),)
     model.transform.max_size = max(w, h)
+
+
+def set_anchor_scales(model: nn.Module, scales: Sequence[float] | str) -> None:
+    """Give the model default boxes of these scales, or of a preset's (same count per cell, so the heads fit)."""
+    from torchvision.models.detection.anchor_utils import DefaultBoxGenerator
+
+    scales = check_anchor_scales(scales if isinstance(scales, str) else list(scales), "anchor scales")
+    model.anchor_generator = DefaultBoxGenerator([list(ASPECT_RATIOS)] * NUM_MAPS, scales=list(scales))
+
+
+def anchor_scales(model: nn.Module) -> tuple[float, ...]:
+    """The default boxes' scales a (torchvision SSD) model uses."""
+    return tuple(float(v) for v in model.anchor_generator.scales)
 
 
 def load_torch_file(path: str | Path, map_location: str = "cpu") -> object:

@@ -3,8 +3,10 @@
 
 The graph takes ``image``, float32 (1, 3, H, W) RGB in [0, 1], and returns
 ``bbox_regression`` (1, A, 4) and ``cls_logits`` (1, A, C + 1). Its metadata holds
-``format``, ``classes`` (a JSON list of names), ``input_wh`` (a JSON ``[W, H]``) and
-``precision``. A file's claims are checked against the limits below: a tiny file whose
+``format``, ``classes`` (a JSON list of names), ``input_wh`` (a JSON ``[W, H]``),
+``precision`` and ``anchor_scales`` (a JSON list of the default boxes' scales,
+:mod:`vinescout.detection.postprocess`; a file without it, as written before the key
+existed, has SSDLite's standard scales). A file's claims are checked against the limits below: a tiny file whose
 metadata claims a 100000 x 100000 input would otherwise make the runtime allocate
 anchors and buffers for it.
 """
@@ -18,6 +20,7 @@ from pathlib import Path
 from typing import Sequence
 
 from vinescout.detection.errors import ModelError
+from vinescout.detection.postprocess import ANCHOR_PRESETS, NUM_MAPS, STANDARD_SCALES
 
 FORMAT_TAG = "vinescout-ssdlite-raw/1"
 INPUT_NAME = "image"
@@ -42,6 +45,7 @@ class ModelSpec:
     input_wh: tuple[int, int]
     precision: str
     metadata: dict[str, str]
+    anchor_scales: tuple[float, ...] = STANDARD_SCALES
 
 
 def check_input_wh(value: object, where: str) -> tuple[int, int]:
@@ -66,6 +70,31 @@ def check_classes(value: object, where: str) -> tuple[str, ...]:
     if len(set(value)) != len(value):
         raise ModelError(f"{where}: classes has repeated names: {sorted({c for c in value if value.count(c) > 1})}")
     return tuple(value)
+
+
+MIN_ANCHOR_SCALE = 0.01
+"""Smallest anchor scale accepted (3 x 2 px at 320 x 240; smaller would be a typo)."""
+
+
+def check_anchor_scales(value: object, where: str) -> tuple[float, ...]:
+    """A preset name or ``NUM_MAPS + 1`` increasing numbers in [MIN_ANCHOR_SCALE, 1], else :class:`ModelError`."""
+    if isinstance(value, str):  # a preset, or numbers separated by commas (as typed on a command line)
+        if value.strip() in ANCHOR_PRESETS:
+            return ANCHOR_PRESETS[value.strip()]
+        try:
+            value = [float(v) for v in value.split(",")]
+        except ValueError:
+            raise ModelError(f"{where}: anchor scales {value[:80]!r} is neither a preset ({', '.join(ANCHOR_PRESETS)}) "
+                             f"nor {NUM_MAPS + 1} numbers separated by commas") from None
+    if (not isinstance(value, (list, tuple)) or len(value) != NUM_MAPS + 1
+            or not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in value)):
+        raise ModelError(f"{where}: anchor_scales must be {NUM_MAPS + 1} numbers (one per feature map, then the "
+                         f"last map's upper scale) or a preset ({', '.join(ANCHOR_PRESETS)}), got {str(value)[:80]}")
+    scales = tuple(float(v) for v in value)
+    if not all(MIN_ANCHOR_SCALE <= v <= 1.0 for v in scales) or any(b <= a for a, b in zip(scales, scales[1:])):
+        raise ModelError(f"{where}: anchor_scales must increase strictly, each in [{MIN_ANCHOR_SCALE}, 1] "
+                         f"(shares of the input's sides), got {list(scales)}")
+    return scales
 
 
 def _json_field(meta: dict[str, str], key: str, where: str) -> object:
@@ -143,17 +172,21 @@ def read_spec(proto, where: str | Path) -> ModelSpec:
     precision = meta.get("precision")
     if precision not in PRECISIONS:
         raise ModelError(f"{where}: metadata precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-    spec = ModelSpec(classes, input_wh, precision, meta)
+    scales = (check_anchor_scales(_json_field(meta, "anchor_scales", where), f"{where}: metadata")
+              if "anchor_scales" in meta else STANDARD_SCALES)
+    spec = ModelSpec(classes, input_wh, precision, meta, scales)
     _check_shapes(proto, spec, where)
     return spec
 
 
-def set_metadata(model, classes: Sequence[str], input_wh: tuple[int, int], precision: str, **extra: str) -> None:
+def set_metadata(model, classes: Sequence[str], input_wh: tuple[int, int], precision: str,
+                 anchor_scales: Sequence[float] = STANDARD_SCALES, **extra: str) -> None:
     """Write the contract's metadata into an ONNX model (checked like a reader would)."""
     where = "export"
     meta = {"format": FORMAT_TAG, "classes": json.dumps(list(check_classes(list(classes), where))),
             "input_wh": json.dumps(list(check_input_wh([int(v) for v in input_wh], where))),
-            "precision": precision, **extra}
+            "precision": precision,
+            "anchor_scales": json.dumps(list(check_anchor_scales(list(anchor_scales), where))), **extra}
     if precision not in PRECISIONS:
         raise ModelError(f"{where}: precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     del model.metadata_props[:]

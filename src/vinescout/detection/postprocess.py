@@ -3,19 +3,41 @@
 This is the part of SSDLite that stays outside the exported network (the paper's
 deployment tool could not run NMS), so the runtime needs no torch. It reproduces
 torchvision's SSD post-processing: default boxes of ``DefaultBoxGenerator([[2, 3]] * 6,
-min_ratio=0.2, max_ratio=0.95)``, box-coder weights (10, 10, 5, 5), clipping, softmax
-scores, per-class score threshold and top-k, class-wise NMS at IoU 0.55, 300 detections.
+scales=...)`` (SSDLite's own ``min_ratio=0.2, max_ratio=0.95`` unless a model says
+otherwise), box-coder weights (10, 10, 5, 5), clipping, softmax scores, per-class score
+threshold and top-k, class-wise NMS at IoU 0.55, 300 detections.
+
+Anchor scales. Scale ``s_k`` of feature map ``k`` is a default box's side as a share of
+the input's width and height (``s_k * W`` by ``s_k * H`` before the aspect ratios), and
+``sqrt(s_k * s_{k+1})`` the map's second square box; so ``NUM_MAPS + 1`` numbers. SSDLite's
+own scales make the smallest box 64 x 48 px at 320 x 240: a beetle much smaller than that
+matches no default box well, and training on small boxes alone does not teach the model to
+find it. ``ANCHOR_PRESETS["small"]`` starts at 16 x 12 px.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
 BOX_WEIGHTS = (10.0, 10.0, 5.0, 5.0)
 BBOX_XFORM_CLIP = math.log(1000.0 / 16)
+
+
+NUM_MAPS = 6
+"""SSDLite's feature maps (strides 16, 32, then four stride-2 extra blocks)."""
+ASPECT_RATIOS = (2, 3)
+STANDARD_SCALES: tuple[float, ...] = tuple(0.2 + (0.95 - 0.2) * k / (NUM_MAPS - 1) for k in range(NUM_MAPS)) + (1.0,)
+"""torchvision SSDLite's scales (``min_ratio=0.2, max_ratio=0.95``, computed as it does, bit for bit)."""
+ANCHOR_PRESETS: dict[str, tuple[float, ...]] = {
+    "standard": STANDARD_SCALES,
+    "small": (0.05, 0.1, 0.2, 0.35, 0.55, 0.8, 1.0),
+}
+"""Named anchor scales: ``standard`` (SSDLite's, the shipped model's), ``small`` (smallest
+default box 16 x 12 px at 320 x 240, for beetles of 10-30 px)."""
 
 
 @dataclass(frozen=True)
@@ -39,14 +61,16 @@ def feature_map_sizes(input_hw: tuple[int, int], num_maps: int = 6) -> list[tupl
     return sizes
 
 
-def default_boxes(input_hw: tuple[int, int], aspect_ratios: tuple[float, ...] = (2.0, 3.0), num_maps: int = 6,
-                  min_ratio: float = 0.2, max_ratio: float = 0.95) -> np.ndarray:
+def default_boxes(input_hw: tuple[int, int], scales: Sequence[float] = STANDARD_SCALES,
+                  aspect_ratios: tuple[int, ...] = ASPECT_RATIOS) -> np.ndarray:
     """All anchors as (A, 4) xyxy pixels, in the order the head emits its predictions
-    (map by map; per cell, the anchor shapes)."""
+    (map by map; per cell, the anchor shapes). ``scales``: ``NUM_MAPS + 1`` shares of the input."""
     h, w = input_hw
-    scales = [min_ratio + (max_ratio - min_ratio) * k / (num_maps - 1) for k in range(num_maps)] + [1.0]
+    if len(scales) != NUM_MAPS + 1:
+        raise ValueError(f"anchor scales: expected {NUM_MAPS + 1} numbers (one per feature map and the last one), "
+                         f"got {len(scales)}")
     out = []
-    for k, (fh, fw) in enumerate(feature_map_sizes(input_hw, num_maps)):
+    for k, (fh, fw) in enumerate(feature_map_sizes(input_hw, NUM_MAPS)):
         s, s_next = scales[k], scales[k + 1]
         shapes = [(s, s), (math.sqrt(s * s_next),) * 2]
         for ar in aspect_ratios:

@@ -125,7 +125,8 @@ class Detector:
         self.is_demo = is_demo_model(path)
         self.session = _session(proto, path, threads, graph_optimization, providers)
         w, h = self.input_wh
-        self.anchors = default_boxes((h, w))
+        self.anchor_scales: tuple[float, ...] = spec.anchor_scales
+        self.anchors = default_boxes((h, w), spec.anchor_scales)
 
     def describe(self) -> str:
         """Which model runs: its path and precision, and whether it is the shipped demo model."""

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
+from vinescout.detection.postprocess import STANDARD_SCALES
 from vinescout.detection.errors import DatasetError, ModelError, OptionError
 from vinescout.io import atomic_write, atomic_write_json, atomic_write_text
 from vinescout.provenance import DETECTION_PACKAGES, run_record
@@ -53,6 +54,7 @@ class TrainConfig:
     classes: tuple[str, ...] = field(default_factory=lambda: CLASSES)
     skip_invalid: bool = False  # skip (and count) invalid annotations instead of refusing the dataset
     empty_negatives: bool = True  # beetle-free images train the background (see detection.loss)
+    anchor_scales: tuple[float, ...] | str = STANDARD_SCALES  # default boxes: a preset name or 7 scales (postprocess)
 
 
 RECIPES: dict[str, dict] = {
@@ -97,7 +99,7 @@ def _real(cfg: TrainConfig, name: str, lo: float, hi: float = math.inf, lo_open:
 
 def validate_config(cfg: TrainConfig) -> None:
     """Refuse settings that would train nothing, crash mid-run or write a silently wrong model."""
-    from vinescout.detection.model_format import check_classes, check_input_wh
+    from vinescout.detection.model_format import check_anchor_scales, check_classes, check_input_wh
 
     _whole(cfg, "epochs", 1)
     _whole(cfg, "batch_size", 2)  # BatchNorm on SSDLite's 1x1 feature map needs 2 images per batch
@@ -120,6 +122,8 @@ def validate_config(cfg: TrainConfig) -> None:
     try:
         check_input_wh(list(cfg.input_wh), "training config")
         check_classes(list(cfg.classes), "training config")
+        cfg.anchor_scales = check_anchor_scales(cfg.anchor_scales if isinstance(cfg.anchor_scales, str)
+                                                else list(cfg.anchor_scales), "training config")
     except ModelError as exc:
         raise OptionError(str(exc)) from None
 
@@ -204,7 +208,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    model = build_model(len(cfg.classes), tuple(cfg.input_wh), cfg.pretrained)
+    model = build_model(len(cfg.classes), tuple(cfg.input_wh), cfg.pretrained, cfg.anchor_scales)
     if cfg.init is not None:
         _load_init(model, cfg)
     model.empty_negatives = bool(cfg.empty_negatives)
@@ -227,7 +231,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     start_epoch, log = 0, []
     ckpt_path = out / "last.pt"
     if resume and ckpt_path.exists():
-        start_epoch = _resume(ckpt_path, model, opt, cfg.device)
+        start_epoch = _resume(ckpt_path, model, opt, cfg)
         log = [r for r in _read_csv(out / "log.csv") if str(r.get("epoch", "")).isdigit() and int(r["epoch"]) <= start_epoch]
     from vinescout.detection.datasets import summarize
 
@@ -283,14 +287,18 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         if progress:
             print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
     _save_torch(out / "model.pt", {"model": model.state_dict(), "classes": list(cfg.classes),
-                                   "input_wh": list(cfg.input_wh), "recipe": cfg.recipe, "seed": cfg.seed})
+                                   "input_wh": list(cfg.input_wh), "anchor_scales": list(cfg.anchor_scales),
+                                   "recipe": cfg.recipe, "seed": cfg.seed})
     result = {**meta, "final": log[-1] if log else None, "epochs_done": len(log)}
     atomic_write_json(out / "result.json", result)
     return result
 
 
 def _load_init(model, cfg: TrainConfig) -> None:
-    """Start from a vinescout checkpoint: same classes (in order) and input size, or refused."""
+    """Start from a vinescout checkpoint: same classes (in order) and input size, or refused.
+
+    Its anchor scales may differ from the run's: the weights fit any scales, and moving a
+    trained model to smaller default boxes is what fine-tuning with ``anchor_scales`` is for."""
     trained, classes, wh = load_trained(cfg.init)
     if tuple(classes) != tuple(cfg.classes) or tuple(wh) != tuple(cfg.input_wh):
         raise ModelError(f"{cfg.init}: trained for classes {list(classes)} at {wh[0]}x{wh[1]}, but this run trains "
@@ -307,13 +315,17 @@ def _check_train_split(cfg: TrainConfig, train_s: list) -> None:
         raise DatasetError(f"{cfg.data}: the training split holds no annotated box: nothing to learn")
 
 
-def _resume(ckpt_path: Path, model, opt, device: str) -> int:
+def _resume(ckpt_path: Path, model, opt, cfg: TrainConfig) -> int:
     """Load model and optimizer state from a training checkpoint; the epoch it ended."""
     from vinescout.detection.model import load_torch_file
 
-    ck = load_torch_file(ckpt_path, map_location=device)
+    ck = load_torch_file(ckpt_path, map_location=cfg.device)
     if not isinstance(ck, dict) or not {"model", "optimizer", "epoch"} <= set(ck):
         raise ModelError(f"{ckpt_path}: not a vinescout training checkpoint (needs model, optimizer, epoch)")
+    before = _checkpoint_anchor_scales(ck, ckpt_path)
+    if before != tuple(cfg.anchor_scales):
+        raise ModelError(f"{ckpt_path}: trained with anchor scales {list(before)}, but this run asks for "
+                         f"{list(cfg.anchor_scales)}; resume with the same --anchors, or start afresh")
     epoch = ck["epoch"]
     if isinstance(epoch, bool) or not isinstance(epoch, int) or epoch < 0:
         raise ModelError(f"{ckpt_path}: 'epoch' must be a whole number >= 0, got {epoch!r}")
@@ -325,6 +337,16 @@ def _resume(ckpt_path: Path, model, opt, device: str) -> int:
         raise ModelError(f"{ckpt_path}: checkpoint does not fit this model and optimizer ({first}); "
                          "resume with the recipe it was trained with, or start afresh without --resume") from None
     return epoch
+
+
+def _checkpoint_anchor_scales(ck: dict, path: Path) -> tuple[float, ...]:
+    """The anchor scales a checkpoint was trained with (standard for files written before they were recorded)."""
+    from vinescout.detection.model_format import check_anchor_scales
+
+    cfg = ck.get("config") if isinstance(ck.get("config"), dict) else {}
+    value = ck.get("anchor_scales", cfg.get("anchor_scales", STANDARD_SCALES))
+    return check_anchor_scales(value if isinstance(value, str) else list(value) if isinstance(value, (list, tuple))
+                               else value, f"{path}: checkpoint")
 
 
 def load_trained(path: str | Path, device: str = "cpu"):
@@ -342,7 +364,7 @@ def load_trained(path: str | Path, device: str = "cpu"):
     cfg = ck.get("config") if isinstance(ck.get("config"), dict) else {}
     classes = check_classes(ck.get("classes") or cfg.get("classes") or CLASSES, f"{path}: checkpoint")
     wh = check_input_wh(ck.get("input_wh") or cfg.get("input_wh") or INPUT_WH, f"{path}: checkpoint")
-    model = build_model(len(classes), wh)
+    model = build_model(len(classes), wh, anchor_scales=_checkpoint_anchor_scales(ck, path))
     try:
         model.load_state_dict(ck["model"])
     except (RuntimeError, TypeError, AttributeError) as exc:
