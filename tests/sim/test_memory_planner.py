@@ -220,3 +220,45 @@ def test_wmo_aims_past_reached_waypoints_but_not_past_all_before_a_far_one():
     assert out.next_waypoint == 1 and out.reached[9] and out.reached[0]
     reached[2] = True  # position 3, within the window after the target: 0 and 1 are missed
     assert p._in_order(dataclasses.replace(obs, reached=reached)).next_waypoint == 4
+
+
+def test_wmo_hands_over_the_reached_first_then_the_shortest_order_left():
+    """A plan that zig-zags along a 40 m aisle (x = 1, 3, 35, 5, 33, 7, 31, 9): with the first
+    two and the fifth reached, the drone at x = 3.5 and its target already past the fifth,
+    the base station's order of the rest is 5, 7, 9, 31, 35 (31.5 m against 109.5 m). What
+    it hands over: the reached ones first in their order, then that order; the mission's
+    waypoints and their indices into the new path follow it; the target is the first one
+    left; the first leg ends there."""
+    from vinescout.planning.coverage import CoverageSpec
+    from vinescout.sim.planners.memory_order import OrderingMemoryPlanner
+
+    xs = np.array([1.0, 3.0, 35.0, 5.0, 33.0, 7.0, 31.0, 9.0])
+    legs = [np.linspace(a, b, int(round(abs(b - a) / 0.1)) + 1)[1:] for a, b in zip(xs, xs[1:])]
+    px = np.concatenate([xs[:1], *legs])
+    path = np.column_stack([px, np.full(len(px), 1.4), np.ones(len(px)), np.zeros(len(px))])
+    index = np.r_[0, np.cumsum([len(leg) for leg in legs])]
+    from vinescout.planning.coverage import CoveragePlan
+
+    plan = CoveragePlan(path[index].copy(), path, index, (), 0, 0, 0, CoverageSpec())
+    p = OrderingMemoryPlanner()
+    p.reset(_mission(aisle_world(length=40.0), plan), np.random.default_rng(0))
+    p.cursor = 5  # past the fifth, reached on the way
+    reached = np.zeros(8, dtype=bool)
+    reached[[0, 1, 4]] = True
+    obs = Observation(10.0, Pose(3.5, 1.4, 1.0, 0.0), None, 5, reached, plan.path, 0.0, False)
+    res = p._global_replan(obs, None)
+    assert res.kind == "global_replan" and res.info["reordered"] == 5
+    assert p.order.tolist() == [0, 1, 4, 3, 5, 7, 6, 2]
+    assert p.cursor == 3 and p.reorders == 1
+    np.testing.assert_array_equal(p.mission.waypoints, plan.waypoints[p.order])
+    wi = p.mission.waypoint_index
+    assert len(wi) == 8 and wi[:3].tolist() == [0, 0, 0] and (np.diff(wi[3:]) > 0).all()
+    np.testing.assert_allclose(p.mission.global_path[wi[3:], :2], plan.waypoints[p.order[3:], :2], atol=1e-9)
+    np.testing.assert_allclose(res.route[-1, :2], [5.0, 1.4], atol=1e-9)
+    assert p._in_order(obs).next_waypoint == 3  # the plan's mask, seen in the new order
+    # an order no shorter by the gain is not taken
+    q = OrderingMemoryPlanner(reorder_gain_m=80.0)
+    q.reset(_mission(aisle_world(length=40.0), plan), np.random.default_rng(0))
+    q.cursor = 5
+    q._global_replan(obs, None)
+    assert q.order.tolist() == list(range(8)) and q.reorders == 0
