@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -70,6 +71,32 @@ def test_image_axes_u_right_v_down():
     (ur, _), (ul, _), (_, vu), (_, vd) = pr.uv
     assert ur > 160 > ul  # body right (-y) is image right
     assert vu < 120 < vd  # up is image top
+
+
+def test_a_portrait_camera_spans_the_canopy_height_with_its_width():
+    """Turned a quarter turn (+90), the image's u axis points down the canopy and v along the
+    row to the right; at -90 the other way round; 180 mirrors both. The frame's extent on the
+    canopy swaps, the share of the row framed follows the horizontal one, and projection and
+    rays stay each other's inverse."""
+    land = CameraSpec(hfov_deg=60.0, yaw_deg=0.0)  # looking along +x from (0, 0, 1): body right is -y
+    pts = [[2, 0, 1.1], [2, 0, 0.9], [2, -0.1, 1], [2, 0.1, 1]]  # up, down, right, left of the axis
+    up, down, right, left = project(dataclasses.replace(land, roll_deg=90.0), (0, 0, 1, 0), pts).uv
+    assert down[0] > 160 > up[0] and up[1] == pytest.approx(120) == down[1]
+    assert right[1] < 120 < left[1] and right[0] == pytest.approx(160)
+    up, down, right, left = project(dataclasses.replace(land, roll_deg=-90.0), (0, 0, 1, 0), pts).uv
+    assert up[0] > 160 > down[0] and left[1] < 120 < right[1]
+    up, down, right, left = project(dataclasses.replace(land, roll_deg=180.0), (0, 0, 1, 0), pts).uv
+    assert up[1] > 120 > down[1] and left[0] > 160 > right[0]
+    cam = CameraSpec(hfov_deg=10.0, roll_deg=90.0)
+    assert cam.extent_m(1.1) == pytest.approx(cam.footprint_m(1.1)[::-1])
+    assert CameraSpec(hfov_deg=10.0).extent_m(1.1) == pytest.approx(CameraSpec(hfov_deg=10.0).footprint_m(1.1))
+    assert imaged_fraction(cam, 1.1, 1.0) == pytest.approx(cam.footprint_m(1.1)[1] * cam.fps)
+    rng = np.random.default_rng(1)
+    pose = (1.0, -2.0, 1.0, 0.7)
+    o, d = pixel_rays(cam, pose, rng.uniform((0, 0), (320, 240), (20, 2)))
+    pts = o + d * rng.uniform(0.5, 3.0, (20, 1))
+    o2, d2 = pixel_rays(cam, pose, project(cam, pose, pts).uv)
+    np.testing.assert_allclose(d2, d, atol=1e-12)
 
 
 def test_points_behind_out_of_range_or_outside_the_view_are_not_in_frame():
@@ -167,7 +194,7 @@ def test_default_rig_and_its_numbers():
 @pytest.mark.parametrize("field, value", [
     ("hfov_deg", 0.0), ("hfov_deg", float("nan")), ("hfov_deg", 180.0), ("width_px", 0), ("height_px", 2.5),
     ("pitch_deg", 95.0), ("fps", -1.0), ("min_range_m", -0.1), ("max_range_m", 0.05), ("yaw_deg", float("inf")),
-    ("name", ""),
+    ("name", ""), ("roll_deg", 45.0), ("roll_deg", float("nan")),
 ])
 def test_camera_spec_refuses_bad_values(field, value):
     with pytest.raises(CameraError, match=field):

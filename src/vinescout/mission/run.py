@@ -406,7 +406,7 @@ def _camera_summary(config: MissionConfig, world: World, n_frames: int) -> dict:
     cams = []
     patch = 0.0
     for cam in config.rig:
-        w, h = cam.footprint_m(d)
+        w, h = cam.extent_m(d)
         mid = config.coverage.altitude + d * math.tan(math.radians(cam.pitch_deg))
         cams.append({"name": cam.name, "patch_cm": [round(100 * w, 1), round(100 * h, 1)],
                      "band_m": [round(mid - h / 2, 3), round(mid + h / 2, 3)],

@@ -1,8 +1,10 @@
 """The drone's cameras: pinhole projection, line of sight to the canopy, georeferencing.
 
 Frames. A camera sits at the drone's body origin (x, y, z), turned ``yaw_deg`` about the
-body z axis (CCW, so +90 looks along body +y, to the left) and tilted ``pitch_deg`` (+
-looks up); no roll. Pixels: origin at the top-left corner of the image, u to the right,
+body z axis (CCW, so +90 looks along body +y, to the left), tilted ``pitch_deg`` (+
+looks up) and turned ``roll_deg`` about its optical axis in quarter turns (0: landscape,
+the image's long side horizontal; +-90: portrait, the sensor mounted on its side, so the
+long side spans the canopy's height; 180: upside down). Pixels: origin at the top-left corner of the image, u to the right,
 v down, pixel (i, j) spans [i, i + 1] x [j, j + 1], the optical axis through the image
 centre (W/2, H/2), square pixels (the vertical field of view follows from the aspect).
 Depth is the distance along the optical axis; ranges are Euclidean distances.
@@ -82,6 +84,8 @@ DEFAULT_HFOV_DEG = round(math.degrees(2 * math.atan(160.0 / (DETECTABLE_LENGTH_P
                                                                / POPILLIA_LENGTH_M))), 2)
 """4.9 deg: a 10 mm beetle 1.1 m away spans DETECTABLE_LENGTH_PX on a 320 px wide image."""
 
+ROLLS_DEG = (0.0, 90.0, -90.0, 180.0)
+"""The sensor's mounts about its optical axis: landscape, portrait either way, upside down."""
 MAX_SIDE_PX = 8192
 MAX_RANGE_M = 100.0
 MAX_FPS = 1000.0
@@ -109,6 +113,9 @@ def check_camera(cam: "CameraSpec") -> "CameraSpec":
         raise CameraError(f"CameraSpec.yaw_deg must be from -360 to 360 deg, got {cam.yaw_deg!r}")
     if not -90 <= _number("CameraSpec.pitch_deg", cam.pitch_deg) <= 90:
         raise CameraError(f"CameraSpec.pitch_deg must be from -90 to 90 deg, got {cam.pitch_deg!r}")
+    if _number("CameraSpec.roll_deg", cam.roll_deg) not in ROLLS_DEG:
+        raise CameraError(f"CameraSpec.roll_deg must be one of {', '.join(f'{r:g}' for r in ROLLS_DEG)} (quarter "
+                          f"turns of the sensor: 0 landscape, 90 or -90 portrait), got {cam.roll_deg!r}")
     if not 0 < _number("CameraSpec.fps", cam.fps) <= MAX_FPS:
         raise CameraError(f"CameraSpec.fps must be > 0 and <= {MAX_FPS:g}, got {cam.fps!r}")
     lo = _number("CameraSpec.min_range_m", cam.min_range_m)
@@ -133,6 +140,7 @@ class CameraSpec:
     hfov_deg: float = DEFAULT_HFOV_DEG
     yaw_deg: float = 90.0
     pitch_deg: float = 0.0
+    roll_deg: float = 0.0
     fps: float = 6.8
     min_range_m: float = 0.1
     max_range_m: float = 4.0
@@ -155,6 +163,16 @@ class CameraSpec:
         if d <= 0:
             raise CameraError(f"distance_m must be > 0, got {distance_m!r}")
         return (self.width_px * d / self.focal_px, self.height_px * d / self.focal_px)
+
+    @property
+    def portrait(self) -> bool:
+        """Whether the image's width spans the vertical (the sensor turned a quarter turn)."""
+        return abs(self.roll_deg) == 90
+
+    def extent_m(self, distance_m: float) -> tuple[float, float]:
+        """Horizontal and vertical extent (m) of the frame on a plane facing the camera ``distance_m`` away."""
+        w, h = self.footprint_m(distance_m)
+        return (h, w) if self.portrait else (w, h)
 
 
 CameraRig = tuple[CameraSpec, ...]
@@ -211,14 +229,17 @@ def _points(name: str, pts: object, dim: int) -> np.ndarray:
 
 
 def _axes(cam: CameraSpec, pose: np.ndarray) -> np.ndarray:
-    """World-frame unit vectors of the camera as rows: right, down, forward (the optical axis)."""
+    """World-frame unit vectors of the image axes as rows: u (right), v (down), forward (the
+    optical axis). A roll turns u and v about the optical axis (+90: u points down the canopy)."""
     psi = pose[3] + math.radians(cam.yaw_deg)
     th = math.radians(cam.pitch_deg)
     cp, sp, ct, st = math.cos(psi), math.sin(psi), math.cos(th), math.sin(th)
-    forward = (ct * cp, ct * sp, st)
-    right = (sp, -cp, 0.0)
-    down = (st * cp, st * sp, -ct)
-    return np.array([right, down, forward])
+    forward = np.array((ct * cp, ct * sp, st))
+    right = np.array((sp, -cp, 0.0))
+    down = np.array((st * cp, st * sp, -ct))
+    r = math.radians(cam.roll_deg)
+    cr, sr = round(math.cos(r)), round(math.sin(r))  # quarter turns: exact
+    return np.array([cr * right + sr * down, cr * down - sr * right, forward])
 
 
 def project(cam: CameraSpec, pose_xyzyaw: Pose | Sequence[float], points_xyz: np.ndarray) -> Projection:
@@ -374,5 +395,5 @@ def imaged_fraction(cam: CameraSpec, distance_m: float, speed_mps: float) -> flo
     v = _number("speed_mps", speed_mps)
     if v < 0:
         raise CameraError(f"speed_mps must be >= 0, got {speed_mps!r}")
-    width, _ = cam.footprint_m(distance_m)
+    width, _ = cam.extent_m(distance_m)
     return 1.0 if v == 0 else min(1.0, width * cam.fps / v)
