@@ -540,6 +540,12 @@ def mission(
                f"{r['unexplored_waypoints']}")
     typer.echo(f"hotspots: {r['hotspots_true']} true, {r['hotspots_found']} found (recall {r['recall']:.2f}), "
                f"{r['hotspots_false']} false of {r['hotspots_reported']} reported (precision {r['precision']:.2f})")
+    if r.get("false_hotspots_expected_all_frames") is not None:
+        typer.echo(f"  had every frame been run through the detector: about {r['false_hotspots_expected_all_frames']:.0f} "
+                   f"false hotspots from the empty frames (precision {r['precision_expected_all_frames']:.2f}; "
+                   f"{r['frames']['popillia_false_alarms_on_empty']} Popillia detections on "
+                   f"{r['frames']['frames_empty_sampled']} sampled empty frames, "
+                   f"{r['frames']['frames'] - r['frames']['frames_with_beetles']} empty frames in all)")
     typer.echo(f"tractor: {r['tractor_distance_m']:.0f} m, {r['tractor_hours']:.2f} h against "
                f"{r['full_coverage_hours']:.2f} h for the full pass: {r['hours_saved']:.2f} h saved")
     typer.echo(f"time: {r['wall_time_s']:.1f} s ("

@@ -198,3 +198,31 @@ def test_the_report_says_how_much_canopy_the_cameras_can_see(small_mission):
     frames = small_mission.report["frames"]["frames"]
     faces = 2 * sum(r.centerline.length * r.height for r in small_mission.world.rows)
     assert cam["canopy_imaged_pct_at_most"] == pytest.approx(100 * frames * 0.094 * 0.071 / faces, rel=0.01)
+
+
+def test_false_hotspots_are_extrapolated_to_every_frame():
+    """Only a sample of the empty frames is detected on: 2 Popillia false alarms on 500 of
+    100 000 empty frames make 400 false hotspots on a flight that sees every frame. The 2
+    sampled ones are in the map already and are replaced; 10 true and 3 false reported
+    give a precision of 10 / (10 + 1 + 400). With two detections needed, isolated false
+    alarms make no hotspot and nothing is extrapolated."""
+    from types import SimpleNamespace
+
+    from vinescout.mission.run import _false_hotspots_all_frames
+
+    frames = {"frames_empty_sampled": 500, "popillia_false_alarms_on_empty": 2, "false_alarm_detections_on_empty": 5}
+    total = SimpleNamespace(reported=13, false=3)
+    out = _false_hotspots_all_frames(frames, 100_000, total, 1)
+    assert out["false_hotspots_expected_all_frames"] == 400.0
+    assert out["precision_expected_all_frames"] == pytest.approx(10 / 411, abs=1e-4)
+    assert set(_false_hotspots_all_frames(frames, 100_000, total, 2).values()) == {None}
+    assert set(_false_hotspots_all_frames({**frames, "frames_empty_sampled": 0}, 100_000, total, 1).values()) == {None}
+
+
+def test_the_report_extrapolates_its_own_sample(small_mission):
+    r = small_mission.report
+    f = r["frames"]
+    assert f["popillia_false_alarms_on_empty"] <= f["false_alarm_detections_on_empty"]
+    want = f["popillia_false_alarms_on_empty"] / f["frames_empty_sampled"] * (f["frames"] - f["frames_with_beetles"])
+    assert r["false_hotspots_expected_all_frames"] == pytest.approx(want, abs=0.05)
+    assert 0 <= r["precision_expected_all_frames"] <= r["precision"] or r["hotspots_reported"] == 0

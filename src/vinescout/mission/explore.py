@@ -211,7 +211,7 @@ def fly_sortie(task: SortieTask) -> SortieResult:
     thumbs: dict[str, str] = {}
     stats = {"frames": 0, "frames_with_beetles": 0, "frames_empty_sampled": 0, "beetles_in_view": 0,
              "popillia_in_view": 0, "popillia_detected": 0, "detections": 0, "detections_unlocated": 0,
-             "false_alarm_detections_on_empty": 0, "thumbnails_dropped": 0}
+             "false_alarm_detections_on_empty": 0, "popillia_false_alarms_on_empty": 0, "thumbnails_dropped": 0}
     shapely.prepare(task.sight)
     shapely.prepare(task.rows)
     t1 = time.perf_counter()
@@ -256,6 +256,7 @@ def fly_sortie(task: SortieTask) -> SortieResult:
             stats["popillia_detected"] += n_hit
             if vis is None:
                 stats["false_alarm_detections_on_empty"] += len(labels)
+                stats["popillia_false_alarms_on_empty"] += sum(lab in PEST_CLASSES for lab in labels)
             if not len(labels):
                 continue
             pose = _believed(poses[k], task.episode, frame_rng)

@@ -416,6 +416,29 @@ def _camera_summary(config: MissionConfig, world: World, n_frames: int) -> dict:
             "canopy_imaged_pct_at_most": round(100 * n_frames * patch / face_area, 2) if face_area else None}
 
 
+def _false_hotspots_all_frames(frames: dict, frames_without: int, total, min_detections: int) -> dict:
+    """False hotspots and precision had the detector seen every frame, not a sample.
+
+    Only the frames that hold a beetle, plus a sample of the empty ones, go through the
+    detector (all ~10^5 would take an hour of CPU). A false Popillia detection on an empty
+    frame lies metres from any other, so with ``min_detections`` = 1 each makes a hotspot
+    of its own: the sample's rate times the frames without a beetle is the expected number
+    of such hotspots on a real flight, where every frame is seen. The sampled ones stand in
+    the hotspot map already; they are replaced by that expectation. With ``min_detections``
+    > 1 isolated false detections make no hotspot, and nothing is extrapolated (None).
+    """
+    sampled = frames.get("frames_empty_sampled", 0)
+    if not sampled or min_detections > 1:
+        return {"false_hotspots_expected_all_frames": None, "precision_expected_all_frames": None}
+    fa = frames.get("popillia_false_alarms_on_empty", 0)
+    expected = fa / sampled * frames_without
+    true_reported = total.reported - total.false
+    false_all = max(total.false - fa, 0) + expected
+    precision = true_reported / (true_reported + false_all) if true_reported + false_all > 0 else 1.0
+    return {"false_hotspots_expected_all_frames": round(expected, 1),
+            "precision_expected_all_frames": round(precision, 4)}
+
+
 def _ranges(idx: np.ndarray) -> list[list[int]]:
     """Consecutive runs of indices as [first, last] pairs."""
     if len(idx) == 0:
@@ -458,6 +481,7 @@ def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, rep
     empty = frames.get("frames_empty_sampled", 0)
     fa_rate = frames.get("false_alarm_detections_on_empty", 0) / empty if empty else None
     frames_without = frames.get("frames", 0) - frames.get("frames_with_beetles", 0)
+    fa_all = _false_hotspots_all_frames(frames, frames_without, total, config.min_detections)
     n_wp, n_got = _explored(reached)
     ts = tplan.summary()
     tractor_h = ts["tractor_hours"]
@@ -490,6 +514,7 @@ def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, rep
         "frames": frames,
         "false_alarms_per_empty_frame": None if fa_rate is None else round(fa_rate, 5),
         "false_alarms_expected_on_all_empty_frames": None if fa_rate is None else round(fa_rate * frames_without, 1),
+        **fa_all,
         "camera": _camera_summary(config, full, frames.get("frames", 0)),
         "tractor_distance_m": round(float(sum(tplan.lengths_m)), 1),
         "tractor_hours": tractor_h,
