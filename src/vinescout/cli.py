@@ -470,7 +470,8 @@ def mission(
                                          "areas are assigned to minimise the longest flight."),
     hotspots: Optional[int] = typer.Option(None, "--hotspots", help="Infested vine plants to draw (default 20)."),
     model: Optional[str] = typer.Option(None, "--model", help="Detector: an ONNX file from `vinescout detect "
-                                        "export` (default: the shipped demo model)."),
+                                        "export` (default: the shipped demo-small model, trained for the "
+                                        "small beetles the default cameras see)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the barrels, pests, sensor noise and frames "
                                        "(default 0)."),
     barrels: Optional[float] = _float(None, help="Area covered by random 1 m^2 barrels, in % (default 2 on the "
@@ -542,7 +543,9 @@ def mission(
                f"{r['hotspots_false']} false of {r['hotspots_reported']} reported (precision {r['precision']:.2f})")
     if r.get("false_hotspots_expected_all_frames") is not None:
         typer.echo(f"  had every frame been run through the detector: about {r['false_hotspots_expected_all_frames']:.0f} "
-                   f"false hotspots from the empty frames (precision {r['precision_expected_all_frames']:.2f}; "
+                   f"false hotspots from the empty frames (95 % CI "
+                   f"{r['false_hotspots_expected_all_frames_ci95'][0]:.0f}-{r['false_hotspots_expected_all_frames_ci95'][1]:.0f}; "
+                   f"precision {r['precision_expected_all_frames']:.2f}; "
                    f"{r['frames']['popillia_false_alarms_on_empty']} Popillia detections on "
                    f"{r['frames']['frames_empty_sampled']} sampled empty frames, "
                    f"{r['frames']['frames'] - r['frames']['frames_with_beetles']} empty frames in all)")

@@ -274,3 +274,49 @@ def test_package_follows_the_fine_tuning_chain(tmp_path, onnx_dir, synth_dir):
                               "--out", str(tmp_path / "pkg2")])
     assert res.exit_code == 2 and "--init chain loops" in res.output, res.output
     assert not (tmp_path / "pkg2").exists()
+
+
+def test_small_demo_model_and_the_lens_chosen_for_it():
+    """The shipped demo-small model: the small anchor scales, its recorded benchmarks, and
+    the mission's default lens and score read off its recorded detectability curve (the
+    first length with recall >= 0.8 at the mission's score is DETECTABLE_LENGTH_PX)."""
+    from vinescout.detection.postprocess import ANCHOR_PRESETS
+    from vinescout.detection.runtime import Detector, demo_model_path
+    from vinescout.mission.explore import DetectionSettings
+    from vinescout.provenance import file_sha256
+    from vinescout.sensing.camera import DETECTABLE_LENGTH_PX
+
+    p = demo_model_path("demo-small")
+    meta = json.loads(p.with_suffix(".json").read_text())
+    det = Detector("demo-small", threads=1)
+    assert det.is_demo and det.anchor_scales == ANCHOR_PRESETS["small"] and det.precision == "int8"
+    assert "synthetic" in meta["note"] and meta["file"] == p.name and meta["classes"] == list(det.classes)
+    assert p.stat().st_size == meta["bytes"] < 5e6
+    fa = meta["false_alarms"]
+    assert fa["provenance"]["inputs"]["model"]["sha256"] == file_sha256(p)
+    at = {r["threshold"]: r for r in fa["sets"]["held-out photos"]["model"]}
+    assert at[0.5]["per_frame"] <= 0.05
+    curve = meta["detectability"]
+    assert curve["config"]["score"] == DetectionSettings().score and DetectionSettings().model == "demo-small"
+    first = min(r["length_px"] for r in curve["rows"] if r["recall"] >= 0.8)
+    assert first == DETECTABLE_LENGTH_PX
+    with pytest.raises(Exception, match="no shipped model is called 'demo-tiny'; shipped: demo, demo-small"):
+        demo_model_path("demo-tiny")
+
+
+def test_package_as_the_small_demo_model(tmp_path, onnx_dir, synth_dir):
+    exp, rep = _package_inputs(tmp_path, onnx_dir)
+    run = _fake_run(tmp_path / "run", synth_dir, [2.5])
+    curve = tmp_path / "curve.json"
+    curve.write_text(json.dumps({"rows": [{"length_px": 16.0, "recall": 0.9}]}))
+    out = tmp_path / "pkg"
+    res = runner.invoke(app, ["detect", "package", "--export-dir", str(exp), "--report", str(rep), "--run", str(run),
+                              "--out", str(out), "--name", "demo-small", "--detectability", str(curve)])
+    assert res.exit_code == 0, res.output
+    assert sorted(q.name for q in out.iterdir()) == ["detector_small_int8.json", "detector_small_int8.onnx"]
+    meta = json.loads((out / "detector_small_int8.json").read_text())
+    assert meta["file"] == "detector_small_int8.onnx" and meta["detectability"]["rows"][0]["recall"] == 0.9
+    res = runner.invoke(app, ["detect", "package", "--export-dir", str(exp), "--report", str(rep), "--run", str(run),
+                              "--out", str(tmp_path / "pkg2"), "--name", "small"])
+    assert res.exit_code == 2 and "--name must be one of demo, demo-small, got 'small'" in res.output
+    assert not (tmp_path / "pkg2").exists()

@@ -192,12 +192,13 @@ def test_the_report_says_how_much_canopy_the_cameras_can_see(small_mission):
     cam = small_mission.report["camera"]
     assert cam["canopy_distance_m"] == pytest.approx(1.1)
     left = cam["cameras"][0]
-    # a 4.9 deg, 320x240 camera 1.1 m from the canopy: a 9.4 x 7.1 cm patch around 1 m height
-    assert left["patch_cm"] == [9.4, 7.1] and left["band_m"] == [0.965, 1.035]
-    assert left["row_length_framed_pct"] == pytest.approx(64.0, abs=0.1)
+    # a 10.39 deg, 320x240 portrait camera 1.1 m from the canopy: 15 cm of the row by 20 cm
+    # of height around 1 m, frames 14.7 cm apart at 1 m/s (so the whole row length)
+    assert left["patch_cm"] == [15.0, 20.0] and left["band_m"] == [0.9, 1.1]
+    assert left["row_length_framed_pct"] == 100.0
     frames = small_mission.report["frames"]["frames"]
     faces = 2 * sum(r.centerline.length * r.height for r in small_mission.world.rows)
-    assert cam["canopy_imaged_pct_at_most"] == pytest.approx(100 * frames * 0.094 * 0.071 / faces, rel=0.01)
+    assert cam["canopy_imaged_pct_at_most"] == pytest.approx(100 * frames * 0.15 * 0.20 / faces, rel=0.01)
 
 
 def test_false_hotspots_are_extrapolated_to_every_frame():
@@ -215,6 +216,11 @@ def test_false_hotspots_are_extrapolated_to_every_frame():
     out = _false_hotspots_all_frames(frames, 100_000, total, 1)
     assert out["false_hotspots_expected_all_frames"] == 400.0
     assert out["precision_expected_all_frames"] == pytest.approx(10 / 411, abs=1e-4)
+    lo, hi = out["false_hotspots_expected_all_frames_ci95"]  # exact binomial interval of 2 in 500, x 100 000
+    assert lo == pytest.approx(48.5, abs=0.1) and hi == pytest.approx(1437.4, abs=0.1)
+    none = _false_hotspots_all_frames({**frames, "popillia_false_alarms_on_empty": 0}, 100_000, total, 1)
+    assert none["false_hotspots_expected_all_frames"] == 0.0  # none seen, yet up to 3.7 in 500 frames
+    assert none["false_hotspots_expected_all_frames_ci95"] == [0.0, pytest.approx(735.1, abs=0.1)]
     assert set(_false_hotspots_all_frames(frames, 100_000, total, 2).values()) == {None}
     assert set(_false_hotspots_all_frames({**frames, "frames_empty_sampled": 0}, 100_000, total, 1).values()) == {None}
 

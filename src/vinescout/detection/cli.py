@@ -259,7 +259,7 @@ def _no_gt_notes(res: dict, data: Path) -> None:
 @app.command("eval")
 @_friendly
 def eval_cmd(
-    model: str = typer.Option("demo", "--model", help="ONNX file, torch model.pt, or 'demo' (the shipped model)"),
+    model: str = typer.Option("demo", "--model", help="ONNX file, torch model.pt, or 'demo' / 'demo-small' (the shipped models)"),
     data: Path = typer.Option(..., "--data", help="dataset folder or COCO JSON"),
     split_name: Split = typer.Option(Split.all, "--split", help="all | train | test (the deterministic 80/20 split)"),
     seed: int = typer.Option(0, "--seed", min=0, help="split seed"),
@@ -361,7 +361,7 @@ def export(
 def predict(
     images: List[Path] = typer.Argument(..., help="image files"),
     out: Path = typer.Option(..., "--out", help="folder for the drawn images and detections.json"),
-    model: str = typer.Option("demo", "--model", help="ONNX file or 'demo' (synthetic-data weights, not for real fields)"),
+    model: str = typer.Option("demo", "--model", help="ONNX file 'demo' or 'demo-small' (synthetic-data weights, not for real fields)"),
     score: float = typer.Option(0.4, "--score", callback=_number_in(0.0, 1.0), help="score threshold"),
     threads: int = typer.Option(2, "--threads", min=1),
 ) -> None:
@@ -461,15 +461,23 @@ def package(
                              "not validated on real beetles", "--note"),
     false_alarms: Optional[Path] = typer.Option(None, "--false-alarms",
                                                 help="JSON from benchmarks/false_alarms.py --out, kept in the metadata"),
+    detectability: Optional[Path] = typer.Option(None, "--detectability",
+                                                 help="JSON from benchmarks/detectability.py --out, kept in the metadata"),
+    name: str = typer.Option("demo", "--name", help="which shipped model it becomes: demo or demo-small"),
 ) -> None:
-    """Copy the int8 model as the package's demo model with its metadata JSON."""
+    """Copy the int8 model as one of the package's shipped models with its metadata JSON."""
+    from vinescout.detection.errors import OptionError
     from vinescout.detection.package import package_metadata
-    from vinescout.detection.runtime import DEMO_METADATA, DEMO_MODEL, Detector
+    from vinescout.detection.runtime import SHIPPED_MODELS, Detector
     from vinescout.io import json_writer, write_output_set
 
+    if name not in SHIPPED_MODELS:
+        raise OptionError(f"--name must be one of {', '.join(SHIPPED_MODELS)}, got {name!r}")
+    file = SHIPPED_MODELS[name]
     src = export_dir / "detector_int8.onnx"
     Detector(src, threads=1)  # refuse a file that the runtime would refuse
-    meta = package_metadata(export_dir, report_json, run_dir, note, false_alarms)
+    meta = package_metadata(export_dir, report_json, run_dir, note, false_alarms, file, detectability)
     model_bytes = src.read_bytes()
-    write_output_set(out, {DEMO_MODEL: lambda p: p.write_bytes(model_bytes), DEMO_METADATA: json_writer(meta)})
-    typer.echo(f"{out / DEMO_MODEL} ({meta['bytes'] / 1e6:.2f} MB), {out / DEMO_METADATA}")
+    meta_name = Path(file).with_suffix(".json").name
+    write_output_set(out, {file: lambda p: p.write_bytes(model_bytes), meta_name: json_writer(meta)})
+    typer.echo(f"{out / file} ({meta['bytes'] / 1e6:.2f} MB), {out / meta_name}")

@@ -93,9 +93,9 @@ def lineage(run_dir: Path) -> list[dict]:
 
 
 def package_metadata(export_dir: Path, report_json: Path, run_dir: Path, note: str,
-                     false_alarms: Path | None = None) -> dict:
-    """The ``detector_int8.json`` that goes beside the shipped ``detector_int8.onnx``."""
-    from vinescout.detection.runtime import DEMO_MODEL
+                     false_alarms: Path | None = None, file: str = "detector_int8.onnx",
+                     detectability: Path | None = None) -> dict:
+    """The metadata JSON that goes beside a shipped model (``file``, e.g. ``detector_int8.onnx``)."""
 
     src = Path(export_dir) / "detector_int8.onnx"
     rep = read_json(report_json, "the report")
@@ -105,7 +105,7 @@ def package_metadata(export_dir: Path, report_json: Path, run_dir: Path, note: s
     runs = lineage(Path(run_dir))
     meta = {
         "note": note,
-        "file": DEMO_MODEL,
+        "file": file,
         "bytes": src.stat().st_size,
         "classes": field(train_meta, cfg_path, "config", "classes"),
         "input_wh": field(train_meta, cfg_path, "config", "input_wh"),
@@ -129,4 +129,6 @@ def package_metadata(export_dir: Path, report_json: Path, run_dir: Path, note: s
             meta["training_data"] = field(read_json(coco, "the training annotations"), coco, "info")
     if false_alarms is not None:
         meta["false_alarms"] = read_json(false_alarms, "the false-alarm benchmark")
+    if detectability is not None:
+        meta["detectability"] = read_json(detectability, "the detectability benchmark")
     return meta

@@ -33,7 +33,7 @@ from vinescout.detection.postprocess import (
 )
 
 __all__ = ["DEMO_METADATA", "DEMO_MODEL", "DEMO_NOTE", "Detections", "Detector", "ImageInput", "ModelError",
-           "demo_model_path", "load_image", "preprocess", "resolve_model"]
+           "SHIPPED_MODELS", "demo_model_path", "load_image", "preprocess", "resolve_model"]
 
 DEMO_MODEL = "detector_int8.onnx"
 DEMO_METADATA = "detector_int8.json"
@@ -41,16 +41,26 @@ DEMO_NOTE = "the shipped demo model: synthetic-data weights, not for real fields
 GRAPH_LEVELS = ("none", "basic", "extended", "all")
 
 
-def demo_model_path() -> Path:
-    """The shipped synthetic-data int8 model (see ``data/detector_int8.json``)."""
-    p = Path(str(resources.files("vinescout") / "data" / DEMO_MODEL))
+SHIPPED_MODELS: dict[str, str] = {"demo": DEMO_MODEL, "demo-small": "detector_small_int8.onnx"}
+"""The models shipped in the package, by the name that loads them: ``demo`` (SSDLite's
+standard default boxes; synthetic mAP@0.5 0.96) and ``demo-small`` (the ``small`` anchor
+scales, for beetles of 12-24 px: the mission's cameras). Each has its metadata JSON
+beside it (same stem)."""
+
+
+def demo_model_path(name: str = "demo") -> Path:
+    """A shipped synthetic-data int8 model (see its ``.json`` beside it in ``vinescout/data``)."""
+    if name not in SHIPPED_MODELS:
+        raise ModelError(f"no shipped model is called {name!r}; shipped: {', '.join(SHIPPED_MODELS)}")
+    p = Path(str(resources.files("vinescout") / "data" / SHIPPED_MODELS[name]))
     if not p.is_file():
-        raise ModelError(f"the demo model is not installed: {p}")
+        raise ModelError(f"the {name} model is not installed: {p}")
     return p
 
 
 def resolve_model(model: str | os.PathLike) -> Path:
-    return demo_model_path() if str(model) == "demo" else Path(model)
+    """A shipped model's path for its name (``demo``, ``demo-small``), else ``model`` as a path."""
+    return demo_model_path(str(model)) if str(model) in SHIPPED_MODELS else Path(model)
 
 
 def _sha256(path: Path) -> str:
@@ -58,15 +68,18 @@ def _sha256(path: Path) -> str:
 
 
 def is_demo_model(path: str | os.PathLike) -> bool:
-    """Whether ``path`` is the shipped demo model (the file itself or a byte-identical copy)."""
-    try:
-        demo = demo_model_path()
-    except ModelError:
-        return False
+    """Whether ``path`` is one of the shipped models (the file itself or a byte-identical copy)."""
     p = Path(path)
-    if p.resolve() == demo.resolve():
-        return True
-    return p.is_file() and p.stat().st_size == demo.stat().st_size and _sha256(p) == _sha256(demo)
+    for name in SHIPPED_MODELS:
+        try:
+            demo = demo_model_path(name)
+        except ModelError:
+            continue
+        if p.resolve() == demo.resolve():
+            return True
+        if p.is_file() and p.stat().st_size == demo.stat().st_size and _sha256(p) == _sha256(demo):
+            return True
+    return False
 
 
 def check_threshold(name: str, value: float) -> float:

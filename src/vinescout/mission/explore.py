@@ -39,10 +39,12 @@ TRAJECTORY_HZ = 5.0
 
 @dataclass(frozen=True)
 class DetectionSettings:
-    """How frames reach the detector and what is kept of them."""
+    """How frames reach the detector and what is kept of them. The defaults are the
+    shipped ``demo-small`` model, made for the 12-24 px beetles the default cameras see,
+    at the score from which its recall on 16 px beetles is 0.89 (``sensing.camera``)."""
 
-    model: str = "demo"
-    score: float = 0.5
+    model: str = "demo-small"
+    score: float = 0.3
     empty_frames: int = 20
     thumbnail_px: int = 160
     max_thumbnails: int = 200

@@ -427,15 +427,23 @@ def _false_hotspots_all_frames(frames: dict, frames_without: int, total, min_det
     the hotspot map already; they are replaced by that expectation. With ``min_detections``
     > 1 isolated false detections make no hotspot, and nothing is extrapolated (None).
     """
+    from scipy.stats import beta
+
     sampled = frames.get("frames_empty_sampled", 0)
     if not sampled or min_detections > 1:
-        return {"false_hotspots_expected_all_frames": None, "precision_expected_all_frames": None}
+        return {"false_hotspots_expected_all_frames": None, "false_hotspots_expected_all_frames_ci95": None,
+                "precision_expected_all_frames": None}
     fa = frames.get("popillia_false_alarms_on_empty", 0)
     expected = fa / sampled * frames_without
+    # exact (Clopper-Pearson) 95 % interval of the per-frame rate: a sample of a few hundred
+    # frames with 0 or 1 false alarm bounds it only loosely, and the interval says how loosely
+    lo = float(beta.ppf(0.025, fa, sampled - fa + 1)) if fa > 0 else 0.0
+    hi = float(beta.ppf(0.975, fa + 1, sampled - fa)) if fa < sampled else 1.0
     true_reported = total.reported - total.false
     false_all = max(total.false - fa, 0) + expected
     precision = true_reported / (true_reported + false_all) if true_reported + false_all > 0 else 1.0
     return {"false_hotspots_expected_all_frames": round(expected, 1),
+            "false_hotspots_expected_all_frames_ci95": [round(lo * frames_without, 1), round(hi * frames_without, 1)],
             "precision_expected_all_frames": round(precision, 4)}
 
 

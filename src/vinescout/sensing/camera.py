@@ -11,39 +11,40 @@ Depth is the distance along the optical axis; ranges are Euclidean distances.
 
 Choosing the lens: measured, not guessed. A Popillia japonica adult is 8-11 mm long. The
 OV5647's stock 54 x 41 deg lens at 320x240 has a focal length of ~314 px, so a 10 mm
-beetle on the canopy face 1.1 m from the aisle midline spans ~3 px. Recall of
-``Detector("demo")`` (score >= 0.5; a Popillia detection with IoU >= 0.3 or its centre in
-the true box) against the beetle's apparent body length, 60 frames per length with 1-3
-Popillia each (96-134 beetles per length), random places, headings and lighting, no blur::
+beetle on the canopy face 1.1 m from the aisle midline spans ~3 px. Recall of the shipped
+``Detector("demo-small")`` (int8, score >= 0.3; a Popillia detection with IoU >= 0.3 or its
+centre in the true box) against the beetle's apparent body length, 60 frames per length
+with 1-3 Popillia each (96-128 beetles per length), random places, headings and lighting,
+no blur::
 
-    python benchmarks/detectability.py --lengths 4,6,8,12,16,20,24,26,28,30,32,34,36,38,40,44,48,56,80
+    python benchmarks/detectability.py --model demo-small --score 0.3 --frames 60 --empty 200 \
+        --lengths 8,10,12,14,16,18,20,24,28,34,48,80
 
-    length px  4-24   26    28    30    32    34    36    38-80
-    recall     0.00   0.05  0.21  0.48  0.69  0.89  0.96  0.99-1.00
+    length px  8     10    12    14    16    18    20    24    28    34    48    80
+    recall     0.32  0.59  0.75  0.74  0.89  0.91  0.92  0.82  0.75  0.93  0.90  0.95
 
-One Popillia false alarm on 200 empty frames (0.005 per frame); no Popillia detection on
-the frames of the two look-alike species at any size. Recall reaches 0.5 just above 30 px
-and 0.8 between 32 and 34 px (the model trained on drawn leaves alone, shipped before:
-0.56 at 30, 0.74 at 32, 0.94 at 34 px). The cliff is where a beetle's box (legs included,
-~1.1x the body) falls below the 1 % of the image the demo model was trained on (~28 px
-sides): it is a property of that training set, and a model trained on smaller boxes would
-move it.
+No Popillia false alarm on 200 empty frames; 0-8 % of the look-alike frames give one.
+The dip at 24-28 px lies between the default boxes of the first two feature maps (the
+``small`` anchor scales, :mod:`vinescout.detection.postprocess`). The ``demo`` model, with
+SSDLite's standard default boxes (smallest 64 x 48 px), finds nothing below 24 px and
+needs 34 px for 0.89 (score 0.5): a lens for it frames a 7 cm band of the canopy.
 
 The default rig (:data:`DEFAULT_RIG`) puts a 10 mm beetle at 1.1 m on
-:data:`DETECTABLE_LENGTH_PX` = 34 px (recall 0.89): two side-looking cameras (yaw +90 and
+:data:`DETECTABLE_LENGTH_PX` = 16 px (recall 0.89): two side-looking cameras (yaw +90 and
 -90, so the drone flying every other aisle images the rows on both sides), each with a
-``hfov_deg`` = 4.9 deg lens (focal length 3739 px, vertical 3.7 deg). On the OV5647 that is
-a 320x240 window read at the native 1.4 um pitch behind a ~5 mm lens (the stock 3.6 mm
-lens so windowed gives ~23 px, recall 0.03), or a ~42 mm lens on the binned full frame.
+``hfov_deg`` = 10.39 deg lens (focal length 1760 px; 7.8 deg across the 240 px side), mounted
+portrait (``roll_deg`` = 90: the image's 320 px width spans the canopy's height). On the
+OV5647 that is a 320x240 window read at the native 1.4 um pitch behind a ~2.5 mm lens.
 The consequences, stated plainly:
 
-* a frame covers 9.4 x 7.1 cm of canopy at 1.1 m;
-* at 1 m/s and 6.8 fps frames are 14.7 cm apart along the row, so one camera images 64 %
-  of the row length, with 5.3 cm gaps between frames;
-* the vertical band seen is 7.1 cm, 0.96-1.04 m above ground when level at 1 m, of a
+* a frame covers 15.0 cm of the row by 20.0 cm of height at 1.1 m;
+* at 1 m/s and 6.8 fps frames are 14.7 cm apart along the row, so the portrait frame
+  images the whole row length (a landscape one would overlap its neighbours by 5 cm and
+  see a 15 cm band instead of 20 cm); above 1.02 m/s gaps open;
+* the vertical band seen is 20 cm, 0.90-1.10 m above ground when level at 1 m, of a
   canopy 1.8 m tall (pitching the camera moves the band, it does not widen it);
-* beetle size matters: 8 mm is 27 px (recall ~0.1), 11 mm is 37 px (~0.98);
-* at 1 m/s the image moves 3400 px/s, so an exposure over ~0.3 ms smears a beetle by more
+* beetle size matters: 8 mm is 13 px (recall ~0.75), 11 mm is 18 px (~0.9);
+* at 1 m/s the image moves 1600 px/s, so an exposure over ~0.6 ms smears a beetle by more
   than a pixel;
 * two detector streams at 6.8 fps are 13.6 inferences/s, double the paper's single
   stream (6.8 fps, 147 ms per frame on GAP9 NE16): one GAP9 would give each camera 3.4 fps.
@@ -78,11 +79,11 @@ POPILLIA_LENGTH_M = 0.010
 """Body length of a typical Popillia japonica adult (8-11 mm)."""
 CANOPY_DISTANCE_M = 1.1
 """Aisle midline to canopy face: (2.8 m row spacing - 0.6 m canopy) / 2."""
-DETECTABLE_LENGTH_PX = 34.0
-"""Apparent body length from which the demo detector's recall is >= 0.8 (measured; module docstring)."""
+DETECTABLE_LENGTH_PX = 16.0
+"""Apparent body length from which the demo-small detector's recall is >= 0.8 at score 0.3 (measured; module docstring)."""
 DEFAULT_HFOV_DEG = round(math.degrees(2 * math.atan(160.0 / (DETECTABLE_LENGTH_PX * CANOPY_DISTANCE_M
                                                                / POPILLIA_LENGTH_M))), 2)
-"""4.9 deg: a 10 mm beetle 1.1 m away spans DETECTABLE_LENGTH_PX on a 320 px wide image."""
+"""10.39 deg: a 10 mm beetle 1.1 m away spans DETECTABLE_LENGTH_PX on a 320 px wide image."""
 
 ROLLS_DEG = (0.0, 90.0, -90.0, 180.0)
 """The sensor's mounts about its optical axis: landscape, portrait either way, upside down."""
@@ -130,8 +131,10 @@ def check_camera(cam: "CameraSpec") -> "CameraSpec":
 class CameraSpec:
     """One camera of the rig: image size, lens, mount on the body, frame rate and useful range.
 
-    The defaults are the left camera of :data:`DEFAULT_RIG`; the lens is chosen from the
-    measured detectability curve (module docstring), the rate is the paper's 6.8 fps.
+    The defaults are the left camera of :data:`DEFAULT_RIG` but landscape (``roll_deg`` 0;
+    the rig's are portrait); ``hfov_deg`` is the field of view across the image's width
+    (the vertical one in portrait); the lens is chosen from the measured detectability
+    curve (module docstring), the rate is the paper's 6.8 fps.
     """
 
     name: str = "left"
@@ -178,8 +181,9 @@ class CameraSpec:
 CameraRig = tuple[CameraSpec, ...]
 """The cameras one drone carries (each runs its own detector stream)."""
 
-DEFAULT_RIG: CameraRig = (CameraSpec(name="left", yaw_deg=90.0), CameraSpec(name="right", yaw_deg=-90.0))
-"""Two side-looking cameras: flying every other aisle, the drone sees the rows on both sides."""
+DEFAULT_RIG: CameraRig = (CameraSpec(name="left", yaw_deg=90.0, roll_deg=90.0),
+                          CameraSpec(name="right", yaw_deg=-90.0, roll_deg=90.0))
+"""Two side-looking portrait cameras: flying every other aisle, the drone sees the rows on both sides."""
 
 
 def check_rig(rig: Sequence[CameraSpec]) -> CameraRig:

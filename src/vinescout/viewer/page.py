@@ -307,6 +307,7 @@ _MISSION_ROWS = (
     ("recall / precision", ("recall", "precision"), "{:.2f} / {:.2f}"),
     ("detections (Popillia)", ("detections", "popillia_detections"), "{} ({})"),
     ("false alarms per empty frame", ("false_alarms_per_empty_frame",), "{:.3f}"),
+    ("false hotspots, every frame detected", ("false_hotspots_expected_all_frames",), "about {:.0f}"),
     ("tractor route", ("tractor_distance_m", "tractor_hours"), "{:.0f} m, {:.2f} h"),
     ("full pass", ("full_coverage_hours",), "{:.2f} h"),
     ("hours saved", ("hours_saved",), "{:.2f} h"),
