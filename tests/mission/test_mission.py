@@ -232,3 +232,18 @@ def test_the_report_extrapolates_its_own_sample(small_mission):
     want = f["popillia_false_alarms_on_empty"] / f["frames_empty_sampled"] * (f["frames"] - f["frames_with_beetles"])
     assert r["false_hotspots_expected_all_frames"] == pytest.approx(want, abs=0.05)
     assert 0 <= r["precision_expected_all_frames"] <= r["precision"] or r["hotspots_reported"] == 0
+
+
+def test_a_bad_model_is_refused_before_anything_flies(tmp_path):
+    """A model path that is not a vinescout detector fails at once, not in the first worker
+    after the field is built and the flights have begun."""
+    from vinescout.detection.errors import ModelError
+    from vinescout.mission.explore import DetectionSettings
+
+    bad = tmp_path / "m.onnx"
+    bad.write_bytes(b"not onnx")
+    said: list[str] = []
+    for model, words in ((str(bad), "m.onnx: not an ONNX model"), ("demo-tiny", "model file not found: demo-tiny")):
+        with pytest.raises(ModelError, match=words):
+            run_mission(dataclasses.replace(SMALL, detection=DetectionSettings(model=model)), log=said.append)
+    assert said == []

@@ -216,6 +216,7 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     notes: list[str] = []
+    _check_model(config.detection.model)  # before any flight, not in the first worker minutes later
 
     t0 = time.perf_counter()
     full, areas, pests = build_field(config, world)
@@ -414,6 +415,15 @@ def _camera_summary(config: MissionConfig, world: World, n_frames: int) -> dict:
         patch = max(patch, w * h)
     return {"canopy_distance_m": round(d, 3), "canopy_height_m": round(float(np.mean(heights)), 3), "cameras": cams,
             "canopy_imaged_pct_at_most": round(100 * n_frames * patch / face_area, 2) if face_area else None}
+
+
+def _check_model(model: str) -> None:
+    """The detector's file exists and is a vinescout model (ModelError naming it otherwise)."""
+    from vinescout.detection.model_format import load_proto, read_spec
+    from vinescout.detection.runtime import resolve_model
+
+    path = resolve_model(model)
+    read_spec(load_proto(path), path)
 
 
 def _false_hotspots_all_frames(frames: dict, frames_without: int, total, min_detections: int) -> dict:
