@@ -361,7 +361,7 @@ def export(
 def predict(
     images: List[Path] = typer.Argument(..., help="image files"),
     out: Path = typer.Option(..., "--out", help="folder for the drawn images and detections.json"),
-    model: str = typer.Option("demo", "--model", help="ONNX file 'demo' or 'demo-small' (synthetic-data weights, not for real fields)"),
+    model: str = typer.Option("demo", "--model", help="ONNX file, 'demo' or 'demo-small' (synthetic-data weights, not for real fields)"),
     score: float = typer.Option(0.4, "--score", callback=_number_in(0.0, 1.0), help="score threshold"),
     threads: int = typer.Option(2, "--threads", min=1),
 ) -> None:

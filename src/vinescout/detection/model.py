@@ -70,7 +70,7 @@ def set_anchor_scales(model: nn.Module, scales: Sequence[float] | str) -> None:
     """Give the model default boxes of these scales, or of a preset's (same count per cell, so the heads fit)."""
     from torchvision.models.detection.anchor_utils import DefaultBoxGenerator
 
-    scales = check_anchor_scales(scales if isinstance(scales, str) else list(scales), "anchor scales")
+    scales = check_anchor_scales(scales, "anchor scales")
     model.anchor_generator = DefaultBoxGenerator([list(ASPECT_RATIOS)] * NUM_MAPS, scales=list(scales))
 
 

@@ -186,7 +186,7 @@ def set_metadata(model, classes: Sequence[str], input_wh: tuple[int, int], preci
     meta = {"format": FORMAT_TAG, "classes": json.dumps(list(check_classes(list(classes), where))),
             "input_wh": json.dumps(list(check_input_wh([int(v) for v in input_wh], where))),
             "precision": precision,
-            "anchor_scales": json.dumps(list(check_anchor_scales(list(anchor_scales), where))), **extra}
+            "anchor_scales": json.dumps(list(check_anchor_scales(anchor_scales, where))), **extra}
     if precision not in PRECISIONS:
         raise ModelError(f"{where}: precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     del model.metadata_props[:]

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
-from vinescout.detection.postprocess import STANDARD_SCALES
 from vinescout.detection.errors import DatasetError, ModelError, OptionError
+from vinescout.detection.postprocess import STANDARD_SCALES
 from vinescout.io import atomic_write, atomic_write_json, atomic_write_text
 from vinescout.provenance import DETECTION_PACKAGES, run_record
 
@@ -122,8 +122,7 @@ def validate_config(cfg: TrainConfig) -> None:
     try:
         check_input_wh(list(cfg.input_wh), "training config")
         check_classes(list(cfg.classes), "training config")
-        cfg.anchor_scales = check_anchor_scales(cfg.anchor_scales if isinstance(cfg.anchor_scales, str)
-                                                else list(cfg.anchor_scales), "training config")
+        cfg.anchor_scales = check_anchor_scales(cfg.anchor_scales, "training config")
     except ModelError as exc:
         raise OptionError(str(exc)) from None
 
@@ -345,8 +344,7 @@ def _checkpoint_anchor_scales(ck: dict, path: Path) -> tuple[float, ...]:
 
     cfg = ck.get("config") if isinstance(ck.get("config"), dict) else {}
     value = ck.get("anchor_scales", cfg.get("anchor_scales", STANDARD_SCALES))
-    return check_anchor_scales(value if isinstance(value, str) else list(value) if isinstance(value, (list, tuple))
-                               else value, f"{path}: checkpoint")
+    return check_anchor_scales(value, f"{path}: checkpoint")
 
 
 def load_trained(path: str | Path, device: str = "cpu"):
