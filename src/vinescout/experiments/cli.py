@@ -15,7 +15,8 @@ import typer
 from vinescout.errors import VinescoutError
 from vinescout.io import finite_option, out_dir_option
 
-app = typer.Typer(help="Regenerate the paper's results (Table 5, A* timing, tractor hours) beside its numbers.",
+app = typer.Typer(help="Regenerate the paper's results (Table 5, A* timing, tractor hours) beside its numbers, "
+                       "and the studies beyond it (the camera's lens).",
                   no_args_is_help=True)
 
 
@@ -196,3 +197,45 @@ def onboard_timing_cmd(
         return
     typer.echo(md)
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
+
+
+@app.command("camera")
+def camera_cmd(
+    hfovs: str = typer.Option("10.39,14,18,22,26", "--hfovs",
+                              help="Lens fields of view to compare [deg, across the image's 320 px side]."),
+    fps: str = typer.Option("6.8", "--fps", help="Frame rates to compare [frames/s per camera]."),
+    seeds: int = typer.Option(4, "--seeds", help="Mission seeds: 0 .. N-1."),
+    config: Optional[Path] = typer.Option(None, "--config", help="Mission TOML file (as for vinescout mission): "
+                                          "the field, pests, detector and the rig whose lenses are varied."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: local processes)."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: CPU count)."),
+    out: Path = _out("Output folder (its camera.csv is appended to and resumed; other files are left alone)."),
+    progress: bool = typer.Option(True, "--progress/--no-progress"),
+) -> None:
+    """Beyond the paper: the mission's hotspot recall and false hotspots against the
+    cameras' lens (and frame rate), each seed's flights filmed with every lens.
+
+    Writes OUT/camera.csv (one row per seed and lens, appended as each seed ends; resumed),
+    OUT/camera.md (the table, best lens marked), OUT/camera.png and OUT/camera.json.
+    """
+    from vinescout.experiments.camera import CameraStudySpec, run_camera_study, table_figure, table_markdown
+    from vinescout.experiments.waypoints import parse_list
+    from vinescout.io import figure_writer, text_writer, write_output_set
+    from vinescout.mission.config import load_config
+    from vinescout.mission.run import MissionConfig
+
+    if workers is not None and workers < 1:
+        raise VinescoutError(f"--workers must be >= 1, got {workers}")
+    mission = load_config(config) if config is not None else MissionConfig()
+    spec = CameraStudySpec(hfovs=parse_list(hfovs, float, "--hfovs"), fps=parse_list(fps, float, "--fps"),
+                           seeds=seeds, mission=mission)
+    report = run_camera_study(spec, out, scheduler=scheduler, workers=workers, progress=progress)
+    md = table_markdown(report.rows, spec)
+    paths = write_output_set(out, {"camera.md": text_writer(md),
+                                   "camera.png": figure_writer(table_figure(report.rows, spec))})
+    if report.dropped_lines:
+        typer.secho(f"warning: dropped {report.dropped_lines} incomplete line at the end of the results file "
+                    "(an interrupted write); its seed was run again", fg=typer.colors.YELLOW, err=True)
+    typer.echo(f"{report.seeds} seeds: {report.done_before} already done, {report.ran} run now")
+    typer.echo(md)
+    typer.echo("wrote " + ", ".join(str(p) for p in [out / "camera.csv", *paths, out / "camera.json"]))

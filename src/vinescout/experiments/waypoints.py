@@ -10,12 +10,9 @@ Dask cluster given its scheduler address: the same sweep scales out with no code
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import json
 import math
-import os
 import time
 import traceback
 from concurrent.futures.process import BrokenProcessPool
@@ -26,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vinescout.errors import VinescoutError
+from vinescout.experiments.results_file import ResultsFile, SweepError, read_rows
+from vinescout.experiments.results_file import latest_rows as _latest_rows
 from vinescout.parallel import ExecutorError, executor
 from vinescout.sim.types import EpisodeConfig
 
@@ -60,10 +58,6 @@ COLUMNS: tuple[str, ...] = (
 
 MAX_EPISODES = 100_000
 """A sweep larger than this is refused (each episode is seconds to minutes of CPU)."""
-
-
-class SweepError(VinescoutError):
-    """A sweep that cannot run as asked (bad option, foreign results file, ...)."""
 
 
 def _default_passage_margin() -> float:
@@ -247,89 +241,14 @@ def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
 # -- the results file ---------------------------------------------------------------------
 
 
-def _format(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            raise ValueError(f"non-finite value {v} in a results row")
-        return repr(round(v, 6))
-    return str(v)
-
-
 def read_results(path: Path) -> tuple[list[dict], int]:
-    """Rows of a results file and the number of incomplete trailing lines dropped.
-
-    Refuses, naming the file and line, anything that is not a vinescout waypoints CSV.
-    """
-    if not path.exists():
-        return [], 0
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SweepError(f"{path}: cannot read the results file ({exc})") from None
-    dropped = 0
-    if text and not text.endswith("\n"):  # a write cut short by a kill: the episode is redone
-        text = text[: text.rfind("\n") + 1]
-        dropped = 1
-    if not text.strip():
-        return [], dropped
-    reader = csv.DictReader(io.StringIO(text))
-    if tuple(reader.fieldnames or ()) != COLUMNS:
-        raise SweepError(f"{path}: not a vinescout waypoints results file (header {reader.fieldnames!r} "
-                         f"differs from the expected {list(COLUMNS)}); choose another --out or move it away")
-    rows = []
-    for i, r in enumerate(reader, start=2):
-        if None in r or any(v is None for v in r.values()):
-            raise SweepError(f"{path}:{i}: malformed row (wrong number of fields)")
-        try:
-            task_key(r)
-        except (TypeError, ValueError):
-            raise SweepError(f"{path}:{i}: malformed row (env, density_pct, seed must be numbers)") from None
-        rows.append(r)
-    return rows, dropped
-
-
-class ResultsFile:
-    """Append-only CSV, one flushed and fsynced line per finished episode."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        rows, dropped = read_results(path)
-        self.dropped = dropped
-        if dropped:  # cut the partial line so that appends start on a fresh one
-            keep = path.read_bytes()
-            path.write_bytes(keep[: keep.rfind(b"\n") + 1])
-        self.rows = rows
-        new = not path.exists() or path.stat().st_size == 0
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = path.open("a", encoding="utf-8", newline="")
-        self._w = csv.writer(self._f, lineterminator="\n")
-        if new:
-            self._w.writerow(COLUMNS)
-            self._sync()
-
-    def _sync(self) -> None:
-        self._f.flush()
-        os.fsync(self._f.fileno())
-
-    def append(self, row: dict) -> None:
-        line = io.StringIO()
-        csv.writer(line, lineterminator="\n").writerow([_format(row.get(k, "")) for k in COLUMNS])
-        self._f.write(line.getvalue())  # one write: a kill leaves at most one partial line
-        self._sync()
-        self.rows.append({k: _format(row.get(k, "")) for k in COLUMNS})
-
-    def close(self) -> None:
-        self._f.close()
+    """Rows of a waypoints results file and the number of incomplete trailing lines dropped."""
+    return read_rows(path, COLUMNS, task_key, "waypoints")
 
 
 def latest_rows(rows: Iterable[dict]) -> dict[tuple, dict]:
     """The last row per episode key (a retried episode replaces its failed try)."""
-    out: dict[tuple, dict] = {}
-    for r in rows:
-        out[task_key(r)] = r
-    return out
+    return _latest_rows(rows, task_key)
 
 
 # -- running --------------------------------------------------------------------------------
@@ -359,7 +278,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None, worke
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a folder")
-    results = ResultsFile(out / "waypoints.csv")
+    results = ResultsFile(out / "waypoints.csv", COLUMNS, task_key, "waypoints")
     try:
         chash = spec.config_hash()
         latest = latest_rows(results.rows)

@@ -193,18 +193,28 @@ def _believed(pose: np.ndarray, episode: EpisodeConfig, rng: np.random.Generator
                             episode.pose_noise_yaw * n[2]])
 
 
-def fly_sortie(task: SortieTask) -> SortieResult:
-    """Fly, film, detect, locate: one sortie from its task."""
+@dataclass(frozen=True, eq=False)
+class Filmed:
+    """What a rig's cameras gave along one flown trajectory: the detections (placed on
+    the map), the frame thumbnails kept, the frame counts and where the time went."""
+
+    detections: list[dict]
+    thumbnails: dict[str, str]
+    frames: dict
+    timings_s: dict
+
+
+def film(task: SortieTask, trajectory: np.ndarray, rig: tuple[CameraSpec, ...] | None = None,
+         detection: DetectionSettings | None = None) -> Filmed:
+    """Film ``trajectory`` (t, x, y, z, yaw, ... rows) with ``rig`` (default the task's),
+    run the frames through the detector and place each detection. Separate from the
+    flight so that one flight can be filmed with several rigs (``experiments.camera``)."""
     import time
 
     from vinescout.detection.synth import SceneObject, render_scene
 
-    t0 = time.perf_counter()
-    plan = sub_plan(task.plan, task.first_waypoint)
-    ep = run_episode(task.world, plan, task.planner, backend=task.backend, seed=task.seed, config=task.episode)
-    t_fly = time.perf_counter() - t0
-    traj = ep.trajectory
-    settings = task.detection
+    rig = task.rig if rig is None else cam_model.check_rig(rig)
+    settings = task.detection if detection is None else detection
     det = _detector(settings)
     tree = cKDTree(task.pests.beetle_xyz[:, :2]) if len(task.pests) else None
     species = task.pests.beetle_species
@@ -219,9 +229,9 @@ def fly_sortie(task: SortieTask) -> SortieResult:
     t1 = time.perf_counter()
     t_render = 0.0
     t_detect = 0.0
-    for c, cam in enumerate(task.rig):
-        times = cam_model.frame_times(0.0, float(traj[-1, 0]), cam.fps)
-        poses = poses_at(traj, times)
+    for c, cam in enumerate(rig):
+        times = cam_model.frame_times(0.0, float(trajectory[-1, 0]), cam.fps)
+        poses = poses_at(trajectory, times)
         stats["frames"] += len(times)
         seen: list[tuple[int, tuple]] = []
         empty: list[int] = []
@@ -232,7 +242,7 @@ def fly_sortie(task: SortieTask) -> SortieResult:
             else:
                 empty.append(k)
         # the empty-frame sample is shared out over the cameras, the first ones taking the remainder
-        share, extra = divmod(settings.empty_frames, len(task.rig))
+        share, extra = divmod(settings.empty_frames, len(rig))
         n_empty = min(share + (c < extra), len(empty))
         sample = rng.choice(np.asarray(empty, dtype=np.int64), size=n_empty, replace=False).tolist() if n_empty else []
         jobs = sorted(seen + [(k, None) for k in sample], key=lambda j: j[0])
@@ -283,7 +293,21 @@ def fly_sortie(task: SortieTask) -> SortieResult:
                     "y": round(float(xy[j, 1]), 3) if located else None,
                     "pose": [round(float(v), 3) for v in pose], "empty_frame": vis is None,
                 })
-    t_det = time.perf_counter() - t1
+    t_all = time.perf_counter() - t1
+    return Filmed(detections, thumbs, stats, {"frames": round(t_all - t_render - t_detect, 3),
+                                              "render": round(t_render, 3), "detect": round(t_detect, 3)})
+
+
+def fly_sortie(task: SortieTask) -> SortieResult:
+    """Fly, film, detect, locate: one sortie from its task."""
+    import time
+
+    t0 = time.perf_counter()
+    plan = sub_plan(task.plan, task.first_waypoint)
+    ep = run_episode(task.world, plan, task.planner, backend=task.backend, seed=task.seed, config=task.episode)
+    t_fly = time.perf_counter() - t0
+    traj = ep.trajectory
+    shot = film(task, traj)
     step = max(1, int(round(1.0 / (task.episode.dt * TRAJECTORY_HZ))))
     keep = np.unique(np.r_[np.arange(0, len(traj), step), len(traj) - 1])
     maps = [{"t": round(float(t), 3), "classes": np.asarray(m.classes, dtype=np.uint8),
@@ -293,7 +317,6 @@ def fly_sortie(task: SortieTask) -> SortieResult:
         area=task.area, sortie=task.sortie, drone=task.drone, seed=task.seed, first_waypoint=task.first_waypoint,
         metrics=ep.metrics(), end_reason=ep.end_reason.value, reached_t=ep.reached_t, waypoints=ep.waypoints,
         trajectory=traj[keep, :5], events=[e.to_dict() for e in ep.events if e.kind != "waypoint"], maps=maps,
-        detections=detections, frames=stats, thumbnails=thumbs,
-        timings_s={"flight": round(t_fly, 3), "frames": round(t_det - t_render - t_detect, 3),
-                   "render": round(t_render, 3), "detect": round(t_detect, 3)},
+        detections=shot.detections, frames=shot.frames, thumbnails=shot.thumbnails,
+        timings_s={"flight": round(t_fly, 3), **shot.timings_s},
     )

@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 import shapely
 
+from vinescout.detection.classes import PEST_CLASSES
 from vinescout.errors import VinescoutError
 from vinescout.mission.areas import Area, area_of_points, split_areas
 from vinescout.mission.explore import DetectionSettings, SortieResult, SortieTask, fly_sortie
@@ -173,9 +174,10 @@ def _fleet(config: MissionConfig, areas: list[Area]) -> FleetPlan:
     return assign_sorties(sorties, drones, swap_s=config.swap_s, seed=config.seed)
 
 
-def _area_views(world: World, areas: list[Area], pests: Infestation, reach: float) -> dict[int, tuple]:
+def area_views(world: World, areas: list[Area], pests: Infestation, rig: tuple[CameraSpec, ...]) -> dict[int, tuple]:
     """Per area what the cameras of its drone can meet: obstacles that hide beetles, the
-    known canopy detections are placed on, and the beetles, all within ``reach`` of it."""
+    known canopy detections are placed on, and the beetles, all within the rig's reach."""
+    reach = max(c.max_range_m for c in rig)
     obstacles = np.array(world.obstacles(), dtype=object)  # rows first, then posts and barrels
     tree = shapely.STRtree(obstacles)
     return {a.index: _area_view(obstacles, len(world.rows), tree, a, pests, reach) for a in areas}
@@ -192,6 +194,28 @@ def _area_view(obstacles: np.ndarray, n_rows: int, tree: shapely.STRtree, area: 
     inside = (b[:, 0] >= x0 - reach) & (b[:, 0] <= x1 + reach) & (b[:, 1] >= y0 - reach) & (b[:, 1] <= y1 + reach)
     plants = np.unique(pests.beetle_plant[inside])
     return sight, rows, pests.subset(plants)
+
+
+def sortie_task(config: MissionConfig, views: dict[int, tuple], area: Area, sortie: int, first: int,
+                drone: int) -> SortieTask:
+    """Sortie ``sortie`` of ``area`` from its waypoint ``first``, flown by ``drone``; its seed
+    depends on the mission seed, the area and the sortie only."""
+    sight, rows, sub = views[area.index]
+    seed = int(np.random.SeedSequence([config.seed, area.index, sortie]).generate_state(1)[0])
+    return SortieTask(area.index, sortie, drone, area.world, area.plan, first, config.planner, config.backend,
+                      seed, config.episode, sub, sight, rows, config.rig, config.detection)
+
+
+def hotspot_map(config: MissionConfig, detections: list[dict]) -> tuple[HotspotMap, np.ndarray]:
+    """Stage 4: the placed Popillia detections merged into hotspots (each such detection
+    gets its ``hotspot`` index), and which hotspots are reported (``min_detections``)."""
+    pest_dets = [d for d in detections if d["label"] in PEST_CLASSES and d["x"] is not None]
+    xy = np.array([(d["x"], d["y"]) for d in pest_dets], dtype=float).reshape(-1, 2)
+    scores = np.array([d["score"] for d in pest_dets], dtype=float)
+    hmap = merge_detections(xy, scores, radius=config.merge_radius_m)
+    for d, m in zip(pest_dets, hmap.members):
+        d["hotspot"] = int(m)
+    return hmap, hmap.detections >= max(config.min_detections, 1)
 
 
 def _remaining(result: SortieResult) -> int | None:
@@ -239,15 +263,11 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
                      f"area{'s' if len(areas) != 1 else ''}")
     timings["fleet"] = time.perf_counter() - t0
 
-    reach = max(c.max_range_m for c in config.rig)
-    views = _area_views(full, areas, pests, reach)
+    views = area_views(full, areas, pests, config.rig)
     drone_of_area = {s.area: d for s, d in zip(fleet.sorties, fleet.drone_of)}
 
     def task(area: Area, sortie: int, first: int, drone: int) -> SortieTask:
-        sight, rows, sub = views[area.index]
-        seed = int(np.random.SeedSequence([config.seed, area.index, sortie]).generate_state(1)[0])
-        return SortieTask(area.index, sortie, drone, area.world, area.plan, first, config.planner, config.backend,
-                          seed, config.episode, sub, sight, rows, config.rig, config.detection)
+        return sortie_task(config, views, area, sortie, first, drone)
 
     t0 = time.perf_counter()
     results: list[SortieResult] = []
@@ -280,17 +300,9 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
 
     t0 = time.perf_counter()
     reached = _reached_per_area(areas, results)
-    dets = [d for r in results for d in r.detections]
-    pest_dets = [d for d in dets if d["label"] == "popillia_japonica" and d["x"] is not None]
-    xy = np.array([(d["x"], d["y"]) for d in pest_dets], dtype=float).reshape(-1, 2)
-    scores = np.array([d["score"] for d in pest_dets], dtype=float)
-    hmap = merge_detections(xy, scores, radius=config.merge_radius_m)
-    for d, m in zip(pest_dets, hmap.members):
-        d["hotspot"] = int(m)
-    keep = hmap.detections >= max(config.min_detections, 1)
+    hmap, keep = hotspot_map(config, [d for r in results for d in r.detections])
     reported = hmap.xy[keep]
-    truth = pests.hotspots_xy
-    total = score_hotspots(truth, reported, match_radius=config.match_radius_m)
+    total = score_hotspots(pests.hotspots_xy, reported, match_radius=config.match_radius_m)
     timings["hotspots"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
