@@ -1,0 +1,129 @@
+"""The camera study (``vinescout reproduce camera``): the mission's own numbers for the
+mission's own lens, the variants differing by the camera alone, resume, refusals."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+from typer.testing import CliRunner
+
+from vinescout.experiments.camera import (COLUMNS, CameraStudySpec, geometry, run_camera_study, summarize,
+                                          table_markdown)
+from vinescout.experiments.results_file import SweepError
+from vinescout.mission.pests import PestSpec
+from vinescout.mission.run import MissionConfig, run_mission
+from vinescout.world.vineyard import BlockLayout, VineyardSpec
+
+BLOCK = VineyardSpec(width=20.0, height=20.0, headland=2.0, name="block")
+CFG = MissionConfig(layout=BlockLayout(blocks_x=2, blocks_y=1, block=BLOCK, alley=2.5, name="pair"),
+                    barrel_percent=0.0, pests=PestSpec(hotspots=3, lookalike_plants=2, beetles_min=20, beetles_max=40))
+NARROW = CFG.rig[0].hfov_deg
+SPEC = CameraStudySpec(hfovs=(NARROW, 18.0), fps=(6.8, 3.4), seeds=1, mission=CFG)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("camera")
+    return out, run_camera_study(SPEC, out, workers=1, progress=False)
+
+
+def _row(rows, hfov, fps, seed=0):
+    (r,) = [r for r in rows if float(r["hfov_deg"]) == hfov and float(r["fps"]) == fps and int(r["seed"]) == seed]
+    return r
+
+
+def test_the_missions_own_lens_gives_the_missions_own_numbers(study):
+    _, report = study
+    mission = run_mission(CFG, workers=1)
+    m = mission.report
+    assert m["frames"]["frames_empty_sampled"] == CFG.detection.empty_frames * m["sorties"]
+    r = _row(report.rows, NARROW, 6.8)
+    placed = [d["score"] for s in mission.sorties for d in s.detections if "hotspot" in d]
+    assert float(r["popillia_score_mean"]) == pytest.approx(sum(placed) / len(placed), abs=1e-4)  # the same frames
+    assert int(r["sorties_complete"]) == int(r["areas"]) == m["areas"]  # no re-flight: the same flights
+    for col in ("hotspots_true", "hotspots_found", "hotspots_false", "hotspots_reported"):
+        assert int(r[col]) == m[col], col
+    for col in ("frames", "frames_with_beetles", "popillia_in_view", "popillia_detected"):
+        assert int(r[col]) == m["frames"][col], col
+    assert float(r["recall"]) == pytest.approx(m["recall"], abs=1e-4)
+
+
+def test_variants_differ_by_the_camera_alone(study):
+    _, report = study
+    assert len(report.rows) == 4 and set(report.rows[0]) == set(COLUMNS)
+    narrow, wide = _row(report.rows, NARROW, 6.8), _row(report.rows, 18.0, 6.8)
+    # same flights and frame instants: a wider lens on the same axis sees a superset
+    assert narrow["frames"] == wide["frames"]
+    assert int(wide["popillia_in_view"]) > int(narrow["popillia_in_view"])
+    assert int(wide["frames_with_beetles"]) >= int(narrow["frames_with_beetles"])
+    # half the frame rate: half the frame instants (to one per flight and camera)
+    slow = _row(report.rows, 18.0, 3.4)
+    n, k = int(wide["frames"]), int(slow["frames"])
+    assert abs(k - n / 2) <= 2 * int(wide["areas"]) * len(CFG.rig)
+    cam = dataclasses.replace(CFG.rig[0], hfov_deg=18.0)
+    along, band = cam.extent_m(1.1)
+    assert float(wide["band_cm"]) == pytest.approx(band * 100, abs=0.05)
+    assert float(wide["along_cm"]) == pytest.approx(along * 100, abs=0.05)
+    assert geometry(CFG.rig[0])["beetle_px"] == pytest.approx(16.0, abs=0.05)
+
+
+def test_a_study_resumes_and_refuses_another_configuration(study):
+    out, first = study
+    before = (out / "camera.csv").read_text()
+    more = run_camera_study(dataclasses.replace(SPEC, seeds=2), out, workers=1, progress=False)
+    assert (more.done_before, more.ran) == (1, 1)
+    assert (out / "camera.csv").read_text().startswith(before)  # seed 0 kept as it was, seed 1 appended
+    assert sorted({int(r["seed"]) for r in more.rows}) == [0, 1] and len(more.rows) == 8
+    m1 = run_mission(dataclasses.replace(CFG, seed=1), workers=1).report  # seed 1 is the mission's seed 1
+    r1 = _row(more.rows, NARROW, 6.8, seed=1)
+    assert (int(r1["hotspots_found"]), int(r1["popillia_detected"])) == (m1["hotspots_found"],
+                                                                           m1["frames"]["popillia_detected"])
+    assert int(r1["hotspots_true"]) == m1["hotspots_true"]
+    again = run_camera_study(dataclasses.replace(SPEC, seeds=2), out, workers=1, progress=False)
+    assert (again.done_before, again.ran) == (2, 0)
+    # the config's own seed is not part of the study (its seeds are 0 .. N-1), its other settings are
+    assert dataclasses.replace(SPEC, mission=dataclasses.replace(CFG, seed=9)).config_hash() == SPEC.config_hash()
+    other = dataclasses.replace(SPEC, mission=dataclasses.replace(CFG, min_detections=2))
+    with pytest.raises(SweepError, match="another mission configuration"):
+        run_camera_study(other, out, workers=1, progress=False)
+
+
+def test_the_table_marks_the_best_lens(study):
+    _, report = study
+    md = table_markdown(report.rows, SPEC)
+    variants = summarize(report.rows)
+    assert [(v.hfov_deg, v.fps) for v in variants] == [(NARROW, 3.4), (NARROW, 6.8), (18.0, 3.4), (18.0, 6.8)]
+    assert md.count("**best**") == 1
+    top = max(v.mean("recall") for v in variants)
+    best_line = next(line for line in md.splitlines() if "**best**" in line)
+    assert f"{top:.3f}" in best_line
+
+
+@pytest.mark.parametrize("kw, words", [
+    ({"hfovs": (0.0,)}, "hfov_deg must be > 0"), ({"hfovs": (200.0,)}, "hfov_deg must be > 0"),
+    ({"hfovs": (18.0, 18.0)}, "hfovs must not repeat"), ({"fps": (float("nan"),)}, "fps must be one or more finite"),
+    ({"fps": (0.0,)}, "fps must be > 0"), ({"seeds": 0}, "seeds must be a count"), ({"hfovs": ()}, "hfovs must be"),
+    ({"hfovs": tuple(range(1, 60)), "fps": (1.0, 2.0)}, "more than the limit"),
+])
+def test_bad_specs_name_the_problem(kw, words):
+    with pytest.raises(SweepError, match=words):
+        CameraStudySpec(**kw)
+
+
+def test_a_foreign_results_file_is_refused(tmp_path):
+    (tmp_path / "camera.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(SweepError, match="not a vinescout camera results file"):
+        run_camera_study(SPEC, tmp_path, workers=1, progress=False)
+
+
+def test_cli_refuses_bad_lists_with_exit_2(tmp_path):
+    from vinescout.cli import app
+
+    for args, words in ((["--hfovs", "ten"], "--hfovs: expected comma-separated float"),
+                        (["--hfovs", "0"], "hfov_deg must be > 0"), (["--seeds", "0"], "seeds must be a count"),
+                        (["--workers", "0"], "--workers must be >= 1")):
+        res = CliRunner().invoke(app, ["reproduce", "camera", *args, "--out", str(tmp_path / "o")])
+        assert res.exit_code == 2, (args, res.output)
+        assert words in res.output, (args, res.output)
+        assert not (tmp_path / "o" / "camera.csv").exists()
