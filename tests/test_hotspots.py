@@ -68,3 +68,49 @@ def test_bad_input_is_refused():
             merge_detections(np.zeros((2, 2)), np.array(bad))
     with pytest.raises(ValueError, match="shape"):
         score_hotspots(np.zeros((3, 3)), np.zeros((1, 2)))
+
+
+def test_lookalike_detections_vote_at_the_hotspot_of_their_nearest_pest_detection():
+    from vinescout.mission.hotspots import lookalike_votes
+
+    pest = np.array([[0.0, 0.0], [0.5, 0.0], [10.0, 0.0]])
+    hm = merge_detections(pest, radius=1.0)
+    order = hm.members  # hotspot of each pest detection
+    other = np.array([[1.2, 0.0],    # 0.7 m from (0.5, 0): votes at the first hotspot
+                      [-0.9, 0.1],   # 0.91 m from (0, 0): first hotspot
+                      [10.0, 0.99],  # second hotspot
+                      [5.0, 0.0],    # farther than 1 m from every pest detection: no vote
+                      [11.5, 0.0]])  # 1.5 m: no vote
+    votes = lookalike_votes(hm, pest, other, radius=1.0)
+    assert votes[order[0]] == 2 and votes[order[2]] == 1 and votes.sum() == 3
+    assert lookalike_votes(hm, pest, np.zeros((0, 2))).tolist() == [0, 0]
+    with pytest.raises(ValueError, match="3 pest detections for a hotspot map merged from 2"):
+        lookalike_votes(merge_detections(pest[:2]), pest, other)
+    with pytest.raises(ValueError, match="radius"):
+        lookalike_votes(hm, pest, other, radius=0.0)
+
+
+def _det(label: str, x: float, y: float = 0.0) -> dict:
+    return {"label": label, "x": x, "y": y, "score": 0.5}
+
+
+def test_a_hotspot_outvoted_by_lookalikes_is_not_reported():
+    from vinescout.mission.run import MissionConfig, hotspot_map
+
+    pop, cet = "popillia_japonica", "cetonia_aurata"
+    dets = ([_det(pop, 0.0)] + [_det(cet, 0.1 * k) for k in range(1, 4)]  # 1 Popillia among 4: a look-alike plant
+            + [_det(pop, 20.0), _det(cet, 20.2)]  # a tie: reported (a missed pest costs more than a stop)
+            + [_det(pop, 40.0), _det(pop, 40.1), _det(cet, 40.3)]  # a Popillia majority
+            + [_det(cet, 60.0), {"label": pop, "x": None, "y": None, "score": 0.9}])  # no pest there; unplaced
+    hm, keep, votes = hotspot_map(MissionConfig(), dets)
+    by_x = {round(float(x)): (bool(k), int(v)) for (x, _), k, v in zip(hm.xy, keep, votes)}
+    assert by_x == {0: (False, 3), 20: (True, 1), 40: (True, 1)}
+    _, keep_all, _ = hotspot_map(MissionConfig(species_vote=0.0), dets)
+    assert keep_all.all()
+    _, keep_strict, _ = hotspot_map(MissionConfig(species_vote=0.6), dets)
+    assert keep_strict.tolist() == [False, False, True]
+    _, keep_two, _ = hotspot_map(MissionConfig(min_detections=2), dets)
+    assert keep_two.sum() == 1
+    for bad in (-0.1, 1.5, float("nan"), "half", True):
+        with pytest.raises(Exception, match="species_vote must be a share from 0 to 1"):
+            MissionConfig(species_vote=bad)

@@ -49,6 +49,12 @@ def test_numbers_follow_from_the_truth_and_the_detections(small_mission):
                                               m.report["hotspots_reported"])
     pest = [d for r in m.sorties for d in r.detections if d["label"] == "popillia_japonica" and d["x"] is not None]
     assert m.report["popillia_detections"] == len(pest) == int(m.hotspots.detections.sum())
+    # every merged hotspot is reported, below min_detections or outvoted by look-alikes: nothing dropped unsaid
+    r = m.report
+    assert r["hotspots_reported"] + r["hotspots_below_min_detections"] + r["hotspots_outvoted"] == len(m.hotspots)
+    assert np.array_equal(m.reported_xy, m.hotspots.xy[m.reported])
+    assert r["lookalike_detections_at_hotspots"] == int(m.lookalike_votes.sum())
+    assert r["lookalike_detections_at_hotspots"] <= r["detections"] - r["popillia_detections"]
     # the tractor visits exactly the reported hotspots, on the row graph
     assert len(m.tractor.kept) + len(m.tractor.skipped) == len(m.reported_xy)
 
@@ -70,6 +76,9 @@ def test_the_output_folder_agrees_with_the_report(tmp_path, small_mission):
     hs = json.loads((tmp_path / "hotspots.geojson").read_text())
     kinds = [f["properties"]["kind"] for f in hs["features"]]
     assert kinds.count("hotspot") == rep["hotspots_reported"]
+    spots = [f["properties"] for f in hs["features"] if f["properties"]["kind"] == "hotspot"]
+    assert all(p["detections"] >= small_mission.config.species_vote * (p["detections"] + p["lookalike_detections"])
+               for p in spots)
     assert kinds.count("true_hotspot") == rep["hotspots_true"]
     assert sum(f["properties"]["found"] for f in hs["features"] if f["properties"]["kind"] == "true_hotspot") \
         == rep["hotspots_found"]
@@ -159,7 +168,8 @@ def test_a_mostly_unexplored_field_is_a_warning_not_hours_saved():
 
 def test_settings_are_checked():
     for kwargs, match in (({"drones": 0}, "drones"), ({"seed": -1}, "seed"), ({"barrel_percent": 80}, "barrel"),
-                          ({"merge_radius_m": float("nan")}, "merge_radius_m"), ({"rig": ()}, "rig")):
+                          ({"merge_radius_m": float("nan")}, "merge_radius_m"), ({"rig": ()}, "rig"),
+                          ({"species_vote": 2.0}, "species_vote")):
         with pytest.raises(MissionError, match=match):
             MissionConfig(**kwargs)
 

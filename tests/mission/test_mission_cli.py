@@ -61,6 +61,7 @@ def test_a_toml_file_sets_the_rest_and_the_options_win(tmp_path, field_file):
     ("[mission]\nseed = -2\n", "seed must be a whole number"),
     ("[episode]\nbattery_s = 'long'\n", r"\[episode\]"),
     ("[[camera]]\nhfov_deg = 200.0\n", "hfov_deg"),
+    ("[mission]\nspecies_vote = 1.5\n", "species_vote must be a share from 0 to 1"),
     ("seed = [1,\n", "not valid TOML"),
 ])
 def test_bad_config_files_name_file_section_and_key(tmp_path, field_file, toml, match):

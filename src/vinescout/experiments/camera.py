@@ -45,7 +45,7 @@ COLUMNS: tuple[str, ...] = (
     "seed", "hfov_deg", "fps", "band_cm", "along_cm", "beetle_px", "areas", "sorties_complete",
     "waypoints_reached_pct", "frames", "frames_with_beetles", "popillia_in_view", "popillia_detected",
     "popillia_false_alarms_on_empty", "popillia_score_mean", "hotspots_true", "hotspots_reported", "hotspots_found", "hotspots_false",
-    "recall", "precision", "wall_s", "config_hash", "vinescout",
+    "hotspots_outvoted", "recall", "precision", "wall_s", "config_hash", "vinescout",
 )
 """The results file's header: one row per seed and variant."""
 
@@ -157,7 +157,8 @@ def _seed_rows(spec: CameraStudySpec, seed: int, submit, as_completed, chash: st
         frames = {k: sum(f["shots"][v]["frames"][k] for f in flown)
                   for k in ("frames", "frames_with_beetles", "popillia_in_view", "popillia_detected",
                             "popillia_false_alarms_on_empty")}
-        hmap, keep = hotspot_map(config, dets)
+        hmap, keep, _ = hotspot_map(config, dets)
+        outvoted = int(((hmap.detections >= max(config.min_detections, 1)) & ~keep).sum())
         pest_scores = [d["score"] for d in dets if "hotspot" in d]  # the placed Popillia detections
         score = score_hotspots(pests.hotspots_xy, hmap.xy[keep], match_radius=config.match_radius_m)
         rows.append({"seed": seed, "hfov_deg": hfov, "fps": fps, **geometry(rig[0]), "areas": len(flown),
@@ -165,7 +166,7 @@ def _seed_rows(spec: CameraStudySpec, seed: int, submit, as_completed, chash: st
                      "waypoints_reached_pct": round(100.0 * reached / total, 2) if total else 100.0, **frames,
                      "popillia_score_mean": round(float(np.mean(pest_scores)), 4) if pest_scores else 0.0,
                      "hotspots_true": score.true, "hotspots_reported": score.reported, "hotspots_found": score.found,
-                     "hotspots_false": score.false, "recall": round(score.recall, 4),
+                     "hotspots_false": score.false, "hotspots_outvoted": outvoted, "recall": round(score.recall, 4),
                      "precision": round(score.precision, 4), "wall_s": round(time.perf_counter() - t0, 2),
                      "config_hash": chash, "vinescout": version})
     return rows

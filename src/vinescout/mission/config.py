@@ -3,7 +3,7 @@
 Layout (every section and key optional; the defaults are ``MissionConfig``'s)::
 
     [mission]     seed, layout, barrel_percent, drones, planner, backend, merge_radius_m,
-                  match_radius_m, min_detections, reflights, swap_s
+                  match_radius_m, min_detections, species_vote, reflights, swap_s
     [coverage]    CoverageSpec fields (aisles_per_pass, waypoint_spacing, ...)
     [episode]     EpisodeConfig fields (battery_s, cruise_speed, pose_noise_xy, ...)
     [pests]       PestSpec fields (hotspots, lookalike_plants, beetles_min, ...)
@@ -37,7 +37,7 @@ MAX_CONFIG_BYTES = 1 << 20
 _SECTIONS: dict[str, type] = {"coverage": CoverageSpec, "episode": EpisodeConfig, "pests": PestSpec,
                               "detection": DetectionSettings, "tractor": TractorSettings}
 _MISSION_KEYS = ("seed", "layout", "barrel_percent", "drones", "planner", "backend", "merge_radius_m",
-                 "match_radius_m", "min_detections", "reflights", "swap_s")
+                 "match_radius_m", "min_detections", "species_vote", "reflights", "swap_s")
 
 
 class ConfigFileError(VinescoutError):

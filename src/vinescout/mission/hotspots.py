@@ -3,7 +3,9 @@ hotspot map against the true infested plants.
 
 Merging is single-linkage clustering with a distance cut: detections closer than
 ``radius`` (chained) form one hotspot, placed at the score-weighted centroid and counted
-by its detections. It suits beetles that aggregate on host plants: many detections of
+by its detections. Look-alike detections then vote (:func:`lookalike_votes`): each joins
+the hotspot of the nearest pest detection within ``radius``, so a look-alike plant whose
+beetles the detector calls Popillia in one frame of ten is seen to be one. It suits beetles that aggregate on host plants: many detections of
 one plant from several frames and poses land within a metre of each other. Scoring uses
 the rules stated for the mission report: a true hotspot is *found* when a reported
 hotspot lies within ``match_radius`` (2 m) of it; a reported hotspot is *false* when no
@@ -49,6 +51,25 @@ def _points(xy: np.ndarray, name: str) -> np.ndarray:
         i = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
         raise ValueError(f"{name}[{i}] is not finite: {a[i].tolist()}")
     return a
+
+
+def lookalike_votes(hotspots: HotspotMap, pest_xy: np.ndarray, other_xy: np.ndarray, *,
+                    radius: float = 1.0) -> np.ndarray:
+    """Per hotspot of ``hotspots`` (merged from ``pest_xy``), the detections of other
+    species in ``other_xy`` whose nearest pest detection within ``radius`` belongs to it."""
+    p = _points(pest_xy, "pest detections")
+    o = _points(other_xy, "other detections")
+    if len(p) != len(hotspots.members):
+        raise ValueError(f"{len(p)} pest detections for a hotspot map merged from {len(hotspots.members)}")
+    if not (math.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a finite distance > 0 m, got {radius}")
+    votes = np.zeros(len(hotspots), dtype=int)
+    if len(p) == 0 or len(o) == 0:
+        return votes
+    dist, nearest = cKDTree(p).query(o, distance_upper_bound=radius)
+    near = np.isfinite(dist)
+    np.add.at(votes, hotspots.members[nearest[near]], 1)
+    return votes
 
 
 def merge_detections(xy: np.ndarray, scores: np.ndarray | None = None, *, radius: float = 1.0) -> HotspotMap:

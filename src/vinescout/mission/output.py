@@ -95,7 +95,7 @@ def hotspots_collection(result: Any) -> dict:
     rep = result.reported_xy
     truth = result.pests.hotspots_xy
     found, false = match_hotspots(truth, rep, match_radius=result.config.match_radius_m)
-    keep = np.flatnonzero(result.hotspots.detections >= max(result.config.min_detections, 1))
+    keep = np.flatnonzero(result.reported)
     from vinescout.mission.areas import area_of_points
 
     r_area = area_of_points(list(result.areas), rep)
@@ -104,6 +104,7 @@ def hotspots_collection(result: Any) -> dict:
     for j, k in enumerate(keep):
         feats.append(_feature("Point", [round(float(c), 3) for c in rep[j]], kind="hotspot", id=int(k),
                               detections=int(result.hotspots.detections[k]),
+                              lookalike_detections=int(result.lookalike_votes[k]),
                               score=round(float(result.hotspots.score[k]), 4), matched=bool(not false[j]),
                               area=int(r_area[j])))
     plants = result.pests.plant_records()

@@ -34,7 +34,7 @@ from vinescout.errors import VinescoutError
 from vinescout.mission.areas import Area, area_of_points, split_areas
 from vinescout.mission.explore import DetectionSettings, SortieResult, SortieTask, fly_sortie
 from vinescout.mission.fleet import FleetPlan, Sortie, assign_sorties
-from vinescout.mission.hotspots import HotspotMap, merge_detections, score_hotspots
+from vinescout.mission.hotspots import HotspotMap, lookalike_votes, merge_detections, score_hotspots
 from vinescout.mission.pests import Infestation, PestSpec, infestation_from_world
 from vinescout.planning.coverage import CoverageSpec
 from vinescout.sensing.camera import DEFAULT_RIG, CameraSpec
@@ -66,8 +66,10 @@ class MissionConfig:
     ``planner`` defaults to WM, the paper's W with a world memory and recovery: on the
     default field at 2 % barrels W alone crashes in nearly every area (README, "The
     whole mission"). ``drones`` None: one drone per area (the paper's setting). ``reflights``: rounds of
-    re-flights for sorties that ended early. ``min_detections``: detections a merged
-    hotspot needs to be reported.
+    re-flights for sorties that ended early. ``min_detections``: Popillia detections a merged
+    hotspot needs to be reported. ``species_vote``: the share of the beetle detections at
+    a hotspot (Popillia and look-alikes within ``merge_radius_m``) that must be Popillia
+    (0.5: at least as many as the look-alikes; 0: no vote).
     """
 
     seed: int = 0
@@ -84,6 +86,7 @@ class MissionConfig:
     merge_radius_m: float = 1.0
     match_radius_m: float = 2.0
     min_detections: int = 1
+    species_vote: float = 0.5
     reflights: int = 1
     swap_s: float = 60.0
     tractor: TractorSettings = field(default_factory=TractorSettings)
@@ -101,6 +104,9 @@ class MissionConfig:
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 problems.append(f"{name} must be a finite number >= 0, got {v!r}")
+        v = self.species_vote
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 1:
+            problems.append(f"species_vote must be a share from 0 to 1, got {v!r}")
         if not problems and self.barrel_percent is not None and not 0 <= self.barrel_percent <= 50:
             problems.append(f"barrel_percent must be from 0 to 50 %, got {self.barrel_percent}")
         for name in ("merge_radius_m", "match_radius_m"):
@@ -133,6 +139,10 @@ class MissionResult:
     tractor: object
     report: dict
     warnings: tuple[str, ...] = ()
+    reported: np.ndarray | None = None
+    """Per hotspot of ``hotspots``: whether it is reported (``reported_xy`` are those)."""
+    lookalike_votes: np.ndarray | None = None
+    """Per hotspot of ``hotspots``: the look-alike detections that voted at it."""
 
 
 def build_field(config: MissionConfig, world: World | None = None) -> tuple[World, list[Area], Infestation]:
@@ -206,16 +216,23 @@ def sortie_task(config: MissionConfig, views: dict[int, tuple], area: Area, sort
                       seed, config.episode, sub, sight, rows, config.rig, config.detection)
 
 
-def hotspot_map(config: MissionConfig, detections: list[dict]) -> tuple[HotspotMap, np.ndarray]:
+def hotspot_map(config: MissionConfig, detections: list[dict]) -> tuple[HotspotMap, np.ndarray, np.ndarray]:
     """Stage 4: the placed Popillia detections merged into hotspots (each such detection
-    gets its ``hotspot`` index), and which hotspots are reported (``min_detections``)."""
-    pest_dets = [d for d in detections if d["label"] in PEST_CLASSES and d["x"] is not None]
+    gets its ``hotspot`` index); per hotspot the look-alike detections that vote against
+    it; and which hotspots are reported: ``min_detections`` Popillia detections and at
+    least a ``species_vote`` share of the beetle detections there."""
+    placed = [d for d in detections if d["x"] is not None]
+    pest_dets = [d for d in placed if d["label"] in PEST_CLASSES]
     xy = np.array([(d["x"], d["y"]) for d in pest_dets], dtype=float).reshape(-1, 2)
     scores = np.array([d["score"] for d in pest_dets], dtype=float)
     hmap = merge_detections(xy, scores, radius=config.merge_radius_m)
     for d, m in zip(pest_dets, hmap.members):
         d["hotspot"] = int(m)
-    return hmap, hmap.detections >= max(config.min_detections, 1)
+    other = np.array([(d["x"], d["y"]) for d in placed if d["label"] not in PEST_CLASSES], dtype=float).reshape(-1, 2)
+    votes = lookalike_votes(hmap, xy, other, radius=config.merge_radius_m)
+    keep = (hmap.detections >= max(config.min_detections, 1)) \
+        & (hmap.detections >= config.species_vote * (hmap.detections + votes) - 1e-9)
+    return hmap, keep, votes
 
 
 def _remaining(result: SortieResult) -> int | None:
@@ -300,7 +317,7 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
 
     t0 = time.perf_counter()
     reached = _reached_per_area(areas, results)
-    hmap, keep = hotspot_map(config, [d for r in results for d in r.detections])
+    hmap, keep, votes = hotspot_map(config, [d for r in results for d in r.detections])
     reported = hmap.xy[keep]
     total = score_hotspots(pests.hotspots_xy, reported, match_radius=config.match_radius_m)
     timings["hotspots"] = time.perf_counter() - t0
@@ -317,10 +334,10 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
     timings["tractor"] = time.perf_counter() - t0
     notes += _exploration_notes(reached, results)
 
-    report = _report(config, full, areas, pests, fleet, results, reached, hmap, keep, reported, total, tplan,
+    report = _report(config, full, areas, pests, fleet, results, reached, hmap, keep, votes, reported, total, tplan,
                      notes, timings, time.perf_counter() - t_start)
     return MissionResult(config, full, tuple(areas), pests, fleet, tuple(results), tuple(reached), hmap, reported,
-                         tplan, report, tuple(notes))
+                         tplan, report, tuple(notes), reported=keep, lookalike_votes=votes)
 
 
 def _run_wave(tasks: list[SortieTask], submit, as_completed, progress: bool, label: str) -> list[SortieResult]:
@@ -479,7 +496,7 @@ def _ranges(idx: np.ndarray) -> list[list[int]]:
     return [[int(a), int(b)] for a, b in zip(starts, ends)]
 
 
-def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, reported, total, tplan, notes,
+def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, votes, reported, total, tplan, notes,
             timings, wall) -> dict:
     truth = pests.hotspots_xy
     t_area = area_of_points(areas, truth)
@@ -540,7 +557,9 @@ def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, rep
         "beetles": len(pests),
         "detections": len([d for r in results for d in r.detections]),
         "popillia_detections": int(hmap.members.size),
-        "hotspots_below_min_detections": int((~keep).sum()),
+        "hotspots_below_min_detections": int((hmap.detections < max(config.min_detections, 1)).sum()),
+        "hotspots_outvoted": int(((hmap.detections >= max(config.min_detections, 1)) & ~keep).sum()),
+        "lookalike_detections_at_hotspots": int(votes.sum()),
         "frames": frames,
         "false_alarms_per_empty_frame": None if fa_rate is None else round(fa_rate, 5),
         "false_alarms_expected_on_all_empty_frames": None if fa_rate is None else round(fa_rate * frames_without, 1),
