@@ -12,7 +12,6 @@ import shapely
 from vinescout.geometry import Pose
 from vinescout.sensing.camera import (
     DEFAULT_RIG,
-    DETECTABLE_LENGTH_PX,
     CameraError,
     CameraSpec,
     apparent_length_px,
@@ -114,12 +113,12 @@ def test_points_behind_out_of_range_or_outside_the_view_are_not_in_frame():
     assert np.isnan(pr.uv[0]).all() and pr.depth[0] < 0
 
 
-def test_apparent_length_halves_at_double_depth_and_the_default_lens_resolves_a_beetle():
+def test_apparent_length_halves_at_double_depth_and_the_default_lens_frames_a_beetle():
     cam = DEFAULT_RIG[0]
     a, b = apparent_length_px(cam, 1.1, 0.01), apparent_length_px(cam, 2.2, 0.01)
     assert b == pytest.approx(a / 2)
     assert apparent_length_px(cam, np.array([1.0, 2.0]), 0.02) == pytest.approx([cam.focal_px * 0.02, cam.focal_px * 0.01])
-    assert a == pytest.approx(DETECTABLE_LENGTH_PX, abs=0.01)  # where demo-small's measured recall is >= 0.8
+    assert a == pytest.approx(8.25, abs=0.01)  # the camera study's 20 deg lens: a 10 mm beetle at 1.1 m
     stock = CameraSpec(hfov_deg=54.0)  # the OV5647's stock lens at 320x240: a 10 mm beetle is ~3 px
     assert 2.5 < apparent_length_px(stock, 1.1, 0.01) < 3.5
     with pytest.raises(CameraError, match="depth"):
@@ -183,11 +182,12 @@ def test_frame_times_is_a_fixed_grid():
 def test_default_rig_and_its_numbers():
     left, right = check_rig(DEFAULT_RIG)
     assert (left.yaw_deg, right.yaw_deg) == (90.0, -90.0) and left.portrait and right.portrait
-    assert 2.0 < left.hfov_deg < 15.0
+    assert left.hfov_deg == right.hfov_deg == 20.0
     w, h = left.footprint_m(1.1)
     assert w / h == pytest.approx(320 / 240) and left.extent_m(1.1) == (h, w)
-    assert imaged_fraction(left, 1.1, 1.0) == 1.0  # portrait frames just tile the row at 1 m/s
-    assert 0 < imaged_fraction(left, 1.1, 1.1) < 1  # and leave gaps faster
+    assert h * left.fps / 2 == pytest.approx(0.99, abs=0.005)  # at 1 m/s each point of the row in ~2 frames
+    assert imaged_fraction(left, 1.1, 1.9) == 1.0  # the whole row length up to ~2 m/s
+    assert 0 < imaged_fraction(left, 1.1, 2.1) < 1  # and gaps faster
     with pytest.raises(CameraError, match="unique"):
         check_rig((left, left))
 

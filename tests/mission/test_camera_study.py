@@ -18,8 +18,9 @@ from vinescout.world.vineyard import BlockLayout, VineyardSpec
 BLOCK = VineyardSpec(width=20.0, height=20.0, headland=2.0, name="block")
 CFG = MissionConfig(layout=BlockLayout(blocks_x=2, blocks_y=1, block=BLOCK, alley=2.5, name="pair"),
                     barrel_percent=0.0, pests=PestSpec(hotspots=3, lookalike_plants=2, beetles_min=20, beetles_max=40))
-NARROW = CFG.rig[0].hfov_deg
-SPEC = CameraStudySpec(hfovs=(NARROW, 18.0), fps=(6.8, 3.4), seeds=1, mission=CFG)
+OWN = CFG.rig[0].hfov_deg  # the mission's own lens (20 deg)
+NARROW = 10.39
+SPEC = CameraStudySpec(hfovs=(NARROW, OWN), fps=(6.8, 3.4), seeds=1, mission=CFG)
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +39,7 @@ def test_the_missions_own_lens_gives_the_missions_own_numbers(study):
     mission = run_mission(CFG, workers=1)
     m = mission.report
     assert m["frames"]["frames_empty_sampled"] == CFG.detection.empty_frames * m["sorties"]
-    r = _row(report.rows, NARROW, 6.8)
+    r = _row(report.rows, OWN, 6.8)
     placed = [d["score"] for s in mission.sorties for d in s.detections if "hotspot" in d]
     assert float(r["popillia_score_mean"]) == pytest.approx(sum(placed) / len(placed), abs=1e-4)  # the same frames
     assert int(r["sorties_complete"]) == int(r["areas"]) == m["areas"]  # no re-flight: the same flights
@@ -52,20 +53,21 @@ def test_the_missions_own_lens_gives_the_missions_own_numbers(study):
 def test_variants_differ_by_the_camera_alone(study):
     _, report = study
     assert len(report.rows) == 4 and set(report.rows[0]) == set(COLUMNS)
-    narrow, wide = _row(report.rows, NARROW, 6.8), _row(report.rows, 18.0, 6.8)
+    narrow, wide = _row(report.rows, NARROW, 6.8), _row(report.rows, OWN, 6.8)
     # same flights and frame instants: a wider lens on the same axis sees a superset
     assert narrow["frames"] == wide["frames"]
     assert int(wide["popillia_in_view"]) > int(narrow["popillia_in_view"])
     assert int(wide["frames_with_beetles"]) >= int(narrow["frames_with_beetles"])
     # half the frame rate: half the frame instants (to one per flight and camera)
-    slow = _row(report.rows, 18.0, 3.4)
+    slow = _row(report.rows, OWN, 3.4)
     n, k = int(wide["frames"]), int(slow["frames"])
     assert abs(k - n / 2) <= 2 * int(wide["areas"]) * len(CFG.rig)
-    cam = dataclasses.replace(CFG.rig[0], hfov_deg=18.0)
+    cam = CFG.rig[0]
     along, band = cam.extent_m(1.1)
     assert float(wide["band_cm"]) == pytest.approx(band * 100, abs=0.05)
     assert float(wide["along_cm"]) == pytest.approx(along * 100, abs=0.05)
-    assert geometry(CFG.rig[0])["beetle_px"] == pytest.approx(16.0, abs=0.05)
+    assert geometry(dataclasses.replace(cam, hfov_deg=NARROW))["beetle_px"] == pytest.approx(16.0, abs=0.05)
+    assert float(narrow["beetle_px"]) == pytest.approx(16.0, abs=0.05)
 
 
 def test_a_study_resumes_and_refuses_another_configuration(study):
@@ -76,7 +78,7 @@ def test_a_study_resumes_and_refuses_another_configuration(study):
     assert (out / "camera.csv").read_text().startswith(before)  # seed 0 kept as it was, seed 1 appended
     assert sorted({int(r["seed"]) for r in more.rows}) == [0, 1] and len(more.rows) == 8
     m1 = run_mission(dataclasses.replace(CFG, seed=1), workers=1).report  # seed 1 is the mission's seed 1
-    r1 = _row(more.rows, NARROW, 6.8, seed=1)
+    r1 = _row(more.rows, OWN, 6.8, seed=1)
     assert (int(r1["hotspots_found"]), int(r1["popillia_detected"])) == (m1["hotspots_found"],
                                                                            m1["frames"]["popillia_detected"])
     assert int(r1["hotspots_true"]) == m1["hotspots_true"]
@@ -93,7 +95,7 @@ def test_the_table_marks_the_best_lens(study):
     _, report = study
     md = table_markdown(report.rows, SPEC)
     variants = summarize(report.rows)
-    assert [(v.hfov_deg, v.fps) for v in variants] == [(NARROW, 3.4), (NARROW, 6.8), (18.0, 3.4), (18.0, 6.8)]
+    assert [(v.hfov_deg, v.fps) for v in variants] == [(NARROW, 3.4), (NARROW, 6.8), (OWN, 3.4), (OWN, 6.8)]
     assert md.count("**best**") == 1
     top = max(v.mean("recall") for v in variants)
     best_line = next(line for line in md.splitlines() if "**best**" in line)
@@ -127,3 +129,27 @@ def test_cli_refuses_bad_lists_with_exit_2(tmp_path):
         assert res.exit_code == 2, (args, res.output)
         assert words in res.output, (args, res.output)
         assert not (tmp_path / "o" / "camera.csv").exists()
+
+
+def test_the_default_lens_is_the_recorded_studys_best():
+    """docs/results/camera.csv is the study of the default mission (camera.json says which);
+    the default rig's lens and rate are its best on the selection seeds 0-5. Changing the
+    default mission or the lens without running the study again fails here."""
+    import csv
+    import json
+    from pathlib import Path
+
+    from vinescout.experiments.camera import best
+    from vinescout.sensing.camera import DEFAULT_HFOV_DEG, DEFAULT_RIG
+
+    results = Path(__file__).resolve().parents[2] / "docs" / "results"
+    rows = list(csv.DictReader((results / "camera.csv").open(encoding="utf-8")))
+    top = best(summarize([r for r in rows if int(r["seed"]) < 6]))
+    assert all((c.hfov_deg, c.fps) == (top.hfov_deg, top.fps) == (DEFAULT_HFOV_DEG, 6.8) for c in DEFAULT_RIG)
+    assert len(top.rows) == 6
+
+    def varied_out(mission: dict) -> dict:
+        return {**mission, "rig": [{**c, "hfov_deg": None, "fps": None} for c in mission["rig"]], "seed": None}
+
+    recorded = json.loads((results / "camera.json").read_text(encoding="utf-8"))["spec"]["mission"]
+    assert varied_out(recorded) == varied_out(json.loads(json.dumps(MissionConfig().to_dict())))

@@ -202,13 +202,13 @@ def test_the_report_says_how_much_canopy_the_cameras_can_see(small_mission):
     cam = small_mission.report["camera"]
     assert cam["canopy_distance_m"] == pytest.approx(1.1)
     left = cam["cameras"][0]
-    # a 10.39 deg, 320x240 portrait camera 1.1 m from the canopy: 15 cm of the row by 20 cm
-    # of height around 1 m, frames 14.7 cm apart at 1 m/s (so the whole row length)
-    assert left["patch_cm"] == [15.0, 20.0] and left["band_m"] == [0.9, 1.1]
+    # a 20 deg, 320x240 portrait camera 1.1 m from the canopy: 29.1 cm of the row by 38.8 cm
+    # of height around 1 m, frames 14.7 cm apart at 1 m/s (so the whole row length, twice)
+    assert left["patch_cm"] == [29.1, 38.8] and left["band_m"] == [0.806, 1.194]
     assert left["row_length_framed_pct"] == 100.0
     frames = small_mission.report["frames"]["frames"]
     faces = 2 * sum(r.centerline.length * r.height for r in small_mission.world.rows)
-    assert cam["canopy_imaged_pct_at_most"] == pytest.approx(100 * frames * 0.15 * 0.20 / faces, rel=0.01)
+    assert cam["canopy_imaged_pct_at_most"] == pytest.approx(100 * frames * 0.291 * 0.388 / faces, rel=0.01)
 
 
 def test_false_hotspots_are_extrapolated_to_every_frame():

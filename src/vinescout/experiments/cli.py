@@ -202,8 +202,8 @@ def onboard_timing_cmd(
 @app.command("camera")
 def camera_cmd(
     hfovs: str = typer.Option("10.39,14,18,22,26", "--hfovs",
-                              help="Lens fields of view to compare [deg, across the image's 320 px side]."),
-    fps: str = typer.Option("6.8", "--fps", help="Frame rates to compare [frames/s per camera]."),
+                              help="Lens fields of view to compare (degrees across the image's 320 px side)."),
+    fps: str = typer.Option("6.8", "--fps", help="Frame rates to compare (frames per second per camera)."),
     seeds: int = typer.Option(4, "--seeds", help="Mission seeds: 0 .. N-1."),
     config: Optional[Path] = typer.Option(None, "--config", help="Mission TOML file (as for vinescout mission): "
                                           "the field, pests, detector and the rig whose lenses are varied."),

@@ -40,8 +40,9 @@ TRAJECTORY_HZ = 5.0
 @dataclass(frozen=True)
 class DetectionSettings:
     """How frames reach the detector and what is kept of them. The defaults are the
-    shipped ``demo-small`` model, made for the 12-24 px beetles the default cameras see,
-    at the score from which its recall on 16 px beetles is 0.89 (``sensing.camera``)."""
+    shipped ``demo-small`` model, made for small beetles (recall 0.89 on 16 px ones at
+    score 0.3), at that score; the default cameras' lens is chosen for this pair by the
+    camera study (``sensing.camera``)."""
 
     model: str = "demo-small"
     score: float = 0.3

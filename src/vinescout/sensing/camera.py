@@ -9,13 +9,13 @@ v down, pixel (i, j) spans [i, i + 1] x [j, j + 1], the optical axis through the
 centre (W/2, H/2), square pixels (the vertical field of view follows from the aspect).
 Depth is the distance along the optical axis; ranges are Euclidean distances.
 
-Choosing the lens: measured, not guessed. A Popillia japonica adult is 8-11 mm long. The
-OV5647's stock 54 x 41 deg lens at 320x240 has a focal length of ~314 px, so a 10 mm
-beetle on the canopy face 1.1 m from the aisle midline spans ~3 px. Recall of the shipped
-``Detector("demo-small")`` (int8, score >= 0.3; a Popillia detection with IoU >= 0.3 or its
-centre in the true box) against the beetle's apparent body length, 60 frames per length
-with 1-3 Popillia each (96-128 beetles per length), random places, headings and lighting,
-no blur::
+Choosing the lens: measured on the mission, not read off one curve. A Popillia japonica
+adult is 8-11 mm long. The OV5647's stock 54 x 41 deg lens at 320x240 has a focal length
+of ~314 px, so a 10 mm beetle on the canopy face 1.1 m from the aisle midline spans ~3 px.
+Recall of the shipped ``Detector("demo-small")`` (int8, score >= 0.3; a Popillia detection
+with IoU >= 0.3 or its centre in the true box) against the beetle's apparent body length,
+60 frames per length with 1-3 Popillia each (96-128 beetles per length), random places,
+headings and lighting, no blur::
 
     python benchmarks/detectability.py --model demo-small --score 0.3 --frames 60 --empty 200 \
         --lengths 8,10,12,14,16,18,20,24,28,34,48,80
@@ -29,25 +29,36 @@ The dip at 24-28 px lies between the default boxes of the first two feature maps
 SSDLite's standard default boxes (smallest 64 x 48 px), finds nothing below 24 px and
 needs 34 px for 0.89 (score 0.5): a lens for it frames a 7 cm band of the canopy.
 
-The default rig (:data:`DEFAULT_RIG`) puts a 10 mm beetle at 1.1 m on
-:data:`DETECTABLE_LENGTH_PX` = 16 px (recall 0.89): two side-looking cameras (yaw +90 and
--90, so the drone flying every other aisle images the rows on both sides), each with a
-``hfov_deg`` = 10.39 deg lens (focal length 1760 px; 7.8 deg across the 240 px side), mounted
-portrait (``roll_deg`` = 90: the image's 320 px width spans the canopy's height). On the
-OV5647 that is a 320x240 window read at the native 1.4 um pitch behind a ~2.5 mm lens.
-The consequences, stated plainly:
+The lens that puts a 10 mm beetle on :data:`DETECTABLE_LENGTH_PX` = 16 px (10.39 deg, the
+first length where that recall passes 0.8) is not the best one for the mission: it frames
+a 20 cm band of a canopy whose beetles spread over 1.2 m, and each beetle once. A wider
+lens frames a taller band and each beetle in several frames, at fewer pixels each. The
+camera study (``vinescout reproduce camera``, :mod:`vinescout.experiments.camera`) flies
+the default mission's field on 6 seeds and films the same flights with each lens; at
+6.8 fps the mean hotspot recall is 0.67 at 10.39 deg, 0.77 at 14, 0.75 at 16, 0.82 at 18,
+0.83 at 20 and 0.80 at 23 deg (``docs/results/camera.md``). :data:`DEFAULT_HFOV_DEG` is the
+best of them, 20 deg; on six more seeds 18 and 20 deg tie (0.81 and 0.80).
 
-* a frame covers 15.0 cm of the row by 20.0 cm of height at 1.1 m;
-* at 1 m/s and 6.8 fps frames are 14.7 cm apart along the row, so the portrait frame
-  images the whole row length (a landscape one would overlap its neighbours by 5 cm and
-  see a 15 cm band instead of 20 cm); above 1.02 m/s gaps open;
-* the vertical band seen is 20 cm, 0.90-1.10 m above ground when level at 1 m, of a
+The default rig (:data:`DEFAULT_RIG`): two side-looking cameras (yaw +90 and -90, so the
+drone flying every other aisle images the rows on both sides), each with a ``hfov_deg`` =
+20 deg lens (focal length 907 px; 15.1 deg across the 240 px side), mounted portrait
+(``roll_deg`` = 90: the image's 320 px width spans the canopy's height). On the OV5647
+that is a 320x240 window read at the native 1.4 um pitch behind a ~1.3 mm lens. The
+consequences, stated plainly:
+
+* a frame covers 29.1 cm of the row by 38.8 cm of height at 1.1 m;
+* at 1 m/s and 6.8 fps frames are 14.7 cm apart along the row, so every point of the row
+  is in about two frames; gaps open above 1.98 m/s;
+* the vertical band seen is 38.8 cm, 0.81-1.19 m above ground when level at 1 m, of a
   canopy 1.8 m tall (pitching the camera moves the band, it does not widen it);
-* beetle size matters: 8 mm is 13 px (recall ~0.75), 11 mm is 18 px (~0.9);
-* at 1 m/s the image moves 1600 px/s, so an exposure over ~0.6 ms smears a beetle by more
+* a beetle is small: 8 mm is 6.5 px, 10 mm 8.2 px, 11 mm 9.1 px, where one frame finds
+  it at most a third to a half of the time; the hotspot is found from the several beetles
+  of a plant and the two frames of each;
+* at 1 m/s the image moves 825 px/s, so an exposure over ~1.2 ms smears a beetle by more
   than a pixel;
 * two detector streams at 6.8 fps are 13.6 inferences/s, double the paper's single
-  stream (6.8 fps, 147 ms per frame on GAP9 NE16): one GAP9 would give each camera 3.4 fps.
+  stream (6.8 fps, 147 ms per frame on GAP9 NE16). One GAP9 would give each camera 3.4
+  fps, and the camera study measures what that costs: recall 0.64 at 20 deg, 0.73 at 18.
 
 This model is pure numpy + shapely (no torch): sensing does not depend on detection.
 """
@@ -81,9 +92,8 @@ CANOPY_DISTANCE_M = 1.1
 """Aisle midline to canopy face: (2.8 m row spacing - 0.6 m canopy) / 2."""
 DETECTABLE_LENGTH_PX = 16.0
 """Apparent body length from which the demo-small detector's recall is >= 0.8 at score 0.3 (measured; module docstring)."""
-DEFAULT_HFOV_DEG = round(math.degrees(2 * math.atan(160.0 / (DETECTABLE_LENGTH_PX * CANOPY_DISTANCE_M
-                                                               / POPILLIA_LENGTH_M))), 2)
-"""10.39 deg: a 10 mm beetle 1.1 m away spans DETECTABLE_LENGTH_PX on a 320 px wide image."""
+DEFAULT_HFOV_DEG = 20.0
+"""The lens of the default rig: the best hotspot recall of the camera study (module docstring)."""
 
 ROLLS_DEG = (0.0, 90.0, -90.0, 180.0)
 """The sensor's mounts about its optical axis: landscape, portrait either way, upside down."""
@@ -133,8 +143,8 @@ class CameraSpec:
 
     The defaults are the left camera of :data:`DEFAULT_RIG` but landscape (``roll_deg`` 0;
     the rig's are portrait); ``hfov_deg`` is the field of view across the image's width
-    (the vertical one in portrait); the lens is chosen from the measured detectability
-    curve (module docstring), the rate is the paper's 6.8 fps.
+    (the vertical one in portrait); the lens is the camera study's best (module
+    docstring), the rate is the paper's 6.8 fps.
     """
 
     name: str = "left"
