@@ -257,3 +257,28 @@ def test_a_bad_model_is_refused_before_anything_flies(tmp_path):
         with pytest.raises(ModelError, match=words):
             run_mission(dataclasses.replace(SMALL, detection=DetectionSettings(model=model)), log=said.append)
     assert said == []
+
+
+def test_thin_and_outvoted_hotspots_are_counted_and_kept_out_of_the_geojson(small_mission):
+    """min_detections 2: a hotspot of 2 Popillia and 1 look-alike detection is reported, one
+    of 2 Popillia and 3 look-alikes is outvoted, a lone Popillia detection is too thin."""
+    from vinescout.mission.output import hotspots_collection
+    from vinescout.mission.run import hotspot_counts, hotspot_map
+
+    cfg = dataclasses.replace(small_mission.config, min_detections=2)
+    (x0, y0), (x1, y1), (x2, y2) = small_mission.pests.hotspots_xy[:3]
+
+    def det(label, x, y):
+        return {"label": label, "x": float(x), "y": float(y), "score": 0.5}
+
+    pop, cet = "popillia_japonica", "cetonia_aurata"
+    dets = [det(pop, x0, y0), det(pop, x0 + 0.1, y0), det(cet, x0 + 0.2, y0),
+            det(pop, x1, y1), det(pop, x1 + 0.1, y1)] + [det(cet, x1 + 0.1 * k, y1 + 0.1) for k in range(3)] \
+        + [det(pop, x2, y2)]
+    hm, keep, votes = hotspot_map(cfg, dets)
+    assert hotspot_counts(cfg, hm, keep, votes) == {"hotspots_below_min_detections": 1, "hotspots_outvoted": 1,
+                                                    "lookalike_detections_at_hotspots": 4}
+    result = dataclasses.replace(small_mission, config=cfg, hotspots=hm, reported_xy=hm.xy[keep], reported=keep,
+                                 lookalike_votes=votes)
+    spots = [f["properties"] for f in hotspots_collection(result)["features"] if f["properties"]["kind"] == "hotspot"]
+    assert [(p["detections"], p["lookalike_detections"], p["matched"]) for p in spots] == [(2, 1, True)]

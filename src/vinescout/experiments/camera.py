@@ -127,7 +127,7 @@ def _seed_rows(spec: CameraStudySpec, seed: int, submit, as_completed, chash: st
                bar=None) -> list[dict]:
     """Fly one seed's field and score every variant: one row per variant."""
     from vinescout.mission.hotspots import score_hotspots
-    from vinescout.mission.run import area_views, build_field, hotspot_map, sortie_task
+    from vinescout.mission.run import area_views, build_field, hotspot_counts, hotspot_map, sortie_task
 
     t0 = time.perf_counter()
     config = replace(spec.mission, seed=seed)
@@ -157,8 +157,8 @@ def _seed_rows(spec: CameraStudySpec, seed: int, submit, as_completed, chash: st
         frames = {k: sum(f["shots"][v]["frames"][k] for f in flown)
                   for k in ("frames", "frames_with_beetles", "popillia_in_view", "popillia_detected",
                             "popillia_false_alarms_on_empty")}
-        hmap, keep, _ = hotspot_map(config, dets)
-        outvoted = int(((hmap.detections >= max(config.min_detections, 1)) & ~keep).sum())
+        hmap, keep, votes = hotspot_map(config, dets)
+        outvoted = hotspot_counts(config, hmap, keep, votes)["hotspots_outvoted"]
         pest_scores = [d["score"] for d in dets if "hotspot" in d]  # the placed Popillia detections
         score = score_hotspots(pests.hotspots_xy, hmap.xy[keep], match_radius=config.match_radius_m)
         rows.append({"seed": seed, "hfov_deg": hfov, "fps": fps, **geometry(rig[0]), "areas": len(flown),

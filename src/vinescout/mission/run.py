@@ -235,6 +235,14 @@ def hotspot_map(config: MissionConfig, detections: list[dict]) -> tuple[HotspotM
     return hmap, keep, votes
 
 
+def hotspot_counts(config: MissionConfig, hmap: HotspotMap, keep: np.ndarray, votes: np.ndarray) -> dict:
+    """What became of the merged hotspots that are not reported: too few Popillia
+    detections, or outvoted by look-alikes (each hotspot counted once, the first reason)."""
+    thin = hmap.detections < max(config.min_detections, 1)
+    return {"hotspots_below_min_detections": int(thin.sum()), "hotspots_outvoted": int((~thin & ~keep).sum()),
+            "lookalike_detections_at_hotspots": int(votes.sum())}
+
+
 def _remaining(result: SortieResult) -> int | None:
     """Area waypoint index a re-flight starts from, None when the sortie left nothing."""
     if result.complete:
@@ -557,9 +565,7 @@ def _report(config, full, areas, pests, fleet, results, reached, hmap, keep, vot
         "beetles": len(pests),
         "detections": len([d for r in results for d in r.detections]),
         "popillia_detections": int(hmap.members.size),
-        "hotspots_below_min_detections": int((hmap.detections < max(config.min_detections, 1)).sum()),
-        "hotspots_outvoted": int(((hmap.detections >= max(config.min_detections, 1)) & ~keep).sum()),
-        "lookalike_detections_at_hotspots": int(votes.sum()),
+        **hotspot_counts(config, hmap, keep, votes),
         "frames": frames,
         "false_alarms_per_empty_frame": None if fa_rate is None else round(fa_rate, 5),
         "false_alarms_expected_on_all_empty_frames": None if fa_rate is None else round(fa_rate * frames_without, 1),
