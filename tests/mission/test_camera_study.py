@@ -153,3 +153,20 @@ def test_the_default_lens_is_the_recorded_studys_best():
 
     recorded = json.loads((results / "camera.json").read_text(encoding="utf-8"))["spec"]["mission"]
     assert varied_out(recorded) == varied_out(json.loads(json.dumps(MissionConfig().to_dict())))
+
+
+def test_cli_runs_a_study_from_a_mission_config(tmp_path, monkeypatch):
+    from vinescout.cli import app
+    from vinescout.world import vineyard
+
+    monkeypatch.setitem(vineyard.BLOCK_PRESETS, "pair", CFG.layout)  # a registered layout, as a user's would be
+    cfg = tmp_path / "m.toml"
+    cfg.write_text('[mission]\nlayout = "pair"\nbarrel_percent = 0.0\n'
+                   '[pests]\nhotspots = 3\nlookalike_plants = 2\nbeetles_min = 20\nbeetles_max = 40\n')
+    out = tmp_path / "study"
+    res = CliRunner().invoke(app, ["reproduce", "camera", "--config", str(cfg), "--hfovs", "20", "--seeds", "1",
+                                   "--workers", "1", "--no-progress", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "1 seeds: 0 already done, 1 run now" in res.output and "| 20 **best** | 6.8 |" in res.output
+    assert {p.name for p in out.iterdir()} == {"camera.csv", "camera.md", "camera.png", "camera.json"}
+    assert (out / "camera.png").read_bytes()[:4] == b"\x89PNG"

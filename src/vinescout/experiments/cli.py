@@ -52,7 +52,6 @@ def waypoints(
     """
     from vinescout.experiments.waypoints import (SweepError, SweepSpec, parse_list, run_sweep, table_figure,
                                                  table_markdown)
-    from vinescout.io import figure_writer, text_writer, write_output_set
     from vinescout.sim.types import EpisodeConfig
 
     if workers is not None and workers < 1:
@@ -66,15 +65,22 @@ def waypoints(
         raise VinescoutError(_sweep_options(str(exc))) from exc
     report = run_sweep(spec, out, scheduler=scheduler, workers=workers, progress=progress)
     md = table_markdown(report.rows, spec)
-    paths = write_output_set(out, {"waypoints.md": text_writer(md),
-                                   "waypoints.png": figure_writer(table_figure(report.rows, spec))})
-    if report.dropped_lines:
-        typer.secho(f"warning: dropped {report.dropped_lines} incomplete line at the end of the results file "
-                    "(an interrupted write); its episode was run again", fg=typer.colors.YELLOW, err=True)
+    paths = _write_summary(out, "waypoints", md, table_figure(report.rows, spec), report.dropped_lines, "episode")
     typer.echo(f"{report.total} episodes: {report.done_before} already done, {report.ran} run now, "
                f"{report.failed} failed (recorded with their error)")
     typer.echo(md)
     typer.echo("wrote " + ", ".join(str(p) for p in [out / "waypoints.csv", *paths, out / "waypoints.json"]))
+
+
+def _write_summary(out: Path, stem: str, md: str, fig, dropped_lines: int, unit: str) -> list[Path]:
+    """A sweep's table and plot as one output set, and a warning for a cut-short results line."""
+    from vinescout.io import figure_writer, text_writer, write_output_set
+
+    paths = write_output_set(out, {f"{stem}.md": text_writer(md), f"{stem}.png": figure_writer(fig)})
+    if dropped_lines:
+        typer.secho(f"warning: dropped {dropped_lines} incomplete line at the end of the results file "
+                    f"(an interrupted write); its {unit} was run again", fg=typer.colors.YELLOW, err=True)
+    return paths
 
 
 def _sweep_options(message: str) -> str:
@@ -220,7 +226,6 @@ def camera_cmd(
     """
     from vinescout.experiments.camera import CameraStudySpec, run_camera_study, table_figure, table_markdown
     from vinescout.experiments.waypoints import parse_list
-    from vinescout.io import figure_writer, text_writer, write_output_set
     from vinescout.mission.config import load_config
     from vinescout.mission.run import MissionConfig
 
@@ -231,11 +236,7 @@ def camera_cmd(
                            seeds=seeds, mission=mission)
     report = run_camera_study(spec, out, scheduler=scheduler, workers=workers, progress=progress)
     md = table_markdown(report.rows, spec)
-    paths = write_output_set(out, {"camera.md": text_writer(md),
-                                   "camera.png": figure_writer(table_figure(report.rows, spec))})
-    if report.dropped_lines:
-        typer.secho(f"warning: dropped {report.dropped_lines} incomplete line at the end of the results file "
-                    "(an interrupted write); its seed was run again", fg=typer.colors.YELLOW, err=True)
+    paths = _write_summary(out, "camera", md, table_figure(report.rows, spec), report.dropped_lines, "seed")
     typer.echo(f"{report.seeds} seeds: {report.done_before} already done, {report.ran} run now")
     typer.echo(md)
     typer.echo("wrote " + ", ".join(str(p) for p in [out / "camera.csv", *paths, out / "camera.json"]))
