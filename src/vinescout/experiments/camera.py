@@ -110,11 +110,9 @@ def geometry(cam: CameraSpec, distance_m: float = CANOPY_DISTANCE_M) -> dict:
 def film_variants(task, rigs: Sequence[tuple[CameraSpec, ...]]) -> dict:
     """Worker: fly ``task``'s sortie once and film it with every rig. Thumbnails are not
     kept (the study compares counts)."""
-    from vinescout.mission.explore import film, sub_plan
-    from vinescout.sim.episode import run_episode
+    from vinescout.mission.explore import film, fly
 
-    ep = run_episode(task.world, sub_plan(task.plan, task.first_waypoint), task.planner, backend=task.backend,
-                     seed=task.seed, config=task.episode)
+    ep = fly(task)
     settings = replace(task.detection, max_thumbnails=0)
     shots = [film(task, ep.trajectory, rig, settings) for rig in rigs]
     reached = np.isfinite(ep.reached_t)
@@ -186,13 +184,13 @@ def run_camera_study(spec: CameraStudySpec, out: Path, *, scheduler: str | None 
                      on_seed: Callable[[int, list[dict]], None] | None = None) -> StudyReport:
     """Run every seed of ``spec`` not yet complete in ``out/camera.csv`` (same config hash)."""
     from vinescout import __version__
-    from vinescout.mission.run import _check_model
+    from vinescout.mission.run import check_model
     from vinescout.parallel import ExecutorError, executor
 
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a folder")
-    _check_model(spec.mission.detection.model)
+    check_model(spec.mission.detection.model)
     results = ResultsFile(out / "camera.csv", COLUMNS, row_key, "camera")
     try:
         chash = spec.config_hash()

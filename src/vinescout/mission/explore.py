@@ -30,7 +30,7 @@ from vinescout.planning.coverage import CoveragePlan
 from vinescout.sensing import camera as cam_model
 from vinescout.sensing.camera import CameraSpec
 from vinescout.sim.episode import run_episode
-from vinescout.sim.types import EndReason, EpisodeConfig
+from vinescout.sim.types import EndReason, EpisodeConfig, EpisodeResult
 from vinescout.world.model import World
 
 TRAJECTORY_HZ = 5.0
@@ -299,13 +299,18 @@ def film(task: SortieTask, trajectory: np.ndarray, rig: tuple[CameraSpec, ...] |
                                               "render": round(t_render, 3), "detect": round(t_detect, 3)})
 
 
+def fly(task: SortieTask) -> EpisodeResult:
+    """The closed-loop flight of ``task``'s sortie: its area's plan from ``first_waypoint``."""
+    return run_episode(task.world, sub_plan(task.plan, task.first_waypoint), task.planner, backend=task.backend,
+                       seed=task.seed, config=task.episode)
+
+
 def fly_sortie(task: SortieTask) -> SortieResult:
     """Fly, film, detect, locate: one sortie from its task."""
     import time
 
     t0 = time.perf_counter()
-    plan = sub_plan(task.plan, task.first_waypoint)
-    ep = run_episode(task.world, plan, task.planner, backend=task.backend, seed=task.seed, config=task.episode)
+    ep = fly(task)
     t_fly = time.perf_counter() - t0
     traj = ep.trajectory
     shot = film(task, traj)

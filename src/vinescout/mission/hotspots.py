@@ -3,10 +3,11 @@ hotspot map against the true infested plants.
 
 Merging is single-linkage clustering with a distance cut: detections closer than
 ``radius`` (chained) form one hotspot, placed at the score-weighted centroid and counted
-by its detections. Look-alike detections then vote (:func:`lookalike_votes`): each joins
-the hotspot of the nearest pest detection within ``radius``, so a look-alike plant whose
-beetles the detector calls Popillia in one frame of ten is seen to be one. It suits beetles that aggregate on host plants: many detections of
-one plant from several frames and poses land within a metre of each other. Scoring uses
+by its detections. It suits beetles that aggregate on host plants: many detections of
+one plant from several frames and poses land within a metre of each other. Look-alike
+detections then vote (:func:`lookalike_votes`): each joins the hotspot of the nearest pest
+detection within ``radius``, so a look-alike plant whose beetles the detector calls
+Popillia in one frame of ten is seen to be one. Scoring uses
 the rules stated for the mission report: a true hotspot is *found* when a reported
 hotspot lies within ``match_radius`` (2 m) of it; a reported hotspot is *false* when no
 true hotspot lies within ``match_radius`` of it. Neither side is one-to-one: two reported

@@ -138,11 +138,11 @@ class MissionResult:
     reported_xy: np.ndarray
     tractor: object
     report: dict
-    warnings: tuple[str, ...] = ()
-    reported: np.ndarray | None = None
+    reported: np.ndarray
     """Per hotspot of ``hotspots``: whether it is reported (``reported_xy`` are those)."""
-    lookalike_votes: np.ndarray | None = None
+    lookalike_votes: np.ndarray
     """Per hotspot of ``hotspots``: the look-alike detections that voted at it."""
+    warnings: tuple[str, ...] = ()
 
 
 def build_field(config: MissionConfig, world: World | None = None) -> tuple[World, list[Area], Infestation]:
@@ -265,7 +265,7 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     notes: list[str] = []
-    _check_model(config.detection.model)  # before any flight, not in the first worker minutes later
+    check_model(config.detection.model)  # before any flight, not in the first worker minutes later
 
     t0 = time.perf_counter()
     full, areas, pests = build_field(config, world)
@@ -345,7 +345,7 @@ def run_mission(config: MissionConfig = MissionConfig(), world: World | None = N
     report = _report(config, full, areas, pests, fleet, results, reached, hmap, keep, votes, reported, total, tplan,
                      notes, timings, time.perf_counter() - t_start)
     return MissionResult(config, full, tuple(areas), pests, fleet, tuple(results), tuple(reached), hmap, reported,
-                         tplan, report, tuple(notes), reported=keep, lookalike_votes=votes)
+                         tplan, report, reported=keep, lookalike_votes=votes, warnings=tuple(notes))
 
 
 def _run_wave(tasks: list[SortieTask], submit, as_completed, progress: bool, label: str) -> list[SortieResult]:
@@ -454,7 +454,7 @@ def _camera_summary(config: MissionConfig, world: World, n_frames: int) -> dict:
             "canopy_imaged_pct_at_most": round(100 * n_frames * patch / face_area, 2) if face_area else None}
 
 
-def _check_model(model: str) -> None:
+def check_model(model: str) -> None:
     """The detector's file exists and is a vinescout model (ModelError naming it otherwise)."""
     from vinescout.detection.model_format import load_proto, read_spec
     from vinescout.detection.runtime import resolve_model
