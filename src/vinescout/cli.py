@@ -38,7 +38,7 @@ class VinescoutGroup(TyperGroup):
             except typer.BadParameter as exc:  # an option of the wrong type, e.g. --seed nan
                 hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
                 fail(exc.format_message() + hint)
-            except (ValueError, OSError) as exc:  # VinescoutError, and the library's other ValueErrors
+            except (VinescoutError, OSError) as exc:  # bad input; any other error is a bug and keeps its traceback
                 fail(describe(exc))
 
 

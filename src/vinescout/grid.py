@@ -11,6 +11,8 @@ from enum import IntEnum
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
+
 L_CELL = 0.1
 """Cell side in metres (the paper's ``L_cell``, equal to the drone's side)."""
 
@@ -40,7 +42,7 @@ class GridSpec:
     def covering(cls, xmin: float, ymin: float, xmax: float, ymax: float, cell: float = L_CELL) -> "GridSpec":
         """The smallest grid with lower-left corner at (xmin, ymin) that covers the box."""
         if not (xmax > xmin and ymax > ymin):
-            raise ValueError(f"empty box: ({xmin}, {ymin}) .. ({xmax}, {ymax})")
+            raise VinescoutError(f"empty box: ({xmin}, {ymin}) .. ({xmax}, {ymax})")
         cols = int(np.ceil((xmax - xmin) / cell - 1e-9))
         rows = int(np.ceil((ymax - ymin) / cell - 1e-9))
         return cls((float(xmin), float(ymin)), (rows, cols), float(cell))
@@ -101,7 +103,7 @@ def safety_ring(occupied: np.ndarray, cells: int = 2) -> np.ndarray:
     if cells <= 0 or not occupied.any():
         return np.zeros_like(occupied)
     if occupied.ndim != 2:
-        raise ValueError(f"safety_ring: need a 2-D grid, got shape {occupied.shape}")
+        raise VinescoutError(f"safety_ring: need a 2-D grid, got shape {occupied.shape}")
     return _kernels().chebyshev_ring(np.ascontiguousarray(occupied), int(cells))
 
 

@@ -23,6 +23,8 @@ from typing import Sequence
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
+
 BOX_WEIGHTS = (10.0, 10.0, 5.0, 5.0)
 BBOX_XFORM_CLIP = math.log(1000.0 / 16)
 
@@ -67,7 +69,7 @@ def default_boxes(input_hw: tuple[int, int], scales: Sequence[float] = STANDARD_
     (map by map; per cell, the anchor shapes). ``scales``: ``NUM_MAPS + 1`` shares of the input."""
     h, w = input_hw
     if len(scales) != NUM_MAPS + 1:
-        raise ValueError(f"anchor scales: expected {NUM_MAPS + 1} numbers (one per feature map and the last one), "
+        raise VinescoutError(f"anchor scales: expected {NUM_MAPS + 1} numbers (one per feature map and the last one), "
                          f"got {len(scales)}")
     out = []
     for k, (fh, fw) in enumerate(feature_map_sizes(input_hw, NUM_MAPS)):

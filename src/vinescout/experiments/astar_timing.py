@@ -10,6 +10,7 @@ from __future__ import annotations
 import statistics
 import time
 
+from vinescout.errors import VinescoutError
 from vinescout.planning.astar import astar, effective_branching_factor, warmup
 from vinescout.planning.costs import cell_costs
 from vinescout.sensing.local_fixtures import FIXTURES
@@ -18,7 +19,7 @@ from vinescout.sensing.local_fixtures import FIXTURES
 def astar_timing(repeats: int = 200) -> list[dict]:
     """Per fixture: median and p95 microseconds per plan for W and S, nodes, b*, ratios."""
     if not (isinstance(repeats, int) and 1 <= repeats <= 100_000):
-        raise ValueError(f"repeats must be an integer in [1, 100000], got {repeats!r}")
+        raise VinescoutError(f"repeats must be an integer in [1, 100000], got {repeats!r}")
     warmup()
     rows = []
     for name, build in FIXTURES.items():

@@ -30,7 +30,7 @@ def format_value(v) -> str:
         return "true" if v else "false"
     if isinstance(v, float):
         if not math.isfinite(v):
-            raise ValueError(f"non-finite value {v} in a results row")
+            raise VinescoutError(f"non-finite value {v} in a results row")
         return repr(round(v, 6))
     return str(v)
 

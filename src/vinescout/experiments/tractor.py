@@ -30,10 +30,19 @@ from typing import Any, Callable, Literal
 import numpy as np
 from matplotlib.figure import Figure
 
+from vinescout.errors import VinescoutError
 from vinescout.planning.tour import solve_tour, tour_length
 from vinescout.planning.tractor import (
-    SPEED, RowGraph, TractorPlan, UnreachableHotspotError, distance_matrix, drive_time_s, full_pass, ordered_length,
-    plan_tractor, row_graph,
+    SPEED,
+    RowGraph,
+    TractorPlan,
+    UnreachableHotspotError,
+    distance_matrix,
+    drive_time_s,
+    full_pass,
+    ordered_length,
+    plan_tractor,
+    row_graph,
 )
 from vinescout.world.model import World
 
@@ -89,7 +98,7 @@ class TractorExperimentSpec:
         if self.placement not in PLACEMENTS:
             problems.append(f"placement must be one of {', '.join(PLACEMENTS)}, got {self.placement!r}")
         if problems:
-            raise ValueError("tractor experiment: " + "; ".join(problems))
+            raise VinescoutError("tractor experiment: " + "; ".join(problems))
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -103,9 +112,9 @@ def random_hotspots(world: World, n: int, rng: np.random.Generator, placement: s
         xmin, ymin, xmax, ymax = world.bounds
         return rng.uniform([xmin, ymin], [xmax, ymax], (n, 2))
     if placement != "vines":
-        raise ValueError(f"placement must be one of {', '.join(PLACEMENTS)}, got {placement!r}")
+        raise VinescoutError(f"placement must be one of {', '.join(PLACEMENTS)}, got {placement!r}")
     if not world.rows:
-        raise ValueError(f"field {world.name!r} has no vine rows to put hotspots on")
+        raise VinescoutError(f"field {world.name!r} has no vine rows to put hotspots on")
     starts = np.array([r.start for r in world.rows], dtype=float)
     ends = np.array([r.end for r in world.rows], dtype=float)
     widths = np.array([r.canopy_width for r in world.rows], dtype=float)
@@ -464,7 +473,6 @@ def write_route(out: str | os.PathLike, world: World, hotspots: HotspotFile, pla
                 record: dict) -> list[Path]:
     """Write tractor_route.geojson, tractor.json and tractor_route.png into ``out``, all or none."""
     from vinescout.io import write_output_set
-
     from vinescout.world.geo import geojson_to_lonlat, world_frame
 
     frame = world_frame(world)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose, arc_lengths
 from vinescout.planning.astar import effective_branching_factor
 from vinescout.planning.coverage import CoveragePlan
@@ -21,7 +22,13 @@ from vinescout.planning.local import LocalPlan, path_blocked, replan
 from vinescout.sensing.localmap import LocalMap, local_map_from_frame
 from vinescout.sensing.tof import ToFFrame, ToFSensor, ToFSpec
 from vinescout.sim.episode import run_episode
-from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus
+from vinescout.sim.planners.base import (
+    KEEP,
+    MissionInfo,
+    Observation,
+    PlanResult,
+    PlanStatus,
+)
 from vinescout.sim.types import EpisodeConfig
 from vinescout.world.model import World
 
@@ -103,18 +110,18 @@ def encounter(
     map and the detours of each metric are what W and S would compute from it.
     """
     if not (isinstance(standoff, (int, float)) and math.isfinite(standoff) and standoff > 0):
-        raise ValueError(f"standoff must be a finite distance > 0 m, got {standoff!r}")
+        raise VinescoutError(f"standoff must be a finite distance > 0 m, got {standoff!r}")
     along = arc_lengths(plan.path)
     if not 0 <= path_index < len(along):
-        raise ValueError(f"path_index {path_index} is outside the path (0..{len(along) - 1})")
+        raise VinescoutError(f"path_index {path_index} is outside the path (0..{len(along) - 1})")
     stop = along[path_index] - standoff
     if stop < 0:
-        raise ValueError(f"standoff {standoff:g} m is more than the {along[path_index]:.2f} m flown before "
+        raise VinescoutError(f"standoff {standoff:g} m is more than the {along[path_index]:.2f} m flown before "
                          "the obstacle; choose a smaller standoff")
     probe = _Approach(stop)
     res = run_episode(world, plan, probe, seed=seed, tof=tof, config=config)
     if probe.captured is None:
-        raise ValueError(f"the drone did not reach {standoff:g} m before the obstacle (the flight ended: "
+        raise VinescoutError(f"the drone did not reach {standoff:g} m before the obstacle (the flight ended: "
                          f"{res.end_reason.value}" + (f", {res.collision_with}" if res.collision_with else "")
                          + "); choose a larger standoff")
     obs = probe.captured

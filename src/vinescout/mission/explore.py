@@ -25,6 +25,7 @@ import shapely
 from scipy.spatial import cKDTree
 
 from vinescout.detection.classes import CLASSES, PEST_CLASSES
+from vinescout.errors import VinescoutError
 from vinescout.mission.pests import Infestation
 from vinescout.planning.coverage import CoveragePlan
 from vinescout.sensing import camera as cam_model
@@ -53,11 +54,11 @@ class DetectionSettings:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.score, (int, float)) and math.isfinite(self.score) and 0 < self.score < 1):
-            raise ValueError(f"detection score must be a number in (0, 1), got {self.score!r}")
+            raise VinescoutError(f"detection score must be a number in (0, 1), got {self.score!r}")
         for name in ("empty_frames", "max_thumbnails", "thumbnail_px", "threads"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise ValueError(f"detection {name} must be a whole number >= 0, got {v!r}")
+                raise VinescoutError(f"detection {name} must be a whole number >= 0, got {v!r}")
 
 
 @dataclass(frozen=True, eq=False)

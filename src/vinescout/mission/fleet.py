@@ -16,6 +16,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from vinescout.errors import VinescoutError
+
 MAX_SORTIES = 5000
 """Sorties one assignment accepts (a 200x200 m field has 25-50)."""
 
@@ -59,20 +61,20 @@ class FleetPlan:
 def split_sorties(flight_s: Sequence[float], transit_s: Sequence[float], battery_s: float) -> list[Sortie]:
     """Each area's flight in as few equal sorties as fit ``battery_s`` with the round trip."""
     if len(flight_s) != len(transit_s):
-        raise ValueError(f"flight_s and transit_s must have one value per area ({len(flight_s)} != {len(transit_s)})")
+        raise VinescoutError(f"flight_s and transit_s must have one value per area ({len(flight_s)} != {len(transit_s)})")
     if not (math.isfinite(battery_s) and battery_s > 0):
-        raise ValueError(f"battery_s must be a finite duration > 0 s, got {battery_s}")
+        raise VinescoutError(f"battery_s must be a finite duration > 0 s, got {battery_s}")
     out: list[Sortie] = []
     for i, (f, t) in enumerate(zip(flight_s, transit_s)):
         if not (math.isfinite(f) and f >= 0 and math.isfinite(t) and t >= 0):
-            raise ValueError(f"area {i}: flight_s and transit_s must be finite and >= 0, got {f}, {t}")
+            raise VinescoutError(f"area {i}: flight_s and transit_s must be finite and >= 0, got {f}, {t}")
         room = battery_s - t
         if room <= 0:
-            raise ValueError(f"area {i}: the round trip from the base ({t:.0f} s) leaves no battery "
+            raise VinescoutError(f"area {i}: the round trip from the base ({t:.0f} s) leaves no battery "
                              f"({battery_s:.0f} s) for exploring; move the base or split the field")
         parts = max(1, math.ceil(f / room - 1e-9))
         if len(out) + parts > MAX_SORTIES:
-            raise ValueError(f"more than {MAX_SORTIES} sorties: the field is far too large for the battery")
+            raise VinescoutError(f"more than {MAX_SORTIES} sorties: the field is far too large for the battery")
         out += [Sortie(i, k, parts, f / parts, t) for k in range(parts)]
     return out
 
@@ -81,9 +83,9 @@ def assign_sorties(sorties: Sequence[Sortie], drones: int, *, swap_s: float = 60
                    time_limit_s: float = 5.0, seed: int = 0) -> FleetPlan:
     """Sorties to drones minimising the makespan (CP-SAT, integer centiseconds)."""
     if not (isinstance(drones, int) and drones >= 1):
-        raise ValueError(f"drones must be an integer >= 1, got {drones!r}")
+        raise VinescoutError(f"drones must be an integer >= 1, got {drones!r}")
     if not (math.isfinite(swap_s) and swap_s >= 0):
-        raise ValueError(f"swap_s must be a finite duration >= 0 s, got {swap_s}")
+        raise VinescoutError(f"swap_s must be a finite duration >= 0 s, got {swap_s}")
     n = len(sorties)
     if n == 0:
         return FleetPlan((), (), drones, 0.0, 0.0, True, swap_s)

@@ -24,6 +24,8 @@ import numpy as np
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from vinescout.errors import VinescoutError
+
 MAX_DETECTIONS = 5_000_000
 """Detections a merge accepts (a mission's frames give thousands)."""
 
@@ -47,10 +49,10 @@ def _points(xy: np.ndarray, name: str) -> np.ndarray:
     if a.size == 0:
         return np.zeros((0, 2))
     if a.ndim != 2 or a.shape[1] != 2:
-        raise ValueError(f"{name} must be an (N, 2) array of x, y in metres, got shape {a.shape}")
+        raise VinescoutError(f"{name} must be an (N, 2) array of x, y in metres, got shape {a.shape}")
     if not np.isfinite(a).all():
         i = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
-        raise ValueError(f"{name}[{i}] is not finite: {a[i].tolist()}")
+        raise VinescoutError(f"{name}[{i}] is not finite: {a[i].tolist()}")
     return a
 
 
@@ -61,9 +63,9 @@ def lookalike_votes(hotspots: HotspotMap, pest_xy: np.ndarray, other_xy: np.ndar
     p = _points(pest_xy, "pest detections")
     o = _points(other_xy, "other detections")
     if len(p) != len(hotspots.members):
-        raise ValueError(f"{len(p)} pest detections for a hotspot map merged from {len(hotspots.members)}")
+        raise VinescoutError(f"{len(p)} pest detections for a hotspot map merged from {len(hotspots.members)}")
     if not (math.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a finite distance > 0 m, got {radius}")
+        raise VinescoutError(f"radius must be a finite distance > 0 m, got {radius}")
     votes = np.zeros(len(hotspots), dtype=int)
     if len(p) == 0 or len(o) == 0:
         return votes
@@ -77,12 +79,12 @@ def merge_detections(xy: np.ndarray, scores: np.ndarray | None = None, *, radius
     """Cluster detections (N, 2) whose chained distance is below ``radius`` metres."""
     p = _points(xy, "detections")
     if not (math.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a finite distance > 0 m, got {radius}")
+        raise VinescoutError(f"radius must be a finite distance > 0 m, got {radius}")
     if len(p) > MAX_DETECTIONS:
-        raise ValueError(f"{len(p)} detections to merge, more than the limit of {MAX_DETECTIONS}")
+        raise VinescoutError(f"{len(p)} detections to merge, more than the limit of {MAX_DETECTIONS}")
     w = np.ones(len(p)) if scores is None else np.asarray(scores, dtype=float)
     if w.shape != (len(p),) or not np.isfinite(w).all() or (w < 0).any():
-        raise ValueError(f"scores must be {len(p)} finite values >= 0, got shape {w.shape}")
+        raise VinescoutError(f"scores must be {len(p)} finite values >= 0, got shape {w.shape}")
     if len(p) == 0:
         return HotspotMap(np.zeros((0, 2)), np.zeros(0, int), np.zeros(0), np.zeros(0, int))
     pairs = cKDTree(p).query_pairs(radius, output_type="ndarray")
@@ -129,7 +131,7 @@ def match_hotspots(true_xy: np.ndarray, reported_xy: np.ndarray, *,
     t = _points(true_xy, "true hotspots")
     r = _points(reported_xy, "reported hotspots")
     if not (math.isfinite(match_radius) and match_radius > 0):
-        raise ValueError(f"match_radius must be a finite distance > 0 m, got {match_radius}")
+        raise VinescoutError(f"match_radius must be a finite distance > 0 m, got {match_radius}")
     if len(t) == 0 or len(r) == 0:
         return np.zeros(len(t), dtype=bool), np.ones(len(r), dtype=bool)
     bound = float(np.nextafter(match_radius, math.inf))  # the tree's bound is strict; the rule is <=

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose
 from vinescout.onboard.build import OnboardBuildError, native_library
 from vinescout.onboard.vectors import IN_DTYPE, OUT_DTYPE, STATUS, frame_record
@@ -64,7 +65,7 @@ def plan_frame(ranges8: np.ndarray, pose: Pose, path_ahead_xy: np.ndarray, targe
     """One frame through the C planner: ToF row 4 (NaN invalid, inf no target), the pose,
     the global path ahead (at most 32 world points) and the next waypoint."""
     if metric.upper() not in ("W", "S"):
-        raise ValueError(f"metric must be 'W' or 'S', got {metric!r}")
+        raise VinescoutError(f"metric must be 'W' or 'S', got {metric!r}")
     o = run_records(frame_record(ranges8, pose, path_ahead_xy, target_xy, metric.upper()))[0]
     n = int(o["n_cells"])
     d = tuple(int(x) for x in o["destination"])

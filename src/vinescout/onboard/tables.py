@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.sensing.localmap import LocalMapSpec, _geometry32
 from vinescout.sensing.tof import ToFSpec
 
@@ -36,7 +37,7 @@ def tables_c(spec: LocalMapSpec = LocalMapSpec(), tof: ToFSpec = ToFSpec()) -> s
     """The text of ``vs_tables.c`` for ``spec`` and ``tof`` (the defaults are what the
     header's compile-time constants assume; other specs need those changed too)."""
     if spec.n != 40 or tof.n_zones != 8 or spec.safety_cells != 2:
-        raise ValueError("the C planner is compiled for a 40x40 map, 8 zones and a 2-cell safety ring")
+        raise VinescoutError("the C planner is compiled for a 40x40 map, 8 zones and a 2-cell safety ring")
     g = _geometry32(spec, tof)
     ce = np.float32(g["cos_el"])
     consts = {

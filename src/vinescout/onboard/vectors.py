@@ -12,6 +12,7 @@ Sources: the five irregular fixtures (``sensing.local_fixtures``) with W and S; 
 edge cases (target outside the map, on an obstacle, no route, a one-cell plan, an
 obstacle in the drone's own cell, invalid and no-target zones); and encounters recorded
 from generated vineyards at 0-10 % barrels (``ENCOUNTERS_FILE``, made by
+from vinescout.errors import VinescoutError
 ``record_encounters``), each with W and S.
 """
 
@@ -86,7 +87,7 @@ def frame_record(ranges8: np.ndarray, pose: Pose, path_xy: np.ndarray, target_xy
     r["pose"] = (pose.x, pose.y, math.cos(pose.yaw), math.sin(pose.yaw))
     p = np.asarray(path_xy, dtype=float).reshape(-1, np.shape(path_xy)[-1])[:, :2]
     if len(p) > MAX_PATH_POINTS:
-        raise ValueError(f"path ahead has {len(p)} points; the C planner takes at most {MAX_PATH_POINTS}")
+        raise VinescoutError(f"path ahead has {len(p)} points; the C planner takes at most {MAX_PATH_POINTS}")
     r["n_path"] = len(p)
     r["path"][: len(p)] = p
     r["target"] = np.asarray(target_xy, dtype=float)[:2]

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.planning import _astar_kernel
 
 __all__ = ["AStarResult", "astar", "effective_branching_factor", "warmup"]
@@ -78,9 +79,9 @@ def _cell_index(name: str, p: object, shape: tuple[int, int]) -> tuple[int, int]
                 raise TypeError
             r, c = operator.index(r), operator.index(c)
         except (TypeError, ValueError):
-            raise ValueError(f"astar: {name} must be a (row, col) pair of integers, got {p!r}") from None
+            raise VinescoutError(f"astar: {name} must be a (row, col) pair of integers, got {p!r}") from None
     if not (0 <= r < shape[0] and 0 <= c < shape[1]):
-        raise ValueError(f"astar: {name} ({r}, {c}) is outside the {shape[0]}x{shape[1]} grid")
+        raise VinescoutError(f"astar: {name} ({r}, {c}) is outside the {shape[0]}x{shape[1]} grid")
     return r, c
 
 
@@ -91,7 +92,7 @@ def _inf_cell_message(name: str, r: int, c: int) -> str:
 def _check_cell(name: str, p: object, shape: tuple[int, int], cost: np.ndarray) -> tuple[int, int]:
     r, c = _cell_index(name, p, shape)
     if cost[r, c] == np.inf:
-        raise ValueError(_inf_cell_message(name, r, c))
+        raise VinescoutError(_inf_cell_message(name, r, c))
     return r, c
 
 
@@ -103,13 +104,13 @@ def _as_grid(cell_cost: object) -> np.ndarray:
             return a  # the common case, without the conversions below
     a = cell_cost if isinstance(cell_cost, np.ndarray) else np.asarray(cell_cost)
     if a.dtype.kind != "f":
-        raise ValueError(f"astar: cell_cost must be a real floating-point array, got dtype {a.dtype}")
+        raise VinescoutError(f"astar: cell_cost must be a real floating-point array, got dtype {a.dtype}")
     if a.ndim != 2:
-        raise ValueError(f"astar: cell_cost must be 2-D, got shape {a.shape}")
+        raise VinescoutError(f"astar: cell_cost must be 2-D, got shape {a.shape}")
     if a.size == 0:
-        raise ValueError(f"astar: cell_cost is empty (shape {a.shape})")
+        raise VinescoutError(f"astar: cell_cost is empty (shape {a.shape})")
     if (a.shape[0] + 2) * (a.shape[1] + 2) >= 2**31:
-        raise ValueError(f"astar: cell_cost of shape {a.shape} is too large (the kernel indexes cells with int32)")
+        raise VinescoutError(f"astar: cell_cost of shape {a.shape} is too large (the kernel indexes cells with int32)")
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
@@ -131,15 +132,15 @@ def _check_values(a: np.ndarray) -> float:
     """Raise on NaN, negative costs, or costs that could sum past the float range; return the minimum."""
     cmin = float(a.min())  # one pass: NaN propagates, -inf and negatives show as < 0
     if math.isnan(cmin):
-        raise ValueError(_NAN_MESSAGE)
+        raise VinescoutError(_NAN_MESSAGE)
     if cmin < 0:
-        raise ValueError(_negative_message(cmin))
+        raise VinescoutError(_negative_message(cmin))
     # a path enters at most every cell once, paying its cost plus a step of <= sqrt 2:
     # refuse grids whose costs could sum past the float range (the sum would read as
     # inf, i.e. "unreachable", for a goal that is reachable)
     fmax = float(np.max(a, where=np.isfinite(a), initial=0.0))
     if (fmax + math.sqrt(2.0)) * a.size > _SUM_LIMIT:
-        raise ValueError(_overflow_message(fmax, a.size))
+        raise VinescoutError(_overflow_message(fmax, a.size))
     return cmin
 
 
@@ -169,15 +170,15 @@ def _raise_for(status: int, stats: tuple[float, float], size: int, start: tuple[
     k = _astar_kernel
     cmin, fmax = stats
     if status == k.NAN:
-        raise ValueError(_NAN_MESSAGE)
+        raise VinescoutError(_NAN_MESSAGE)
     if status == k.NEGATIVE:
-        raise ValueError(_negative_message(cmin))
+        raise VinescoutError(_negative_message(cmin))
     if status == k.OVERFLOW:
-        raise ValueError(_overflow_message(fmax, size))
+        raise VinescoutError(_overflow_message(fmax, size))
     if status == k.START_INF:
-        raise ValueError(_inf_cell_message("start", *start))
+        raise VinescoutError(_inf_cell_message("start", *start))
     if status == k.GOAL_INF:
-        raise ValueError(_inf_cell_message("goal", *goal))
+        raise VinescoutError(_inf_cell_message("goal", *goal))
     raise RuntimeError(f"astar: kernel status {status}")  # pragma: no cover
 
 
@@ -268,13 +269,13 @@ def effective_branching_factor(n: AStarResult | int, d: int | None = None) -> fl
             return math.nan
         n, d = n.expanded, n.depth
     elif d is None:
-        raise ValueError("effective_branching_factor: give d with a node count N")
+        raise VinescoutError("effective_branching_factor: give d with a node count N")
     if isinstance(n, bool) or isinstance(d, bool):
-        raise ValueError("effective_branching_factor: N and d must be numbers, not bools")
+        raise VinescoutError("effective_branching_factor: N and d must be numbers, not bools")
     n_f = float(n)
     d_i = operator.index(d)
     if not (math.isfinite(n_f) and n_f >= 0 and d_i >= 0):
-        raise ValueError(f"effective_branching_factor: need finite N >= 0 and d >= 0, got N={n}, d={d}")
+        raise VinescoutError(f"effective_branching_factor: need finite N >= 0 and d >= 0, got N={n}, d={d}")
     if d_i == 0:
         return math.nan
     if n_f == 0:

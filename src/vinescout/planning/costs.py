@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.grid import CellClass
 
 
@@ -24,9 +25,9 @@ class CostScheme:
     def __post_init__(self) -> None:
         vals = (self.global_path, self.free, self.unknown, self.safety)
         if any(not np.isfinite(v) or v < 0 for v in vals):
-            raise ValueError(f"CostScheme costs must be finite and >= 0, got {vals}")
+            raise VinescoutError(f"CostScheme costs must be finite and >= 0, got {vals}")
         if not (self.global_path <= self.free <= self.unknown <= self.safety):
-            raise ValueError(
+            raise VinescoutError(
                 "CostScheme must keep the ranking global_path <= free <= unknown <= safety, "
                 f"got {vals}"
             )
@@ -48,12 +49,12 @@ def cell_costs(classes: np.ndarray, metric: str = "W", scheme: CostScheme = METR
     """
     classes = np.asarray(classes)
     if classes.ndim != 2:
-        raise ValueError(f"classes must be a 2-D array, got shape {classes.shape}")
+        raise VinescoutError(f"classes must be a 2-D array, got shape {classes.shape}")
     if classes.size and (classes.min() < 0 or classes.max() > CellClass.OBSTACLE):
-        raise ValueError("classes must hold CellClass values 0..4")
+        raise VinescoutError("classes must hold CellClass values 0..4")
     metric = metric.upper()
     if metric == "W":
         return scheme.lookup()[classes]
     if metric == "S":
         return np.where(classes == CellClass.OBSTACLE, np.inf, 0.0)
-    raise ValueError(f"metric must be 'W' or 'S', got {metric!r}")
+    raise VinescoutError(f"metric must be 'W' or 'S', got {metric!r}")

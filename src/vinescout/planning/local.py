@@ -16,6 +16,7 @@ from typing import Protocol
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose, body_to_world, lookahead_yaw, world_to_body
 from vinescout.grid import CellClass, GridSpec, _kernels, local_source_cell
 from vinescout.planning.astar import astar
@@ -48,7 +49,7 @@ def _body_path(local_map: LocalMapLike, global_path_xy: np.ndarray) -> tuple:
     the points (N, >=2), C-contiguous, and the body transform of ``world_to_body``."""
     xy = np.asarray(global_path_xy, dtype=float)
     if xy.ndim != 2 or xy.shape[1] < 2:
-        raise ValueError(f"global path must be (N, 2) or (N, 4), got shape {xy.shape}")
+        raise VinescoutError(f"global path must be (N, 2) or (N, 4), got shape {xy.shape}")
     pose = local_map.pose
     return (np.ascontiguousarray(xy), True, float(pose.x), float(pose.y), math.cos(pose.yaw), math.sin(pose.yaw))
 

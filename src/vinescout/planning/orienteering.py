@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
+
 EXACT_MAX_NODES = 8
 """Up to this many nodes (start included) every visiting order is tried."""
 MAX_NODES = 2000
@@ -69,15 +71,15 @@ def grid_distances(blocked: np.ndarray, cell_m: float, cells: np.ndarray) -> np.
 
     blocked = np.asarray(blocked, dtype=bool)
     if blocked.ndim != 2:
-        raise ValueError(f"blocked must be a 2-D grid, got shape {blocked.shape}")
+        raise VinescoutError(f"blocked must be a 2-D grid, got shape {blocked.shape}")
     if blocked.size > MAX_GRID_CELLS:
-        raise ValueError(f"grid of {blocked.size} cells is more than MAX_GRID_CELLS ({MAX_GRID_CELLS})")
+        raise VinescoutError(f"grid of {blocked.size} cells is more than MAX_GRID_CELLS ({MAX_GRID_CELLS})")
     if not (isinstance(cell_m, (int, float)) and math.isfinite(cell_m) and cell_m > 0):
-        raise ValueError(f"cell_m must be a positive size in metres, got {cell_m!r}")
+        raise VinescoutError(f"cell_m must be a positive size in metres, got {cell_m!r}")
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     h, w = blocked.shape
     if len(cells) and (cells.min() < 0 or (cells[:, 0] >= h).any() or (cells[:, 1] >= w).any()):
-        raise ValueError(f"cells must lie on the {h} x {w} grid")
+        raise VinescoutError(f"cells must lie on the {h} x {w} grid")
     free = ~blocked
     idx = np.arange(h * w).reshape(h, w)
     src, dst, length = [], [], []
@@ -107,17 +109,17 @@ def most_visits(distances: np.ndarray, budget_m: float, start: int = 0, *, time_
     d = np.asarray(distances, dtype=float)
     n = len(d)
     if d.ndim != 2 or d.shape != (n, n) or n == 0:
-        raise ValueError(f"distances must be a non-empty square matrix, got shape {d.shape}")
+        raise VinescoutError(f"distances must be a non-empty square matrix, got shape {d.shape}")
     if n > MAX_NODES:
-        raise ValueError(f"{n} nodes is more than MAX_NODES ({MAX_NODES})")
+        raise VinescoutError(f"{n} nodes is more than MAX_NODES ({MAX_NODES})")
     if np.isnan(d).any() or (d < 0).any():
-        raise ValueError("distances must be >= 0 (inf where there is no way), without NaN")
+        raise VinescoutError("distances must be >= 0 (inf where there is no way), without NaN")
     if not (isinstance(start, (int, np.integer)) and 0 <= start < n):
-        raise ValueError(f"start must be a node index in [0, {n}), got {start!r}")
+        raise VinescoutError(f"start must be a node index in [0, {n}), got {start!r}")
     if not (isinstance(budget_m, (int, float)) and math.isfinite(budget_m) and budget_m >= 0):
-        raise ValueError(f"budget_m must be a finite length >= 0, got {budget_m!r}")
+        raise VinescoutError(f"budget_m must be a finite length >= 0, got {budget_m!r}")
     if not (isinstance(time_limit_s, (int, float)) and math.isfinite(time_limit_s) and time_limit_s > 0):
-        raise ValueError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
+        raise VinescoutError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
     start = int(start)
     if n <= exact_max_nodes:
         return _exact(d, budget_m, start)

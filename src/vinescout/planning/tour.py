@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
+
 EXACT_MAX_NODES = 11
 """Up to this many nodes (depot included) tours are solved exactly (Held-Karp)."""
 MAX_NODES = 2000
@@ -59,10 +61,10 @@ def solve_tour(
     d = _check_matrix(distance_matrix, depot, max_nodes)
     depot = int(depot)
     if not (isinstance(time_limit_s, (int, float)) and math.isfinite(time_limit_s) and time_limit_s > 0):
-        raise ValueError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
+        raise VinescoutError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
     _check_strategy(first_solution)
     if metaheuristic not in METAHEURISTICS:
-        raise ValueError(f"metaheuristic must be one of {', '.join(METAHEURISTICS)}, got {metaheuristic!r}")
+        raise VinescoutError(f"metaheuristic must be one of {', '.join(METAHEURISTICS)}, got {metaheuristic!r}")
     n = len(d)
     if n <= 2:
         return [depot] + [i for i in range(n) if i != depot]
@@ -165,30 +167,30 @@ def solve_fleet(
     d = _check_matrix(distance_matrix, depot, max_nodes)
     depot, n = int(depot), len(d)
     if not (isinstance(vehicles, int) and not isinstance(vehicles, bool) and vehicles >= 1):
-        raise ValueError(f"vehicles must be an integer >= 1, got {vehicles!r}")
+        raise VinescoutError(f"vehicles must be an integer >= 1, got {vehicles!r}")
     if not (isinstance(time_limit_s, (int, float)) and math.isfinite(time_limit_s) and time_limit_s > 0):
-        raise ValueError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
+        raise VinescoutError(f"time_limit_s must be a positive number of seconds, got {time_limit_s!r}")
     if first_solution is None:
         first_solution = "PATH_CHEAPEST_ARC" if capacity is None else "PARALLEL_CHEAPEST_INSERTION"
     _check_strategy(first_solution)
     if not (math.isfinite(span_weight) and span_weight >= 0):
-        raise ValueError(f"span_weight must be a finite number >= 0, got {span_weight!r}")
+        raise VinescoutError(f"span_weight must be a finite number >= 0, got {span_weight!r}")
     dem = np.ones(n) if demands is None else np.asarray(demands, dtype=float).reshape(-1)
     if dem.shape != (n,):
-        raise ValueError(f"demands has {dem.size} values for {n} nodes")
+        raise VinescoutError(f"demands has {dem.size} values for {n} nodes")
     if not np.all(np.isfinite(dem)) or np.any(dem < 0):
-        raise ValueError("demands must be finite and >= 0")
+        raise VinescoutError("demands must be finite and >= 0")
     dem = dem.copy()
     dem[depot] = 0.0
     if capacity is not None:
         if not (math.isfinite(capacity) and capacity > 0):
-            raise ValueError(f"capacity must be a positive number, got {capacity!r}")
+            raise VinescoutError(f"capacity must be a positive number, got {capacity!r}")
         too_big = np.flatnonzero(dem > capacity)
         if len(too_big):
             i = int(too_big[0])
-            raise ValueError(f"node {i} needs {dem[i]:g}, more than the capacity {capacity:g} of a full tank")
+            raise VinescoutError(f"node {i} needs {dem[i]:g}, more than the capacity {capacity:g} of a full tank")
         if not np.allclose(dem, np.round(dem)) or capacity != round(capacity):
-            raise ValueError("with a capacity, demands and capacity must be whole numbers (OR-Tools counts units)")
+            raise VinescoutError("with a capacity, demands and capacity must be whole numbers (OR-Tools counts units)")
     others = [i for i in range(n) if i != depot]
 
     def _solution(routes: list[list[int]]) -> FleetSolution:
@@ -224,33 +226,33 @@ def _check_matrix(distance_matrix: np.ndarray, depot: int, max_nodes: int) -> np
     try:
         d = np.asarray(distance_matrix, dtype=float)
     except (TypeError, ValueError) as e:
-        raise ValueError(f"distance matrix must be numeric: {e}") from None
+        raise VinescoutError(f"distance matrix must be numeric: {e}") from None
     if d.ndim != 2 or d.shape[0] != d.shape[1]:
-        raise ValueError(f"distance matrix must be square (n, n), got shape {d.shape}")
+        raise VinescoutError(f"distance matrix must be square (n, n), got shape {d.shape}")
     n = d.shape[0]
     if n == 0:
-        raise ValueError("distance matrix is empty: a tour needs at least the depot")
+        raise VinescoutError("distance matrix is empty: a tour needs at least the depot")
     if n > max_nodes:
-        raise ValueError(f"{n} nodes is more than max_nodes={max_nodes}: split the field or raise the limit "
+        raise VinescoutError(f"{n} nodes is more than max_nodes={max_nodes}: split the field or raise the limit "
                          "(OR-Tools gets the whole matrix and slows down quadratically)")
     bad = ~np.isfinite(d)
     if bad.any():
         i, j = map(int, np.argwhere(bad)[0])
-        raise ValueError(f"distance matrix has a non-finite entry {d[i, j]} at [{i}, {j}] (NaN or inf): "
+        raise VinescoutError(f"distance matrix has a non-finite entry {d[i, j]} at [{i}, {j}] (NaN or inf): "
                          "every node must be reachable from every other")
     if (d < 0).any():
         i, j = map(int, np.argwhere(d < 0)[0])
-        raise ValueError(f"distance matrix has a negative entry {d[i, j]:g} at [{i}, {j}]")
+        raise VinescoutError(f"distance matrix has a negative entry {d[i, j]:g} at [{i}, {j}]")
     if d.max(initial=0.0) * COST_SCALE > MAX_COST:
-        raise ValueError(f"distance matrix entries up to {d.max():g} m overflow the centimetre integer costs")
+        raise VinescoutError(f"distance matrix entries up to {d.max():g} m overflow the centimetre integer costs")
     if not (isinstance(depot, (int, np.integer)) and not isinstance(depot, bool) and 0 <= depot < n):
-        raise ValueError(f"depot must be a node index in [0, {n - 1}], got {depot!r}")
+        raise VinescoutError(f"depot must be a node index in [0, {n - 1}], got {depot!r}")
     return d
 
 
 def _check_strategy(name: str) -> None:
     if name not in FIRST_SOLUTIONS:
-        raise ValueError(f"unknown first_solution {name!r}; choose one of {', '.join(FIRST_SOLUTIONS)}")
+        raise VinescoutError(f"unknown first_solution {name!r}; choose one of {', '.join(FIRST_SOLUTIONS)}")
 
 
 def _ortools_routes(

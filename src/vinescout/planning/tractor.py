@@ -28,6 +28,7 @@ from typing import Literal
 import numpy as np
 from shapely.geometry import Polygon
 
+from vinescout.errors import VinescoutError
 from vinescout.world.model import World
 from vinescout.world.vineyard import room_in_box
 
@@ -42,7 +43,7 @@ MIN_HEADLAND = 1.0
 """Narrowest free strip (m) beyond the row ends in which the tractor can change aisle."""
 
 
-class UnreachableHotspotError(ValueError):
+class UnreachableHotspotError(VinescoutError):
     """Hotspots too far from every aisle and headland line; ``indices`` says which."""
 
     def __init__(self, message: str, indices: tuple[int, ...]) -> None:
@@ -130,9 +131,9 @@ def row_graph(world: World, *, headland_offset: float | None = None, min_headlan
     from vinescout.world.vineyard import block_rect, find_blocks
 
     if headland_offset is not None and not (math.isfinite(headland_offset) and headland_offset >= 0):
-        raise ValueError(f"headland_offset must be a finite number >= 0, got {headland_offset!r}")
+        raise VinescoutError(f"headland_offset must be a finite number >= 0, got {headland_offset!r}")
     if not (math.isfinite(min_headland) and min_headland >= 0):
-        raise ValueError(f"min_headland must be a finite number >= 0, got {min_headland!r}")
+        raise VinescoutError(f"min_headland must be a finite number >= 0, got {min_headland!r}")
     u = _row_direction(world)
     groups = find_blocks(world)
     if len(groups) == 1:
@@ -163,11 +164,11 @@ def row_graph(world: World, *, headland_offset: float | None = None, min_headlan
     if not np.all(np.isfinite(dist)):
         if len(parts) == 1:
             room = parts[0].room
-            raise ValueError(f"field {world.name!r}: the {n_a} aisles are not connected: the free strips beyond the "
+            raise VinescoutError(f"field {world.name!r}: the {n_a} aisles are not connected: the free strips beyond the "
                              f"row ends are {room[0]:.2f} and {room[1]:.2f} m wide, under min_headland="
                              f"{min_headland:g} m, so the tractor has no headland to change aisle")
         cut = sorted({int(block_of_aisle[i // 2]) for i in np.flatnonzero(~np.isfinite(dist[0]))})
-        raise ValueError(f"field {world.name!r}: the {n_a} aisles of its {len(parts)} blocks are not connected: "
+        raise VinescoutError(f"field {world.name!r}: the {n_a} aisles of its {len(parts)} blocks are not connected: "
                          f"blocks {cut[:8]}{' ...' if len(cut) > 8 else ''} cannot be reached from block 0: no "
                          f"straight drive inside the field and off the canopies, up to {reach:.2f} m long, links "
                          "them to the rest, and headlands (min_headland="
@@ -252,7 +253,7 @@ def _block_part(world: World, block: _RowBlock, region: _Box | _FrameBox, outer_
         elif headland_offset is None:
             shift.append(r / 2.0)
         elif headland_offset > r + 1e-9:
-            raise ValueError(f"headland_offset {headland_offset:g} m is wider than the free strip of {r:.3f} m "
+            raise VinescoutError(f"headland_offset {headland_offset:g} m is wider than the free strip of {r:.3f} m "
                              f"beyond the rows' {('start', 'end')[side]} ends in field {world.name!r}{where}")
         else:
             shift.append(float(headland_offset))
@@ -270,18 +271,18 @@ def _block_part(world: World, block: _RowBlock, region: _Box | _FrameBox, outer_
 def _row_direction(world: World) -> np.ndarray:
     """The unit direction of rows[0], after checking every row is parallel to it."""
     if not world.rows:
-        raise ValueError(f"field {world.name!r} has no vine rows: the tractor's row graph needs at least one row")
+        raise VinescoutError(f"field {world.name!r} has no vine rows: the tractor's row graph needs at least one row")
     starts = np.array([r.start for r in world.rows], dtype=float)
     ends = np.array([r.end for r in world.rows], dtype=float)
     d = ends - starts
     lengths = np.linalg.norm(d, axis=1)
     if lengths[0] <= 0:
-        raise ValueError(f"field {world.name!r}: rows[0] has zero length")
+        raise VinescoutError(f"field {world.name!r}: rows[0] has zero length")
     u = d[0] / lengths[0]
     sin_off = np.abs(d[:, 0] * u[1] - d[:, 1] * u[0]) / np.maximum(lengths, 1e-12)
     skew = np.flatnonzero((sin_off > math.sin(math.radians(2.0))) | (lengths <= 0))
     if len(skew):
-        raise ValueError(f"field {world.name!r}: rows[{int(skew[0])}] is not parallel to rows[0] (or has zero "
+        raise VinescoutError(f"field {world.name!r}: rows[{int(skew[0])}] is not parallel to rows[0] (or has zero "
                          "length); the tractor's row graph needs blocks of rows all parallel to each other")
     return u
 
@@ -302,7 +303,7 @@ def _row_block(world: World, rows: tuple[int, ...] | None, u: np.ndarray) -> _Ro
     gaps = np.diff(block.offsets) - (block.widths[:-1] + block.widths[1:]) / 2.0
     if len(gaps) and gaps.min() <= 0:
         k = int(np.argmin(gaps))
-        raise ValueError(f"field {world.name!r}: rows[{int(idx[order[k]])}] and rows[{int(idx[order[k + 1]])}] "
+        raise VinescoutError(f"field {world.name!r}: rows[{int(idx[order[k]])}] and rows[{int(idx[order[k + 1]])}] "
                          f"overlap across the row direction (centrelines "
                          f"{block.offsets[k + 1] - block.offsets[k]:.3f} m apart, canopies {block.widths[k]:g} and "
                          f"{block.widths[k + 1]:g} m): no aisle between them; split the field into blocks")
@@ -324,7 +325,7 @@ def _aisle_lines(world: World, b: _RowBlock, outer: bool,
             if clear and fits:
                 aisles = [(o, lo[k], hi[k])] + aisles if k == 0 else aisles + [(o, lo[k], hi[k])]
     if not aisles:
-        raise ValueError(f"field {world.name!r}: its single row leaves no room for an aisle inside the field "
+        raise VinescoutError(f"field {world.name!r}: its single row leaves no room for an aisle inside the field "
                          f"(row spacing {world.row_spacing:g} m)")
     a = np.array(aisles, dtype=float)
     return a[:, 0], a[:, 1], a[:, 2]
@@ -491,10 +492,10 @@ def as_points(xy) -> np.ndarray:
     if pts.ndim == 1 and pts.shape == (2,):
         pts = pts[None, :]
     if pts.ndim != 2 or pts.shape[1] != 2:
-        raise ValueError(f"points must be an (N, 2) array of x, y in metres, got shape {pts.shape}")
+        raise VinescoutError(f"points must be an (N, 2) array of x, y in metres, got shape {pts.shape}")
     bad = np.flatnonzero(~np.all(np.isfinite(pts), axis=1))
     if len(bad):
-        raise ValueError(f"point {int(bad[0])} is not finite: {pts[bad[0]].tolist()}")
+        raise VinescoutError(f"point {int(bad[0])} is not finite: {pts[bad[0]].tolist()}")
     return pts
 
 
@@ -508,7 +509,7 @@ def nearest_on_graph(graph: RowGraph, xy, what: str = "hotspot") -> GraphPoints:
                          | (pts[:, 1] > ymax + eps))
     if len(out):
         i = int(out[0])
-        raise ValueError(f"{what} {i} at ({pts[i, 0]:g}, {pts[i, 1]:g}) lies outside the field {graph.name!r} "
+        raise VinescoutError(f"{what} {i} at ({pts[i, 0]:g}, {pts[i, 1]:g}) lies outside the field {graph.name!r} "
                          f"(bounds {graph.bounds}); {len(out)} of {len(pts)} outside in all")
     if len(pts) == 0:
         z = np.zeros(0)
@@ -554,7 +555,7 @@ def entrance_point(graph: RowGraph, entrance: str | tuple[float, float] = ENTRAN
     if isinstance(entrance, str):
         key = entrance.lower()
         if key not in CORNERS:
-            raise ValueError(f"entrance must be one of {', '.join(CORNERS)} or an (x, y) point, got {entrance!r}")
+            raise VinescoutError(f"entrance must be one of {', '.join(CORNERS)} or an (x, y) point, got {entrance!r}")
         xmin, ymin, xmax, ymax = graph.bounds
         corner = {"sw": (xmin, ymin), "se": (xmax, ymin), "nw": (xmin, ymax), "ne": (xmax, ymax)}[key]
         return nearest_on_graph(graph, [corner], "entrance")
@@ -605,7 +606,7 @@ def _node_path(graph: RowGraph, s: int, t: int) -> list[int]:
     while path[-1] != s:
         p = int(graph.predecessors[s, path[-1]])
         if p < 0:
-            raise ValueError(f"no path from node {s} to node {t}")
+            raise VinescoutError(f"no path from node {s} to node {t}")
         path.append(p)
     return path[::-1]
 
@@ -720,7 +721,7 @@ def full_pass(graph: RowGraph, entrance: str | tuple[float, float] = ENTRANCE,
     else:
         chosen = sorted({int(a) for a in aisles})
         if chosen and not (0 <= chosen[0] and chosen[-1] < graph.n_aisles):
-            raise ValueError(f"aisles must be indices in [0, {graph.n_aisles - 1}], got {list(aisles)}")
+            raise VinescoutError(f"aisles must be indices in [0, {graph.n_aisles - 1}], got {list(aisles)}")
     if not chosen:
         return FullPass(length=0.0, path=ent.snapped.copy(), aisle_order=())
     e_nodes, e_cost = _exit_costs(graph, ent)
@@ -814,14 +815,14 @@ def _node_points(graph: RowGraph, nodes: list[int]) -> GraphPoints:
 
 def _check_speed(speed: float) -> float:
     if not (isinstance(speed, (int, float)) and math.isfinite(speed) and speed > 0):
-        raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
+        raise VinescoutError(f"speed must be a positive number of m/s, got {speed!r}")
     return float(speed)
 
 
 def drive_time_s(length_m: float, visits: int = 0, speed: float = SPEED, treatment_s: float = 0.0) -> float:
     """Seconds to drive ``length_m`` at ``speed`` and treat ``visits`` hotspots."""
     if not (math.isfinite(treatment_s) and treatment_s >= 0):
-        raise ValueError(f"treatment_s must be a number of seconds >= 0, got {treatment_s!r}")
+        raise VinescoutError(f"treatment_s must be a number of seconds >= 0, got {treatment_s!r}")
     return length_m / _check_speed(speed) + visits * treatment_s
 
 
@@ -929,11 +930,11 @@ def plan_tractor(
     _check_speed(speed)
     drive_time_s(0.0, 0, speed, treatment_s)
     if unreachable not in ("error", "skip"):
-        raise ValueError(f"unreachable must be 'error' or 'skip', got {unreachable!r}")
+        raise VinescoutError(f"unreachable must be 'error' or 'skip', got {unreachable!r}")
     if not (isinstance(tractors, int) and not isinstance(tractors, bool) and tractors >= 1):
-        raise ValueError(f"tractors must be an integer >= 1, got {tractors!r}")
+        raise VinescoutError(f"tractors must be an integer >= 1, got {tractors!r}")
     if capacity is not None and not (isinstance(capacity, int) and not isinstance(capacity, bool) and capacity >= 1):
-        raise ValueError(f"capacity must be a whole number of hotspots >= 1 per tank, got {capacity!r}")
+        raise VinescoutError(f"capacity must be a whole number of hotspots >= 1 per tank, got {capacity!r}")
     xy = as_points(hotspots_xy)
     ent = entrance_point(graph, entrance, tolerance)
     notes: list[str] = []

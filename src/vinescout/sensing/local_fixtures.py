@@ -23,6 +23,7 @@ from typing import Callable
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.grid import CellClass, safety_ring
 
 SIZE = 40
@@ -161,7 +162,7 @@ def _goal(classes: np.ndarray) -> tuple[int, int]:
         for r in (START[0] + off, START[0] - off):
             if 0 <= r < SIZE and classes[r, col] < CellClass.SAFETY:
                 return (r, col)
-    raise ValueError("fixture has no admissible goal on its far column")
+    raise VinescoutError("fixture has no admissible goal on its far column")
 
 
 @functools.cache
@@ -176,7 +177,7 @@ def fixture(name: str) -> Fixture:
     try:
         _, description = _SHAPES[name.upper()]
     except KeyError:
-        raise ValueError(f"unknown fixture {name!r}; choose one of {sorted(_SHAPES)}") from None
+        raise VinescoutError(f"unknown fixture {name!r}; choose one of {sorted(_SHAPES)}") from None
     classes = _classes(name.upper()).copy()
     return Fixture(name.upper(), description, classes, START, _goal(classes))
 

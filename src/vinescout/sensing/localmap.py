@@ -35,6 +35,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose, body_to_world, world_to_body
 from vinescout.grid import CellClass, GridSpec, _kernels, local_source_cell
 from vinescout.sensing.tof import ToFFrame, ToFSensor, ToFSpec
@@ -56,7 +57,7 @@ class LocalMapSpec:
 
     def __post_init__(self) -> None:
         if self.size <= 0 or self.cell <= 0 or self.safety_cells < 0 or self.band_scale < 0:
-            raise ValueError(f"LocalMapSpec: invalid {self}")
+            raise VinescoutError(f"LocalMapSpec: invalid {self}")
 
     @property
     def n(self) -> int:
@@ -211,7 +212,7 @@ def build_local_map(
     """
     r = np.asarray(ranges8, dtype=float).reshape(-1)
     if r.shape != (tof.n_zones,):
-        raise ValueError(f"ranges8 must hold {tof.n_zones} ranges, got shape {np.shape(ranges8)}")
+        raise VinescoutError(f"ranges8 must hold {tof.n_zones} ranges, got shape {np.shape(ranges8)}")
     g = _geometry(spec, tof)
     ce = g["cos_el"]
     gp = _NO_PATH
@@ -219,7 +220,7 @@ def build_local_map(
         gp = np.asarray(global_path_xy, dtype=float)
         gp = np.ascontiguousarray(gp.reshape(-1, gp.shape[-1]))  # (N, 2) xy or (N, 4) waypoints
         if gp.shape[1] < 2:
-            raise ValueError(f"global_path_xy must hold (x, y) points, got shape {np.shape(global_path_xy)}")
+            raise VinescoutError(f"global_path_xy must hold (x, y) points, got shape {np.shape(global_path_xy)}")
     # One compiled pass (``vinescout._kernels.local_map_classes``), equal to the numpy:
     #   rh = r cos(el) where r is finite; e = band_scale * accuracy(r) * cos(el)
     #   obstacle = any zone with dmin <= rh + e and dmax >= rh - e

@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.sensing.tof import ToFSpec
 
 PAPER_DISTANCES = np.round(np.arange(0.20, 0.65 + 1e-9, 0.05), 2)
@@ -52,7 +53,7 @@ def view_width(distance: np.ndarray | float, spec: ToFSpec = ToFSpec(), crossing
     elif crossing == "axis":
         theta = math.radians(spec.fov_deg)
     else:
-        raise ValueError(f"crossing must be 'diagonal' or 'axis', got {crossing!r}")
+        raise VinescoutError(f"crossing must be 'diagonal' or 'axis', got {crossing!r}")
     return 2.0 * np.asarray(distance, dtype=float) * math.tan(theta / 2.0)
 
 
@@ -71,11 +72,11 @@ def max_detectable_speed(
     d = np.asarray(distance, dtype=float)
     o = np.asarray(object_side, dtype=float)
     if not (np.all(np.isfinite(d)) and np.all(np.isfinite(o))):
-        raise ValueError("distance and object_side must be finite")
+        raise VinescoutError("distance and object_side must be finite")
     if np.any(d < 0) or np.any(o < 0):
-        raise ValueError("distance and object_side must be >= 0")
+        raise VinescoutError("distance and object_side must be >= 0")
     if n_frames < 1:
-        raise ValueError("n_frames must be >= 1")
+        raise VinescoutError("n_frames must be >= 1")
     return spec.rate_hz * (view_width(d, spec, crossing) + o) / n_frames
 
 

@@ -6,6 +6,7 @@ ray of that grid is ``acos(cos 22.5 deg ** 2)`` = 31.4 deg off the boresight, i.
 62.8 deg diagonal, which is the datasheet's "63 deg diagonal" (a pinhole/tangent-plane
 layout would give only 60.7 deg). Row 0 is the top row, column 0 the leftmost zone seen
 from behind the sensor (largest body +y). The 4th row from the top (index 3), used by the
+from vinescout.errors import VinescoutError
 local planner, looks 2.8125 deg above the horizon.
 
 Ranges. Every obstacle of the world is a vertical extrusion (vine canopy polygons, posts
@@ -83,13 +84,13 @@ class ToFSpec:
 
     def __post_init__(self) -> None:
         if self.n_zones < 1 or self.subrays < 1:
-            raise ValueError("ToFSpec: n_zones and subrays must be >= 1")
+            raise VinescoutError("ToFSpec: n_zones and subrays must be >= 1")
         if not (0 < self.fov_deg < 180):
-            raise ValueError(f"ToFSpec: fov_deg must be in (0, 180), got {self.fov_deg}")
+            raise VinescoutError(f"ToFSpec: fov_deg must be in (0, 180), got {self.fov_deg}")
         if not (0 <= self.min_range < self.max_range):
-            raise ValueError("ToFSpec: need 0 <= min_range < max_range")
+            raise VinescoutError("ToFSpec: need 0 <= min_range < max_range")
         if self.rate_hz <= 0 or self.accuracy_sigmas <= 0:
-            raise ValueError("ToFSpec: rate_hz and accuracy_sigmas must be > 0")
+            raise VinescoutError("ToFSpec: rate_hz and accuracy_sigmas must be > 0")
 
     @property
     def zone_width_deg(self) -> float:
@@ -339,7 +340,7 @@ def _fan(scene: RayScene, ox: float, oy: float, yaws: np.ndarray, s: np.ndarray,
     the array expressions of ``_footprint_intervals``, ``_height_window``, ``_first_hit``
     and ``_ground`` on the scene culled by ``RayScene.cull``, evaluated ray by ray."""
     if len(yaws) % sub or len(s) % sub:
-        raise ValueError(f"_fan: {len(s)} pitches x {len(yaws)} yaws do not split into {sub} x {sub} blocks")
+        raise VinescoutError(f"_fan: {len(s)} pitches x {len(yaws)} yaws do not split into {sub} x {sub} blocks")
     if len(yaws) == 0 or len(s) == 0:
         return np.full((len(s) // sub, len(yaws) // sub), np.inf)
     return _kernels().fan_ranges(*scene._kernel_arrays, ox, oy, np.cos(yaws), np.sin(yaws), np.ascontiguousarray(s),

@@ -17,13 +17,27 @@ from typing import Callable
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose
 from vinescout.planning.coverage import CoveragePlan
 from vinescout.sensing.tof import ToFSpec
 from vinescout.sim.backends.base import DroneBackend, make_backend
-from vinescout.sim.planners.base import MissionInfo, Observation, Planner, PlanResult, PlanStatus, make_planner
+from vinescout.sim.planners.base import (
+    MissionInfo,
+    Observation,
+    Planner,
+    PlanResult,
+    PlanStatus,
+    make_planner,
+)
 from vinescout.sim.tracker import RouteTracker
-from vinescout.sim.types import WAYPOINTS_AHEAD, EndReason, EpisodeConfig, EpisodeResult, Event
+from vinescout.sim.types import (
+    WAYPOINTS_AHEAD,
+    EndReason,
+    EpisodeConfig,
+    EpisodeResult,
+    Event,
+)
 from vinescout.world.model import World
 
 
@@ -46,7 +60,7 @@ def run_episode(
     sensor_rng, planner_rng, noise_rng = np.random.default_rng(seed).spawn(3)
     wps = np.asarray(plan.waypoints, dtype=float)
     if len(wps) == 0 or len(plan.path) == 0:
-        raise ValueError("run_episode: the coverage plan has no waypoints")
+        raise VinescoutError("run_episode: the coverage plan has no waypoints")
     mission = MissionInfo(world.with_barrels(()), plan.path, wps, plan.waypoint_index, tof,
                           float(plan.spec.altitude), config.reach_radius, config.battery_s,
                           config.footprint_radius)
@@ -91,7 +105,7 @@ def run_episode(
     tracker: RouteTracker | None = None
     first = pl.reset(mission, planner_rng)
     if first.status is not PlanStatus.NEW:
-        raise ValueError(f"planner {pl.name!r}: reset() must return a NEW route, got {first.status.value}")
+        raise VinescoutError(f"planner {pl.name!r}: reset() must return a NEW route, got {first.status.value}")
     apply(first, 0.0, state)
 
     targets = bool(getattr(pl, "targets_waypoints", True))

@@ -10,6 +10,8 @@ from __future__ import annotations
 import importlib
 from typing import Callable, TypeVar
 
+from vinescout.errors import VinescoutError
+
 T = TypeVar("T")
 
 
@@ -30,7 +32,7 @@ class Registry(dict):
             old = dict.get(self, name)
             if old is not None and old is not cls and \
                     (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
-                raise ValueError(f"{self.kind} name {name!r} is already registered by {old!r}")
+                raise VinescoutError(f"{self.kind} name {name!r} is already registered by {old!r}")
             self[name] = cls
             return cls
 
@@ -50,8 +52,8 @@ class Registry(dict):
         """A fresh instance by registered name (options go to its constructor)."""
         self._load()
         if name not in self:
-            raise ValueError(f"unknown {self.kind} {name!r}; known: {', '.join(self)}")
+            raise VinescoutError(f"unknown {self.kind} {name!r}; known: {', '.join(self)}")
         try:
             return self[name](**options)
         except TypeError as exc:
-            raise ValueError(f"{self.kind} {name!r}: bad options {sorted(options)} ({exc})") from None
+            raise VinescoutError(f"{self.kind} {name!r}: bad options {sorted(options)} ({exc})") from None

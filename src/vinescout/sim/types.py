@@ -12,6 +12,7 @@ from enum import Enum
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose
 from vinescout.world.model import DRONE_RADIUS
 
@@ -164,7 +165,7 @@ class EpisodeConfig:
                 problems.append(f"cruise_speed must be at most {MAX_CRUISE_SPEED:g} m/s (beyond a nano-drone's "
                                 f"reach; m/s, not km/h), got {self.cruise_speed:g}")
         if problems:
-            raise ValueError("EpisodeConfig: " + "; ".join(problems))
+            raise VinescoutError("EpisodeConfig: " + "; ".join(problems))
 
     @property
     def dt(self) -> float:

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
+
 PATH_TOLERANCE_M = 0.02
 """Largest distance a simplified planned path strays from the original: 2 cm, far
 under a screen pixel at the zoom that shows a whole area."""
@@ -57,7 +59,7 @@ def simplify(xy: np.ndarray, tolerance: float) -> np.ndarray:
 def decimation_step(total: int, budget: int = TRACK_BUDGET) -> int:
     """Keep every k-th trajectory sample so that ``total`` samples fit in ``budget``."""
     if budget < 1:
-        raise ValueError(f"budget must be >= 1, got {budget}")
+        raise VinescoutError(f"budget must be >= 1, got {budget}")
     return max(1, -(-total // budget))
 
 

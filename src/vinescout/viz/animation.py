@@ -31,6 +31,7 @@ from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patches import Patch, Polygon, Rectangle, Wedge
 from PIL import Image
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import world_to_body
 from vinescout.io import atomic_write
 from vinescout.sensing.localmap import LocalMap
@@ -80,12 +81,12 @@ def plan_frames(t: np.ndarray, fps: float, speedup: float, max_frames: int) -> F
     """
     t = np.asarray(t, dtype=float)
     if len(t) == 0:
-        raise ValueError("plan_frames: the trajectory is empty")
+        raise VinescoutError("plan_frames: the trajectory is empty")
     step = speedup / fps
     if len(t) > 1:
         dt = float(np.median(np.diff(t)))
         if step < dt * (1 - 1e-6):
-            raise ValueError(f"plan_frames: {1 / step:g} frames per simulated second exceed the trajectory's "
+            raise VinescoutError(f"plan_frames: {1 / step:g} frames per simulated second exceed the trajectory's "
                              f"{1 / dt:g} Hz; lower fps or raise speedup")
     grid = t[0] + step * np.arange(math.ceil((t[-1] - t[0]) / step - 1e-9))  # strictly before the end
     idx = np.unique(np.r_[np.searchsorted(t, grid + 1e-9, side="right") - 1, len(t) - 1].clip(0))
@@ -358,7 +359,7 @@ def _check_args(fps: float, speedup: float, max_frames: int, dpi: float, window_
     if isinstance(max_frames, bool) or int(max_frames) != max_frames or max_frames < 2:
         problems.append(f"max_frames must be an integer >= 2, got {max_frames!r}")
     if problems:
-        raise ValueError("save_episode_gif: " + "; ".join(problems))
+        raise VinescoutError("save_episode_gif: " + "; ".join(problems))
 
 
 def save_episode_gif(
@@ -388,7 +389,7 @@ def save_episode_gif(
     _check_args(fps, speedup, max_frames, dpi, window_m)
     traj = np.asarray(result.trajectory, dtype=float)
     if traj.ndim != 2 or len(traj) == 0:
-        raise ValueError("save_episode_gif: the episode has no trajectory")
+        raise VinescoutError("save_episode_gif: the episode has no trajectory")
     frames = plan_frames(traj[:, 0], fps, speedup, int(max_frames))
     if frames.dropped:
         effective = speedup * frames.requested / len(frames.indices)

@@ -31,6 +31,7 @@ from functools import cached_property
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose, wrap_angle
 from vinescout.sensing.tof import ToFFrame, ToFSensor, ToFSpec, ZoneStatus
 from vinescout.sim.backends.base import register_backend
@@ -91,7 +92,7 @@ class Crazyflie:
     def rotor_radius(self, footprint_radius: float) -> float:
         r = footprint_radius - math.sqrt(2.0) * self.arm
         if r <= 0.0:
-            raise ValueError(f"MuJoCo backend: footprint_radius {footprint_radius} m is inside the motor diagonal "
+            raise VinescoutError(f"MuJoCo backend: footprint_radius {footprint_radius} m is inside the motor diagonal "
                              f"({math.sqrt(2.0) * self.arm:.4f} m); the rotors need a positive radius")
         return r
 
@@ -180,7 +181,7 @@ def world_mjcf(world: World, cf: Crazyflie = Crazyflie(), footprint_radius: floa
     geoms = obstacle_geoms(world)
     n = len(geoms) + 1 + DRONE_GEOMS
     if n > MAX_GEOMS:
-        raise ValueError(
+        raise VinescoutError(
             f"MuJoCo backend: world {world.name!r} needs {n} geoms ({len(world.rows)} rows, {len(world.posts)} posts, "
             f"{len(world.barrels)} barrels, ground and drone); the limit is MAX_GEOMS = {MAX_GEOMS}, since every "
             f"physics step and ray cast bounds every geom. Use the kinematic backend or a smaller world.")
@@ -290,7 +291,7 @@ class MujocoBackend:
         if mujoco is None:
             raise ImportError("the MuJoCo backend needs the 'mujoco' package (pip install 'vinescout[sim]')")
         if not (math.isfinite(timestep) and 0 < timestep <= 0.01):
-            raise ValueError(f"MuJoCo backend: timestep must be in (0, 0.01] s, got {timestep}")
+            raise VinescoutError(f"MuJoCo backend: timestep must be in (0, 0.01] s, got {timestep}")
         self.timestep = timestep
         self.gains = gains
         self.cf = crazyflie

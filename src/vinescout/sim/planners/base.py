@@ -23,6 +23,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose
 from vinescout.sensing.tof import ToFFrame, ToFSpec
 from vinescout.sim.registry import Registry
@@ -56,7 +57,7 @@ class PlanResult:
         if self.status is PlanStatus.NEW:
             r = np.asarray(self.route, dtype=float) if self.route is not None else None
             if r is None or r.ndim != 2 or r.shape[1] != 4 or len(r) == 0 or not np.isfinite(r).all():
-                raise ValueError(f"PlanResult(NEW) needs a finite (N, 4) route, got "
+                raise VinescoutError(f"PlanResult(NEW) needs a finite (N, 4) route, got "
                                  f"{None if r is None else r.shape}")
 
 

@@ -28,9 +28,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose, body_to_world
 from vinescout.sensing.tof import ToFFrame, ToFSensor, ToFSpec
-from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus, register_planner
+from vinescout.sim.planners.base import (
+    KEEP,
+    MissionInfo,
+    Observation,
+    PlanResult,
+    PlanStatus,
+    register_planner,
+)
 
 NEEDS_NAVGROUND = "planner 'reactive' needs navground (pip install 'vinescout[sim]')"
 
@@ -69,13 +77,13 @@ class HLParams:
     def __post_init__(self) -> None:
         for name in ("radius", "safety_margin", "tau"):
             if not getattr(self, name) >= 0:
-                raise ValueError(f"HLParams: {name} must be >= 0, got {getattr(self, name)}")
+                raise VinescoutError(f"HLParams: {name} must be >= 0, got {getattr(self, name)}")
         if not (self.speed > 0 and self.eta > 0 and self.resolution >= 3):
-            raise ValueError(f"HLParams: speed and eta must be > 0 and resolution >= 3, got {self}")
+            raise VinescoutError(f"HLParams: speed and eta must be > 0 and resolution >= 3, got {self}")
         if self.horizon is not None and not self.horizon > 0:
-            raise ValueError(f"HLParams: horizon must be > 0, got {self.horizon}")
+            raise VinescoutError(f"HLParams: horizon must be > 0, got {self.horizon}")
         if self.aperture is not None and not 0 < self.aperture <= math.pi:
-            raise ValueError(f"HLParams: aperture must be in (0, pi], got {self.aperture}")
+            raise VinescoutError(f"HLParams: aperture must be in (0, pi], got {self.aperture}")
 
 
 def make_behavior(params: HLParams = HLParams(), tof: ToFSpec = ToFSpec()):
@@ -102,7 +110,7 @@ def zone_segments(ranges: np.ndarray, pose: Pose, tof: ToFSpec = ToFSpec(), row:
     """
     r = np.asarray(ranges, dtype=float).reshape(-1)
     if r.shape != (tof.n_zones,):
-        raise ValueError(f"zone_segments: need {tof.n_zones} ranges, got shape {np.shape(ranges)}")
+        raise VinescoutError(f"zone_segments: need {tof.n_zones} ranges, got shape {np.shape(ranges)}")
     valid = np.isfinite(r)
     rh = r[valid] * math.cos(float(tof.zone_elevations()[row]))
     az = tof.zone_azimuths()[valid]
