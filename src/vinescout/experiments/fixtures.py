@@ -24,7 +24,7 @@ from matplotlib.figure import Figure
 from vinescout.geometry import Pose, wrap_angle
 from vinescout.grid import GridSpec
 from vinescout.planning.astar import astar, effective_branching_factor
-from vinescout.planning.costs import cell_costs
+from vinescout.planning.costs import Metric, cell_costs
 from vinescout.sensing.local_fixtures import FIXTURES, Fixture
 from vinescout.sensing.localmap import LocalMap, LocalMapSpec
 from vinescout.sensing.tof import RayScene, ToFSensor, ToFSpec
@@ -117,7 +117,7 @@ def _dedup(cells: np.ndarray) -> np.ndarray:
     return cells[keep]
 
 
-def astar_run(fx: Fixture, metric: str) -> MethodRun:
+def astar_run(fx: Fixture, metric: Metric) -> MethodRun:
     """A* with ``metric`` on the fixture's map: ``cell_costs`` of the metric, start to goal cell."""
     r = astar(cell_costs(fx.classes, metric), fx.start, fx.goal)
     path = r.path if r.found else np.zeros((0, 2), dtype=np.int64)

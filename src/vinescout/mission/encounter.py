@@ -22,13 +22,7 @@ from vinescout.planning.local import LocalPlan, path_blocked, replan
 from vinescout.sensing.localmap import LocalMap, local_map_from_frame
 from vinescout.sensing.tof import ToFFrame, ToFSensor, ToFSpec
 from vinescout.sim.episode import run_episode
-from vinescout.sim.planners.base import (
-    KEEP,
-    MissionInfo,
-    Observation,
-    PlanResult,
-    PlanStatus,
-)
+from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus
 from vinescout.sim.types import EpisodeConfig
 from vinescout.world.model import World
 

@@ -18,6 +18,7 @@ from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose
 from vinescout.onboard.build import OnboardBuildError, native_library
 from vinescout.onboard.vectors import IN_DTYPE, OUT_DTYPE, STATUS, frame_record
+from vinescout.planning.costs import Metric
 
 __all__ = ["NativePlan", "OnboardBuildError", "plan_frame", "run_records"]
 
@@ -61,7 +62,7 @@ class NativePlan:
 
 
 def plan_frame(ranges8: np.ndarray, pose: Pose, path_ahead_xy: np.ndarray, target_xy: np.ndarray,
-               metric: str = "W") -> NativePlan:
+               metric: Metric = "W") -> NativePlan:
     """One frame through the C planner: ToF row 4 (NaN invalid, inf no target), the pose,
     the global path ahead (at most 32 world points) and the next waypoint."""
     if metric.upper() not in ("W", "S"):

@@ -126,7 +126,7 @@ def native_library() -> ctypes.CDLL:
     return lib
 
 
-def native_runner(sanitize: bool = True) -> Path:
+def native_runner(*, sanitize: bool = True) -> Path:
     """``run_vectors`` for this machine, with AddressSanitizer and UBSan by default."""
     cc = _tool("cc", "gcc")
     flags = (*COMMON_FLAGS, *SANITIZE_FLAGS) if sanitize else COMMON_FLAGS

@@ -12,7 +12,6 @@ Sources: the five irregular fixtures (``sensing.local_fixtures``) with W and S; 
 edge cases (target outside the map, on an obstacle, no route, a one-cell plan, an
 obstacle in the drone's own cell, invalid and no-target zones); and encounters recorded
 from generated vineyards at 0-10 % barrels (``ENCOUNTERS_FILE``, made by
-from vinescout.errors import VinescoutError
 ``record_encounters``), each with W and S.
 """
 
@@ -25,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose
 from vinescout.grid import CellClass
-from vinescout.planning.costs import METRIC_W
+from vinescout.planning.costs import METRIC_W, Metric
 
 N = 40
 MAX_PATH_POINTS = 32
@@ -53,7 +53,7 @@ ENCOUNTERS_FILE = Path(__file__).with_name("data") / "encounters.npz"
 _F = np.float32
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Vector:
     """One record and what the Python side needs besides it (the yaw in float64)."""
 
@@ -67,7 +67,7 @@ class Vector:
         return METRICS[int(self.record["metric"])]
 
 
-def _base(metric: str) -> np.ndarray:
+def _base(metric: Metric) -> np.ndarray:
     r = np.zeros((), IN_DTYPE)
     r["metric"] = METRICS.index(metric)
     s = METRIC_W
@@ -79,7 +79,7 @@ def _base(metric: str) -> np.ndarray:
 
 
 def frame_record(ranges8: np.ndarray, pose: Pose, path_xy: np.ndarray, target_xy: np.ndarray,
-                 metric: str = "W") -> np.ndarray:
+                 metric: Metric = "W") -> np.ndarray:
     """The record of one frame (values rounded to float32 as the MCU receives them)."""
     r = _base(metric)
     r["kind"] = KIND_FRAME
@@ -94,7 +94,7 @@ def frame_record(ranges8: np.ndarray, pose: Pose, path_xy: np.ndarray, target_xy
     return r
 
 
-def classes_record(classes: np.ndarray, goal: tuple[int, int], metric: str = "W") -> np.ndarray:
+def classes_record(classes: np.ndarray, goal: tuple[int, int], metric: Metric = "W") -> np.ndarray:
     r = _base(metric)
     r["kind"] = KIND_CLASSES
     r["classes"] = np.asarray(classes, dtype=np.uint8).reshape(-1)
@@ -299,7 +299,7 @@ def _inputs(v: Vector) -> tuple:
         np.asarray(r["target"], dtype=float)
 
 
-def reference(v: Vector, float32: bool = True) -> Result:
+def reference(v: Vector, *, float32: bool = True) -> Result:
     """The Python planner's answer: ``build_local_map`` + ``replan`` (frames) or
     ``cell_costs`` + ``astar`` from the drone's cell (class maps)."""
     from vinescout.planning.astar import astar

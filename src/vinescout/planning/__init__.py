@@ -7,6 +7,10 @@ does not load it.
 """
 
 from vinescout.planning.astar import AStarResult, astar
+from vinescout.planning.costs import METRIC_W, CostScheme, Metric, cell_costs
+from vinescout.planning.coverage import CoveragePlan, CoverageSpec, plan_coverage
+from vinescout.planning.local import LocalPlan, path_blocked, replan
+from vinescout.planning.orienteering import grid_distances, most_visits
 from vinescout.planning.tour import FleetSolution, held_karp, solve_fleet, solve_tour, tour_length
 from vinescout.planning.tractor import (
     FullPass, GraphPoints, RowGraph, TractorPlan, UnreachableHotspotError, UnreachableHotspotWarning,
@@ -15,6 +19,10 @@ from vinescout.planning.tractor import (
 
 __all__ = [
     "AStarResult", "astar",
+    "METRIC_W", "CostScheme", "Metric", "cell_costs",
+    "CoveragePlan", "CoverageSpec", "plan_coverage",
+    "LocalPlan", "path_blocked", "replan",
+    "grid_distances", "most_visits",
     "FleetSolution", "held_karp", "solve_fleet", "solve_tour", "tour_length",
     "FullPass", "GraphPoints", "RowGraph", "TractorPlan", "UnreachableHotspotError", "UnreachableHotspotWarning",
     "distance_matrix", "full_pass", "plan_tractor", "point_distances", "project_points", "row_graph",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -40,8 +41,12 @@ class CostScheme:
 METRIC_W = CostScheme()
 """The paper's weighted metric (Table 2)."""
 
+Metric = Literal["W", "S"]
+"""A* metric names: ``"W"`` weighs cells by class (Table 2), ``"S"`` is distance only.
+Lower case is accepted at run time and normalized."""
 
-def cell_costs(classes: np.ndarray, metric: str = "W", scheme: CostScheme = METRIC_W) -> np.ndarray:
+
+def cell_costs(classes: np.ndarray, metric: Metric = "W", scheme: CostScheme = METRIC_W) -> np.ndarray:
     """Per-cell entry cost for ``astar`` from a ``CellClass`` array.
 
     ``metric="W"``: the scheme's class costs. ``metric="S"``: zero everywhere but obstacles

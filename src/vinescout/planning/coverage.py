@@ -524,7 +524,7 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
     waypoints_xy = _waypoints(ordered, spec.waypoint_spacing)
 
     grid = world_grid(world)
-    costs = _costs(flight_occupancy(world, grid, waypoints_xy, known_barrels), spec)
+    costs = _costs(flight_occupancy(world, grid, waypoints_xy, known_barrels=known_barrels), spec)
 
     notes: list[str] = []
     cells = grid.to_cell(waypoints_xy)
@@ -567,7 +567,7 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
     return plan
 
 
-def flight_occupancy(world: World, grid: GridSpec, waypoints_xy: np.ndarray, known_barrels: bool) -> np.ndarray:
+def flight_occupancy(world: World, grid: GridSpec, waypoints_xy: np.ndarray, *, known_barrels: bool) -> np.ndarray:
     """Cells a coverage flight may not enter: rows, posts and outside the field, and with
     ``known_barrels`` the barrels grown by the drone's half-width (as the layout was
     checked, so a flight planned on it clears them), the waypoints' own cells kept free."""

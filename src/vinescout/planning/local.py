@@ -20,7 +20,7 @@ from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose, body_to_world, lookahead_yaw, world_to_body
 from vinescout.grid import CellClass, GridSpec, _kernels, local_source_cell
 from vinescout.planning.astar import astar
-from vinescout.planning.costs import METRIC_W, CostScheme, cell_costs
+from vinescout.planning.costs import METRIC_W, CostScheme, Metric, cell_costs
 
 
 class LocalMapLike(Protocol):
@@ -39,7 +39,7 @@ class LocalPlan:
     waypoints: np.ndarray
     cost: float
     expanded: int
-    metric: str
+    metric: Metric
     source: tuple[int, int]
     destination: tuple[int, int]
 
@@ -65,7 +65,7 @@ def global_path_cells(local_map: LocalMapLike, global_path_xy: np.ndarray) -> np
     return _kernels().supercover(*args, float(grid.origin[0]), float(grid.origin[1]), float(grid.cell), nr, nc)
 
 
-def path_blocked(local_map: LocalMapLike, global_path_xy: np.ndarray, include_safety: bool = False) -> bool:
+def path_blocked(local_map: LocalMapLike, global_path_xy: np.ndarray, *, include_safety: bool = False) -> bool:
     """Whether an obstacle (or, optionally, its safety ring) lies on the global path ahead."""
     classes = local_map.classes
     grid = local_map.grid
@@ -170,7 +170,7 @@ def _project_destination32(local_map: LocalMapLike, target_xy: np.ndarray | tupl
 def replan(
     local_map: LocalMapLike,
     target_xy: np.ndarray | tuple[float, float],
-    metric: str = "W",
+    metric: Metric = "W",
     scheme: CostScheme = METRIC_W,
     altitude: float = 1.0,
     yaw_lookahead: int = 5,

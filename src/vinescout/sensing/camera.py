@@ -168,6 +168,7 @@ class CameraSpec:
 
     @property
     def vfov_deg(self) -> float:
+        """Vertical field of view (deg) of the same pinhole: square pixels, one focal length."""
         return math.degrees(2.0 * math.atan((self.height_px / 2.0) / self.focal_px))
 
     def footprint_m(self, distance_m: float) -> tuple[float, float]:

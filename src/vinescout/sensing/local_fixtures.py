@@ -184,13 +184,3 @@ def fixture(name: str) -> Fixture:
 
 FIXTURES: dict[str, Callable[[], Fixture]] = {k: functools.partial(fixture, k) for k in _SHAPES}
 """Name -> builder of each local-map fixture, in the paper's order A-E."""
-
-
-def render(classes: np.ndarray, path: np.ndarray | None = None) -> str:
-    """ASCII picture (row 39 on top, like the metric y axis): - global path, ~ free, ? unknown,
-    s safety, # obstacle, * planned path."""
-    glyph = np.array(list("-~?s#"))
-    pic = glyph[np.asarray(classes)]
-    if path is not None:
-        pic[path[:, 0], path[:, 1]] = "*"
-    return "\n".join("".join(row) for row in pic[::-1])

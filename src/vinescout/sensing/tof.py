@@ -6,7 +6,6 @@ ray of that grid is ``acos(cos 22.5 deg ** 2)`` = 31.4 deg off the boresight, i.
 62.8 deg diagonal, which is the datasheet's "63 deg diagonal" (a pinhole/tangent-plane
 layout would give only 60.7 deg). Row 0 is the top row, column 0 the leftmost zone seen
 from behind the sensor (largest body +y). The 4th row from the top (index 3), used by the
-from vinescout.errors import VinescoutError
 local planner, looks 2.8125 deg above the horizon.
 
 Ranges. Every obstacle of the world is a vertical extrusion (vine canopy polygons, posts
@@ -36,6 +35,7 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose
 from vinescout.world.model import World
 

@@ -22,22 +22,9 @@ from vinescout.geometry import Pose
 from vinescout.planning.coverage import CoveragePlan
 from vinescout.sensing.tof import ToFSpec
 from vinescout.sim.backends.base import DroneBackend, make_backend
-from vinescout.sim.planners.base import (
-    MissionInfo,
-    Observation,
-    Planner,
-    PlanResult,
-    PlanStatus,
-    make_planner,
-)
+from vinescout.sim.planners.base import MissionInfo, Observation, Planner, PlanResult, PlanStatus, make_planner
 from vinescout.sim.tracker import RouteTracker
-from vinescout.sim.types import (
-    WAYPOINTS_AHEAD,
-    EndReason,
-    EpisodeConfig,
-    EpisodeResult,
-    Event,
-)
+from vinescout.sim.types import WAYPOINTS_AHEAD, EndReason, EpisodeConfig, EpisodeResult, Event
 from vinescout.world.model import World
 
 

@@ -31,14 +31,7 @@ import numpy as np
 from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose, body_to_world
 from vinescout.sensing.tof import ToFFrame, ToFSensor, ToFSpec
-from vinescout.sim.planners.base import (
-    KEEP,
-    MissionInfo,
-    Observation,
-    PlanResult,
-    PlanStatus,
-    register_planner,
-)
+from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus, register_planner
 
 NEEDS_NAVGROUND = "planner 'reactive' needs navground (pip install 'vinescout[sim]')"
 
