@@ -69,6 +69,19 @@ def test_plan_bad_options_fail_cleanly(tmp_path, args, needle):
     assert needle in res.output and "Traceback" not in res.output
 
 
+def test_json_on_stdout_is_written_like_the_files(tmp_path, monkeypatch):
+    """--json prints through the files' serializer: numpy numbers are plain numbers."""
+    import numpy as np
+
+    from vinescout.mission.scenario import Scenario
+
+    summary = Scenario.summary
+    monkeypatch.setattr(Scenario, "summary", lambda self: {**summary(self), "rows": np.int64(3)})
+    res = runner.invoke(app, ["plan", "--env", "env1", "--barrels", "0", "--out", str(tmp_path), "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["rows"] == 3
+
+
 def test_local_encounter_replans_around_the_barrel(tmp_path):
     res = runner.invoke(app, ["local", "--seed", "0", "--out", str(tmp_path), "--json"])
     assert res.exit_code == 0, res.output
@@ -84,6 +97,11 @@ def test_sensor_speed_plot(tmp_path):
     assert res.exit_code == 0
     assert "4.43-19.45 m/s" in res.output
     assert (tmp_path / "tof_max_speed.png").stat().st_size > 10_000
+    saved = json.loads((tmp_path / "tof_max_speed.json").read_text())  # the numbers and what made them
+    v = saved["max_speed_m_s"]["values"]
+    assert len(v) == len(saved["distances_m"]) and len(v[0]) == len(saved["object_sides_m"])
+    assert min(map(min, v)) == pytest.approx(4.43, abs=0.01) and saved["config"]["tof"]["rate_hz"] == 15.0
+    assert saved["provenance"]["vinescout"] and saved["provenance"]["inputs"] == {}
 
 
 def test_fixtures_gallery_reports_w_expanding_more_than_s(tmp_path):
@@ -96,7 +114,9 @@ def test_fixtures_gallery_reports_w_expanding_more_than_s(tmp_path):
         assert r["W"]["b*"] > 1.0
         assert r["reactive"]["reached"] is False  # the paper: the reactive baseline gets stuck
     assert (tmp_path / "fixtures.png").stat().st_size > 20_000
-    assert json.loads((tmp_path / "fixtures.json").read_text()) == rows
+    saved = json.loads((tmp_path / "fixtures.json").read_text())
+    assert saved["fixtures"] == rows
+    assert saved["provenance"]["vinescout"] and "navground" in saved["provenance"]["packages"]
 
 
 def test_plan_says_and_counts_rows_left_unseen(tmp_path):

@@ -107,6 +107,92 @@ def test_output_set_appears_whole_or_not_at_all(tmp_path):
         write_output_set(tmp_path / "keep.txt", {"x": lambda p: p.write_text("x")})
 
 
+def _files(folder):
+    return {p.name: p.read_text() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def test_a_rename_that_fails_midway_puts_the_previous_set_back(tmp_path, monkeypatch):
+    import os
+
+    import vinescout.io
+
+    for name in ("a.txt", "b.txt", "c.txt"):
+        (tmp_path / name).write_text(f"old {name}")
+    before = _files(tmp_path)
+    real, calls = os.replace, []
+
+    def third_fails(src, dst):
+        calls.append(dst)
+        if len(calls) == 3:
+            raise OSError(5, "Input/output error")
+        real(src, dst)
+
+    monkeypatch.setattr(vinescout.io.os, "replace", third_fails)
+    new = {n: (lambda p, n=n: p.write_text(f"new {n}")) for n in ("a.txt", "new.txt", "b.txt", "c.txt")}
+    with pytest.raises(OSError, match="cannot write .*b.txt: Input/output error"):
+        write_output_set(tmp_path, new)
+    monkeypatch.setattr(vinescout.io.os, "replace", real)
+    assert _files(tmp_path) == before  # a.txt restored, new.txt (not there before) removed, no temporary file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt", "c.txt"]
+
+
+def test_a_folder_at_a_members_place_is_refused_before_any_file_moves(tmp_path):
+    (tmp_path / "a.txt").write_text("old a")
+    (tmp_path / "z.txt").mkdir()
+    with pytest.raises(OSError, match=r"cannot write .*z\.txt: Is a directory"):
+        write_output_set(tmp_path, {"a.txt": lambda p: p.write_text("new a"), "z.txt": lambda p: p.write_text("z")})
+    assert _files(tmp_path) == {"a.txt": "old a"} and (tmp_path / "z.txt").is_dir()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "z.txt"]
+
+
+def test_an_optional_member_left_out_goes_with_the_old_set(tmp_path, monkeypatch):
+    import vinescout.io
+
+    def put(text):
+        return lambda p: p.write_text(text)
+
+    write_output_set(tmp_path, {"e.json": put("seed 0"), "e.gif": put("gif of seed 0")}, optional=["e.gif"])
+    write_output_set(tmp_path, {"e.json": put("seed 3")}, optional=["e.gif"])
+    assert _files(tmp_path) == {"e.json": "seed 3"}  # no seed-0 animation beside the seed-3 record
+    write_output_set(tmp_path, {"e.json": put("seed 4"), "e.gif": put("gif of seed 4")}, optional=["e.gif"])
+
+    real = vinescout.io._keep_aside
+
+    def keep_aside(final, *, move):  # the drop of e.gif fails: e.json must come back too
+        if final.name == "e.gif":
+            raise OSError(13, "Permission denied")
+        return real(final, move=move)
+
+    monkeypatch.setattr(vinescout.io, "_keep_aside", keep_aside)
+    with pytest.raises(OSError):
+        write_output_set(tmp_path, {"e.json": put("seed 5")}, optional=["e.gif"])
+    assert _files(tmp_path) == {"e.json": "seed 4", "e.gif": "gif of seed 4"}
+
+
+def test_input_files_are_read_bounded_and_named(tmp_path, monkeypatch):
+    import vinescout.io
+    from vinescout.errors import VinescoutError
+    from vinescout.io import read_json, read_toml
+
+    f = tmp_path / "in.json"
+    for text, words in [("", "empty file"), ('{"a": [1, 2', "cut short"), ('{"a": NaN}', "NaN is not a JSON number"),
+                        ("[" * 50_000 + "]" * 50_000, "nested too deeply"), ("[1e999]", "overflows")]:
+        f.write_text(text)
+        with pytest.raises(VinescoutError, match=rf"in\.json: .*{words}"):
+            read_json(f)
+    t = tmp_path / "in.toml"
+    for text, words in [("a = " + "[" * 50_000 + "]" * 50_000, "nested too deeply"), ("a = [1,", "not valid TOML"),
+                        ("a = " + "9" * 5000, "not valid TOML")]:
+        t.write_text(text)
+        with pytest.raises(VinescoutError, match=rf"in\.toml: .*{words}"):
+            read_toml(t)
+    t.write_text("".join(f"a{i} = {i}\n" for i in range(20)))
+    monkeypatch.setattr(vinescout.io, "MAX_INPUT_BYTES", 100)
+    with pytest.raises(VinescoutError, match=r"larger than MAX_INPUT_BYTES \(100 bytes\); raise vinescout\.io\.MAX"):
+        read_toml(t)
+    assert read_toml(t, max_bytes=1000)["a19"] == 19
+
+
 def test_build_scenario_replaces_a_given_worlds_barrels_only_when_asked():
     from vinescout.mission.scenario import ScenarioConfig, build_scenario
     from vinescout.world.model import BARREL_HEIGHT, BARREL_RADIUS, Circle

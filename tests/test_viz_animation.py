@@ -148,3 +148,21 @@ def test_a_failure_midway_through_the_frames_keeps_the_old_file(episode, tmp_pat
         save_episode_gif(target, world, result, plan, dpi=DPI)
     assert len(calls) == 5
     assert os.listdir(tmp_path) == ["e.gif"] and target.read_bytes() == b"old"
+
+
+def test_barrels_and_posts_are_drawn_as_one_collection_each(episode):
+    from matplotlib.collections import EllipseCollection, PatchCollection
+    from matplotlib.figure import Figure
+
+    world, plan, _ = episode
+    ax = Figure().add_subplot()
+    animation._draw_static_world(ax, world, plan)
+    ellipses = [c for c in ax.collections if isinstance(c, EllipseCollection)]
+    assert world.barrels
+    assert [len(c.get_offsets()) for c in ellipses] == [n for n in (len(world.posts), len(world.barrels)) if n]
+    assert not [c for c in ax.collections if isinstance(c, PatchCollection)]  # not one patch per barrel
+
+
+def test_a_frame_plan_compares_by_identity_not_by_its_array():
+    a = plan_frames(np.arange(0.0, 10.0, 0.1), 10, 4.0, 100)
+    assert a == a and a != plan_frames(np.arange(0.0, 10.0, 0.1), 10, 4.0, 100)  # no ambiguous array truth value

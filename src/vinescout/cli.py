@@ -11,7 +11,6 @@ finite (``finite_option``), ``--out`` must be a folder that can hold the results
 from __future__ import annotations
 
 import contextlib
-import json
 import re
 import signal
 import threading
@@ -25,7 +24,7 @@ from typer.core import TyperGroup
 from vinescout.detection.cli import app as detect_app
 from vinescout.errors import VinescoutError
 from vinescout.experiments.cli import app as reproduce_app
-from vinescout.io import finite_option, out_dir_option
+from vinescout.io import finite_option, json_text, out_dir_option
 
 
 class VinescoutGroup(TyperGroup):
@@ -213,7 +212,7 @@ def plan(
                                      "provenance": provenance(inputs={"world": world})}),
     })
     if as_json:
-        typer.echo(json.dumps(summary, indent=2))
+        typer.echo(json_text(summary), nl=False)
         return
     c = summary["coverage"]
     typer.echo(f"{summary['world']}: {summary['size_m'][0]:g} x {summary['size_m'][1]:g} m, {summary['rows']} rows, "
@@ -263,7 +262,7 @@ def local(
                                      "provenance": provenance()}),
     })
     if as_json:
-        typer.echo(json.dumps(summary, indent=2))
+        typer.echo(json_text(summary), nl=False)
         return
     typer.echo(f"drone at ({enc.pose.x:.2f}, {enc.pose.y:.2f}) m, yaw {np.degrees(enc.pose.yaw):.0f} deg; "
                f"global path blocked: {enc.blocked}")
@@ -297,24 +296,24 @@ def _encounter_figure(enc: Any, scenario: Any, label: str) -> Any:
 
 @app.command()
 def fixtures(
-    out: Path = _out("out/fixtures", "Output folder (fixtures.png, fixtures.json)."),
+    out: Path = _out("out/fixtures", "Output folder (fixtures.png, fixtures.json: the numbers and provenance)."),
     as_json: bool = typer.Option(False, "--json", help="Print the per-fixture numbers as JSON."),
 ) -> None:
     """Local routing on the five irregular, non-convex obstacles (A-E): A* with metrics W
     and S and the reactive baseline (navground's HLBehavior), like the paper's figure."""
     from vinescout.experiments.fixtures import fixtures_figure, run_fixtures
-    from vinescout.io import figure_writer, json_text, text_writer, write_output_set
+    from vinescout.io import figure_writer, json_writer, write_output_set
+    from vinescout.provenance import provenance
 
     try:
         res = run_fixtures()
     except ImportError as exc:  # the reactive baseline needs navground
         raise VinescoutError(describe(exc)) from exc
     rows = {k: fr.to_dict() for k, fr in res.items()}
-    blob = json_text(rows)
-    paths = write_output_set(out, {"fixtures.png": figure_writer(fixtures_figure(res)),
-                                   "fixtures.json": text_writer(blob)})
+    paths = write_output_set(out, {"fixtures.png": figure_writer(fixtures_figure(res)), "fixtures.json": json_writer(
+        {"fixtures": rows, "provenance": provenance(("numpy", "numba", "navground"))})})
     if as_json:
-        typer.echo(blob, nl=False)
+        typer.echo(json_text(rows), nl=False)
         return
     for name, r in rows.items():
         w, s, h = r["W"], r["S"], r["reactive"]
@@ -326,19 +325,29 @@ def fixtures(
 
 @app.command("sensor-speed")
 def sensor_speed(
-    out: Path = _out("out/sensor-speed", "Output folder (tof_max_speed.png)."),
+    out: Path = _out("out/sensor-speed", "Output folder (tof_max_speed.png, tof_max_speed.json: the grid, the "
+                     "speeds and provenance)."),
 ) -> None:
     """Heat map of the maximum detectable obstacle speed of the ToF sensor versus distance
     and object size (paper: 4.5-19.5 m/s up to 0.65 m)."""
-    from vinescout.io import figure_writer, write_output_set
+    import dataclasses
+
+    from vinescout.io import figure_writer, json_writer, write_output_set
+    from vinescout.provenance import provenance
     from vinescout.sensing.speed import PAPER_DISTANCES, PAPER_SIDES, max_detectable_speed
+    from vinescout.sensing.tof import ToFSpec
     from vinescout.viz.speed import plot_speed_heatmap
 
     v = max_detectable_speed(PAPER_DISTANCES[:, None], PAPER_SIDES[None, :])
-    paths = write_output_set(out, {"tof_max_speed.png": figure_writer(plot_speed_heatmap().figure)})
+    record = {"config": {"tof": dataclasses.asdict(ToFSpec()), "crossing": "diagonal", "n_frames": 1},
+              "distances_m": PAPER_DISTANCES, "object_sides_m": PAPER_SIDES,
+              "max_speed_m_s": {"rows": "distances_m", "columns": "object_sides_m", "values": v.round(4)},
+              "provenance": provenance()}
+    paths = write_output_set(out, {"tof_max_speed.png": figure_writer(plot_speed_heatmap().figure),
+                                   "tof_max_speed.json": json_writer(record)})
     typer.echo(f"max detectable speed {v.min():.2f}-{v.max():.2f} m/s for distances "
                f"{PAPER_DISTANCES.min():.2f}-{PAPER_DISTANCES.max():.2f} m and object sides "
-               f"{PAPER_SIDES.min():.2f}-{PAPER_SIDES.max():.2f} m; wrote {paths[0]}")
+               f"{PAPER_SIDES.min():.2f}-{PAPER_SIDES.max():.2f} m; wrote {', '.join(str(p) for p in paths)}")
 
 
 @app.command()
@@ -384,7 +393,7 @@ def fly(
                          gif=gif)
     m = result.metrics()
     if as_json:
-        typer.echo(json.dumps(m, indent=2))
+        typer.echo(json_text(m), nl=False)
         return
     typer.echo(f"{scenario.world.name}: {len(scenario.world.barrels)} barrels, planner {planner}, backend {backend}, "
                f"seed {seed}")
@@ -446,7 +455,7 @@ def tractor(
     paths = write_route(out, field, hs, plan, record)
     s = plan.summary()
     if as_json:
-        typer.echo(json.dumps(s, indent=2))
+        typer.echo(json_text(s), nl=False)
         return
     _warn([str(w.message) for w in caught])
     typer.echo(f"{field.name}: {s['visited']} hotspot{'' if s['visited'] == 1 else 's'}, {s['tractors']} "
@@ -457,7 +466,7 @@ def tractor(
 
 
 _MISSION_OPTIONS = {"drones": "--drones", "hotspots": "--hotspots", "seed": "--seed", "planner": "--planner",
-                    "backend": "--backend", "barrel_percent": "--barrels", "model": "--model"}
+                    "backend": "--backend", "barrel_percent": "--barrels", "percent": "--barrels", "model": "--model"}
 
 
 @app.command()
@@ -496,6 +505,7 @@ def mission(
     offline page) to OUT."""
     import dataclasses
 
+    from vinescout.detection.runtime import resolve_model
     from vinescout.mission.config import load_config
     from vinescout.mission.output import write_mission
     from vinescout.mission.run import MissionConfig, prepare_mission, run_mission
@@ -505,8 +515,9 @@ def mission(
 
     if workers is not None and workers < 1:
         raise VinescoutError(f"--workers must be >= 1, got {workers}")
+    # a problem in the file is named by the file, section and key: no option to blame
+    cfg = load_config(config) if config is not None else MissionConfig()
     with naming_options(_MISSION_OPTIONS):
-        cfg = load_config(config) if config is not None else MissionConfig()
         changes: dict[str, Any] = {}
         for key, value in (("drones", drones), ("seed", seed), ("planner", planner), ("backend", backend),
                            ("barrel_percent", barrels)):
@@ -527,14 +538,14 @@ def mission(
 
         result = run_mission(cfg, field, scheduler=scheduler, workers=workers, progress=not as_json, log=log)
     record = run_record(cfg, packages=("numpy", "shapely", "onnxruntime", "ortools"),
-                        inputs={"world": world, "config": config})
+                        inputs={"world": world, "config": config, "model": resolve_model(cfg.detection.model)})
     paths = write_mission(out, result, record)
     from vinescout.viewer import build_page
 
     paths.append(build_page(out).path)  # the folder as one page to open in a browser (vinescout view)
     r = result.report
     if as_json:
-        typer.echo(json.dumps({k: v for k, v in r.items() if k not in ("per_area", "tractor")}, indent=2))
+        typer.echo(json_text({k: v for k, v in r.items() if k not in ("per_area", "tractor")}), nl=False)
         return
     typer.echo(f"areas {r['areas']}, drones {r['drones']}, sorties {r['sorties']}: waypoints reached "
                f"{r['waypoints_reached_pct']:.1f} %, collisions {r['collisions']}, unexplored waypoints "

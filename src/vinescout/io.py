@@ -1,10 +1,13 @@
 """File output: a result file is either the old one or the complete new one, and a
 command's set of files appears whole or not at all. Also the checks of command-line
-input that guard the output: an ``--out`` folder that can hold it, numbers JSON can hold."""
+input that guard the output: an ``--out`` folder that can hold it, numbers JSON can hold;
+and the one way input files of JSON and TOML are read (``read_json``, ``read_toml``):
+with a size limit, strict numbers, and every failure one error naming the file."""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import glob
 import json
 import math
@@ -12,7 +15,8 @@ import os
 import signal
 import tempfile
 import threading
-from collections.abc import Iterator
+import tomllib
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any, Callable
 
@@ -103,20 +107,33 @@ def figure_writer(fig: Any, dpi: int = 120) -> Writer:
     return lambda p: fig.savefig(p, format="png", dpi=dpi, bbox_inches="tight")
 
 
-def write_output_set(out_dir: str | os.PathLike, writers: dict[str, Writer]) -> list[Path]:
+def write_output_set(out_dir: str | os.PathLike, writers: dict[str, Writer], *,
+                     optional: Iterable[str] = ()) -> list[Path]:
     """Write a command's whole set of output files into ``out_dir``, or none of them.
 
     Each ``writers[name](tmp_path)`` writes one file under a temporary name in the
     folder; only when all succeeded are they renamed into place (SIGINT and SIGTERM wait
     until those few renames are done), so a failure or an interrupt while writing leaves
-    the previous set as it was and no stray temporary files. Temporary files that an
-    earlier killed run left for the same names are removed; other files in the folder
-    are left alone. A failure to write is an ``OutputWriteError`` naming the file.
+    the previous set as it was and no stray temporary files. The renames are one step
+    too: a place that cannot take its file (a folder of that name) is refused before
+    any file is touched, and if a rename fails, those done are undone and the files
+    they replaced put back.
+
+    ``optional`` names the members of the set a run may leave out (a flight's animation):
+    one not in ``writers`` this time is removed in the same step, so that the folder
+    never shows an earlier run's member beside the new set.
+
+    Temporary files that an earlier killed run left for the same names are removed;
+    other files in the folder are left alone. A failure to write is an
+    ``OutputWriteError`` naming the file.
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"output folder {out} exists and is not a folder")
     _guarded(out, out.mkdir, parents=True, exist_ok=True)
+    dropped = [out / name for name in dict.fromkeys(optional) if name not in writers]
+    for name in writers:
+        _check_place(out / name)
     staged: list[tuple[Path, Path]] = []
     try:
         for name, write in writers.items():
@@ -124,14 +141,75 @@ def write_output_set(out_dir: str | os.PathLike, writers: dict[str, Writer]) -> 
             tmp_path = _guarded(out / name, _staging_file, out, name)
             staged.append((tmp_path, out / name))
             _guarded(out / name, write, tmp_path)
+        for final in dropped:
+            _remove_stale(out, final.name)
         with _signals_held():
-            for tmp_path, final in staged:
-                _guarded(final, os.replace, tmp_path, final)
+            _commit(staged, dropped)
     except BaseException:
         for tmp_path, _ in staged:
             tmp_path.unlink(missing_ok=True)
         raise
     return [final for _, final in staged]
+
+
+def _check_place(target: Path) -> None:
+    """A member's place holds a file or nothing: a folder there is refused before any
+    file of the set is touched (``os.replace`` cannot put a file over it)."""
+    if target.is_dir() and not target.is_symlink():
+        err = OutputWriteError(f"cannot write {target}: {os.strerror(errno.EISDIR)}")
+        err.errno = errno.EISDIR
+        raise err
+
+
+def _commit(staged: list[tuple[Path, Path]], dropped: list[Path]) -> None:
+    """Rename the staged files into place and move the dropped members away, all or none.
+
+    Each file replaced or dropped is first kept aside under a temporary name (a second
+    link to it, else the file renamed); when a step fails, the steps done are undone in
+    reverse order and the files kept aside put back. On success they are removed.
+    """
+    for _, final in staged:  # again: a folder may have appeared while the files were written
+        _check_place(final)
+    done: list[tuple[Path, Path | None]] = []  # (place, the previous file kept aside or None)
+    try:
+        for tmp_path, final in staged:
+            kept = _keep_aside(final, move=False)
+            done.append((final, kept))
+            _guarded(final, os.replace, tmp_path, final)
+        for final in dropped:
+            if os.path.lexists(final) and not (final.is_dir() and not final.is_symlink()):
+                done.append((final, _keep_aside(final, move=True)))
+    except BaseException:
+        for final, kept in reversed(done):
+            with contextlib.suppress(OSError):
+                if kept is None:
+                    if not final.is_dir() or final.is_symlink():
+                        final.unlink(missing_ok=True)
+                else:
+                    os.replace(kept, final)
+                    kept.unlink(missing_ok=True)  # left where both were links to one file (rename does nothing)
+        raise
+    for _, kept in done:
+        if kept is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(kept)
+
+
+def _keep_aside(final: Path, *, move: bool) -> Path | None:
+    """The file now at ``final`` under a temporary name beside it (None if there is none):
+    a second link, so that ``final`` stays in place until it is replaced, or with
+    ``move`` (or where links cannot be made) the file itself renamed."""
+    if not os.path.lexists(final):
+        return None
+    aside = final.with_name(f".{final.name}.{os.urandom(6).hex()}.prev.tmp")
+    if not move:
+        try:
+            os.link(final, aside, follow_symlinks=False)
+            return aside
+        except (OSError, NotImplementedError):  # a file system without links: rename instead
+            pass
+    _guarded(final, os.replace, final, aside)
+    return aside
 
 
 def _guarded(target: Path, step: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
@@ -249,3 +327,86 @@ def finite_option(ctx: Any, param: Any, value: Any) -> Any:
 def _option_name(param: Any) -> str:
     opts = getattr(param, "opts", None) or [f"--{getattr(param, 'name', 'value')}"]
     return max(opts, key=len)
+
+
+# --- reading input files: JSON and TOML, bounded ------------------------------------------
+
+MAX_INPUT_BYTES = 64 * 2**20
+"""Largest JSON or TOML input file read where the reader sets no limit of its own (64 MiB).
+Raise ``vinescout.io.MAX_INPUT_BYTES`` to read larger ones."""
+
+InputError = Callable[[str], Exception]
+"""What a reader raises: an error class of the caller's (a ``VinescoutError``) taking the message."""
+
+
+def read_input_text(path: str | os.PathLike, *, error: InputError = VinescoutError, max_bytes: int | None = None,
+                    limit_name: str = "vinescout.io.MAX_INPUT_BYTES") -> str:
+    """The UTF-8 text of an input file, or ``error`` naming the file and why not.
+
+    At most ``max_bytes`` (default ``MAX_INPUT_BYTES``) are read: a device or a pipe has
+    no size to check first, so the read itself is bounded. ``limit_name`` is the setting
+    the message tells the user to raise.
+    """
+    limit = MAX_INPUT_BYTES if max_bytes is None else max_bytes
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as e:
+        raise error(f"{path}: cannot read the file: {_reason(e)}") from None
+    if len(data) > limit:
+        raise error(f"{path}: the file is larger than {limit_name.rsplit('.', 1)[-1]} ({limit:,} bytes); "
+                    f"raise {limit_name} to read it")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise error(f"{path}: cannot read the file: not UTF-8 text ({e.reason} at byte {e.start})") from None
+
+
+def read_json(path: str | os.PathLike, *, error: InputError = VinescoutError, max_bytes: int | None = None,
+              limit_name: str = "vinescout.io.MAX_INPUT_BYTES") -> Any:
+    """A JSON input file parsed (``read_input_text`` for the limits), as RFC 8259 has it:
+    ``NaN``, ``Infinity`` and numbers that overflow a float are refused. An empty, cut
+    short, damaged or too deeply nested file is ``error`` naming the file and the place."""
+    text = read_input_text(path, error=error, max_bytes=max_bytes, limit_name=limit_name)
+    if not text.strip():
+        raise error(f"{path}: empty file, not valid JSON (cut short while it was written?)")
+    try:
+        return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float)
+    except json.JSONDecodeError as e:
+        cut = e.msg.startswith("Unterminated") or e.pos >= len(text.rstrip()) - 1
+        why = "; the file ends early: it was cut short (truncated)" if cut else ""
+        raise error(f"{path}: not valid JSON ({e.msg} at line {e.lineno}, column {e.colno}){why}") from None
+    except _BadNumber as e:
+        raise error(f"{path}: not valid JSON: {e}") from None
+    except RecursionError:
+        raise error(f"{path}: not readable JSON: arrays or objects nested too deeply") from None
+    except ValueError as e:  # e.g. an integer literal of more than 4300 digits
+        raise error(f"{path}: not valid JSON: {e}") from None
+
+
+def read_toml(path: str | os.PathLike, *, error: InputError = VinescoutError, max_bytes: int | None = None,
+              limit_name: str = "vinescout.io.MAX_INPUT_BYTES") -> dict[str, Any]:
+    """A TOML input file parsed (``read_input_text`` for the limits); a file that is not
+    valid TOML, or nests arrays or tables too deeply, is ``error`` naming the file."""
+    text = read_input_text(path, error=error, max_bytes=max_bytes, limit_name=limit_name)
+    try:
+        return tomllib.loads(text)
+    except RecursionError:
+        raise error(f"{path}: not readable TOML: arrays or tables nested too deeply") from None
+    except ValueError as e:  # TOMLDecodeError, or an integer of more than 4300 digits
+        raise error(f"{path}: not valid TOML ({e})") from None
+
+
+class _BadNumber(Exception):
+    """Raised inside the JSON parser for a number JSON (RFC 8259) cannot hold."""
+
+
+def _refuse_constant(name: str) -> Any:
+    raise _BadNumber(f"{name} is not a JSON number (RFC 8259); write a finite number")
+
+
+def _finite_float(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):
+        raise _BadNumber(f"the number {text[:40]} overflows a 64-bit float")
+    return v

@@ -70,6 +70,10 @@ INTS = {
 }
 
 
+NO_OUT = {"view"}
+"""Commands that write into the folder they are given rather than an ``--out``."""
+
+
 def _cases() -> list:
     cases = []
     for cmd, base in COMMANDS.items():
@@ -111,6 +115,14 @@ def _cases() -> list:
         (["tractor", "--hotspots", "{hs}", "--env", "env1", "--speed", "0"], ["--speed", "positive"]),
         (["plan", "--world", "{tmp}/missing.geojson"], ["missing.geojson"]),
         (["tractor", "--hotspots", "{tmp}/missing.geojson", "--env", "env1"], ["missing.geojson"]),
+        # input nested 100 000 deep: one line naming the file, not a RecursionError
+        (["tractor", "--hotspots", "{tmp}/deep.geojson", "--env", "env1"], ["deep.geojson", "nested too deeply"]),
+        (["mission", "--config", "{tmp}/deep.toml"], ["deep.toml", "nested too deeply"]),
+        (["reproduce", "camera", "--config", "{tmp}/deep.toml"], ["deep.toml", "nested too deeply"]),
+        (["view", "{tmp}/deep"], ["episode.json", "nested too deeply"]),
+        # a problem in a file is named by the file alone, not by the options that could also set the key
+        (["mission", "--config", "{tmp}/bogus.toml"], ["error: {tmp}/bogus.toml: [mission]: unknown key(s) bogus"]),
+        (["plan", "--env", "env1", "--barrels", "60"], ["--barrels", "placed 27 of 60 barrels", "27 % fit"]),
     ]
     for args, words in named:
         cases.append(pytest.param(args, 2, words, id=" ".join(a for a in args if "{" not in a)))
@@ -133,6 +145,12 @@ def places(tmp_path) -> dict[str, str]:
     for name in ("world.geojson", "coverage.png", "summary.json", "local_map.png", "episode.json", "tractor.json",
                  "fixtures.json", "tof_max_speed.png", "astar_timing.json", "waypoints.csv", "other.txt"):
         (prev / name).write_text(f"previous {name}")
+    deep = "[" * 100_000 + "]" * 100_000
+    (tmp_path / "deep.geojson").write_text(deep)
+    (tmp_path / "deep.toml").write_text("a = " + deep)
+    (tmp_path / "deep").mkdir()
+    (tmp_path / "deep" / "episode.json").write_text(deep)
+    (tmp_path / "bogus.toml").write_text("[mission]\nbogus = 1\n")
     yield {"tmp": str(tmp_path), "file": str(tmp_path / "a_file.txt"), "hs": str(tmp_path / "hs.geojson"),
            "ro": str(ro), "prev": str(prev)}
     ro.chmod(0o755)
@@ -154,7 +172,8 @@ def test_the_corpus_covers_every_command_and_numeric_option():
 @pytest.mark.parametrize("args, code, words", CASES)
 def test_bad_input_ends_with_one_clear_line_and_writes_nothing(places, args, code, words):
     args = [a.format(**places) for a in args]
-    if "--out" not in args:
+    words = [w.format(**places) for w in words]
+    if "--out" not in args and args[0] not in NO_OUT:
         args += ["--out", places["prev"]]
     tmp = Path(places["tmp"])
     before = snapshot(tmp)
@@ -187,6 +206,32 @@ def test_a_failure_while_writing_is_one_line_and_keeps_the_previous_set(tmp_path
     assert res.exit_code == 2 and "Traceback" not in res.output
     assert res.output.strip().splitlines() == [f"error: cannot write {out / 'coverage.png'}: No space left on device"]
     assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("args, blocked", [(["plan", "--env", "env1", "--barrels", "0"], "summary.json"),
+                                           (["fly", "--env", "env1", "--battery-s", "3", "--no-gif"], "episode.png")])
+def test_a_folder_in_the_place_of_a_later_file_leaves_the_whole_previous_set(tmp_path, args, blocked):
+    out = tmp_path / "o"
+    runner = CliRunner()
+    assert runner.invoke(app, [*args, "--out", str(out)]).exit_code == 0
+    (out / blocked).unlink()
+    (out / blocked).mkdir()
+    before = snapshot(out)
+    res = runner.invoke(app, [*args, "--seed", "4", "--out", str(out)])
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    assert res.output.strip().splitlines() == [f"error: cannot write {out / blocked}: Is a directory"]
+    assert snapshot(out) == before and (out / blocked).is_dir()  # no file of the new set moved in
+
+
+def test_a_flight_without_an_animation_removes_the_previous_ones(tmp_path):
+    out = tmp_path / "fly"
+    runner = CliRunner()
+    assert runner.invoke(app, ["fly", "--env", "env1", "--battery-s", "3", "--out", str(out)]).exit_code == 0
+    assert (out / "episode.gif").is_file()
+    res = runner.invoke(app, ["fly", "--env", "env1", "--battery-s", "3", "--seed", "3", "--no-gif", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in out.iterdir()) == ["episode.json", "episode.png"]  # no seed-0 gif beside seed 3
+    assert json.loads((out / "episode.json").read_text())["episode"]["seed"] == 3
 
 
 KILLED_RUN = textwrap.dedent("""

@@ -21,6 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import MultiPolygon, Polygon, box
 
+import vinescout.io
 from vinescout.errors import VinescoutError
 from vinescout.planning import coverage
 from vinescout.planning.coverage import CoverageError, CoverageSpec, plan_coverage
@@ -223,7 +224,7 @@ def test_the_reader_never_asks_for_more_than_the_limit(tmp_path: Path, monkeypat
             return b" " * n
 
     monkeypatch.setattr(geojson, "MAX_FILE_BYTES", 1000)
-    monkeypatch.setattr(geojson, "open", lambda *a, **k: Endless(), raising=False)
+    monkeypatch.setattr(vinescout.io, "open", lambda *a, **k: Endless(), raising=False)  # the one reader
     with pytest.raises(GeoJSONError, match=r"endless\.geojson: the file is larger than MAX_FILE_BYTES"):
         read_geojson(tmp_path / "endless.geojson")
     assert asked == [1001]
@@ -284,6 +285,10 @@ VALUES: dict[str, tuple[Callable[[], Any], type[Exception], list[str]]] = {
     "negative row spacing": (lambda: World((0, 0, 1, 1), row_spacing=-1.0), WorldError, ["World.row_spacing"]),
     "infinite block width": (lambda: VineyardSpec(width=math.inf), WorldError, ["invalid width"]),
     "NaN headland": (lambda: VineyardSpec(headland=math.nan), WorldError, ["invalid headland"]),
+    "headland of a 0.5 m block": (lambda: VineyardSpec(width=0.5), WorldError,
+                                  ["VineyardSpec 'vineyard': invalid headland = 2", "less than width/2 = 0.25 m"]),
+    "row spacing inside the canopy": (lambda: VineyardSpec(row_spacing=1e-6), WorldError,
+                                      ["invalid row_spacing = 1e-06", "must exceed canopy_width = 0.6 m"]),
     "5 km block": (lambda: generate_vineyard(VineyardSpec(width=5000.0, height=5000.0)), WorldError,
                    ["MAX_OBJECTS", "vinescout.world.vineyard.MAX_OBJECTS"]),
     "5 km raster": (lambda: rasterize(five_km()), GridTooLargeError,

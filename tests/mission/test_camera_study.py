@@ -4,6 +4,7 @@ mission's own lens, the variants differing by the camera alone, resume, refusals
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import pytest
 from typer.testing import CliRunner
@@ -157,6 +158,8 @@ def test_the_default_lens_is_the_recorded_studys_best():
 
 def test_cli_runs_a_study_from_a_mission_config(tmp_path, monkeypatch):
     from vinescout.cli import app
+    from vinescout.detection.runtime import resolve_model
+    from vinescout.provenance import file_sha256
     from vinescout.world import vineyard
 
     monkeypatch.setitem(vineyard.BLOCK_PRESETS, "pair", CFG.layout)  # a registered layout, as a user's would be
@@ -170,3 +173,7 @@ def test_cli_runs_a_study_from_a_mission_config(tmp_path, monkeypatch):
     assert "1 seeds: 0 already done, 1 run now" in res.output and "| 20 **best** | 6.8 |" in res.output
     assert {p.name for p in out.iterdir()} == {"camera.csv", "camera.md", "camera.png", "camera.json"}
     assert (out / "camera.png").read_bytes()[:4] == b"\x89PNG"
+    inputs = json.loads((out / "camera.json").read_text())["provenance"]["inputs"]  # the config and the detector
+    assert inputs["config"] == {"path": str(cfg), "bytes": cfg.stat().st_size, "sha256": file_sha256(cfg)}
+    model = resolve_model(CFG.detection.model)
+    assert inputs["model"] == {"path": str(model), "bytes": model.stat().st_size, "sha256": file_sha256(model)}

@@ -10,6 +10,8 @@ import pytest
 from typer.testing import CliRunner
 
 from vinescout.cli import app
+from vinescout.detection.runtime import resolve_model
+from vinescout.provenance import file_sha256
 from vinescout.world.geo import parse_origin
 from vinescout.world.geojson import write_geojson
 
@@ -53,6 +55,10 @@ def test_a_toml_file_sets_the_rest_and_the_options_win(tmp_path, field_file):
     assert saved["config"]["pests"] == {**saved["config"]["pests"], "hotspots": 1, "lookalike_plants": 0}
     assert [c["name"] for c in saved["config"]["rig"]] == ["left"]
     assert saved["report"]["frames"]["frames_empty_sampled"] == 2 * saved["report"]["sorties"]
+    inputs = saved["provenance"]["inputs"]  # every file the run read, by content: field, config and detector
+    assert sorted(inputs) == ["config", "model", "world"]
+    model = resolve_model(saved["config"]["detection"]["model"])
+    assert inputs["config"]["sha256"] == file_sha256(cfg) and inputs["model"]["sha256"] == file_sha256(model)
 
 
 @pytest.mark.parametrize("toml, match", [

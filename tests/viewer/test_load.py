@@ -151,3 +151,13 @@ def test_cli_prints_one_error_line_and_exits_2(broken):
 def test_cli_bad_port_before_any_work(mission_folder):
     res = runner.invoke(app, ["view", str(mission_folder), "--serve", "--port", "70000"])
     assert res.exit_code == 2 and "--port must be in 0..65535" in res.stderr
+
+
+def test_a_sortie_compares_by_identity_not_by_its_arrays():
+    import numpy as np
+
+    from vinescout.viewer.load import Sortie
+
+    track = np.zeros((3, 5))
+    s = Sortie(0, 0, 0, "complete", track)
+    assert s == s and s != Sortie(0, 0, 0, "complete", track.copy())  # no ambiguous array truth value

@@ -23,10 +23,11 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -181,8 +182,12 @@ class StudyReport:
 
 def run_camera_study(spec: CameraStudySpec, out: Path, *, scheduler: str | None = None,
                      workers: int | None = None, progress: bool = True,
-                     on_seed: Callable[[int, list[dict]], None] | None = None) -> StudyReport:
-    """Run every seed of ``spec`` not yet complete in ``out/camera.csv`` (same config hash)."""
+                     on_seed: Callable[[int, list[dict]], None] | None = None,
+                     inputs: Mapping[str, str | os.PathLike | None] | None = None) -> StudyReport:
+    """Run every seed of ``spec`` not yet complete in ``out/camera.csv`` (same config hash).
+
+    ``inputs``: the files the spec was read from by role (``{"config": "m.toml"}``),
+    recorded with their content hashes in ``camera.json`` beside the detector's file."""
     from vinescout import __version__
     from vinescout.mission.run import check_model
     from vinescout.parallel import ExecutorError, executor
@@ -201,7 +206,7 @@ def run_camera_study(spec: CameraStudySpec, out: Path, *, scheduler: str | None 
                              f"{sorted(foreign)} != {chash}); use another --out")
         keys = [(h, f) for h, f, _ in spec.rigs()]
         todo = [s for s in range(spec.seeds) if any((s, h, f) not in latest for h, f in keys)]
-        _write_config(out, spec, chash)
+        _write_config(out, spec, chash, inputs)
         if todo:
             try:
                 submit, as_completed, close = executor(scheduler, workers)
@@ -230,14 +235,17 @@ def run_camera_study(spec: CameraStudySpec, out: Path, *, scheduler: str | None 
         results.close()
 
 
-def _write_config(out: Path, spec: CameraStudySpec, chash: str) -> None:
+def _write_config(out: Path, spec: CameraStudySpec, chash: str,
+                  inputs: Mapping[str, str | os.PathLike | None] | None = None) -> None:
+    from vinescout.detection.runtime import resolve_model
     from vinescout.io import atomic_write_json
     from vinescout.provenance import provenance
 
     atomic_write_json(out / "camera.json", {
         "spec": {"hfovs": list(spec.hfovs), "fps": list(spec.fps), "seeds": spec.seeds,
                  "mission": spec.mission.to_dict()},
-        "config_hash": chash, "provenance": provenance(("numpy", "scipy", "shapely", "onnxruntime")),
+        "config_hash": chash, "provenance": provenance(("numpy", "scipy", "shapely", "onnxruntime"), inputs={
+            **(inputs or {}), "model": resolve_model(spec.mission.detection.model)}),
     })
 
 

@@ -6,14 +6,13 @@ options are checked as they are parsed (``vinescout.io.finite_option``, ``out_di
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Optional
 
 import typer
 
 from vinescout.errors import VinescoutError
-from vinescout.io import finite_option, out_dir_option
+from vinescout.io import finite_option, json_text, out_dir_option
 
 app = typer.Typer(help="Regenerate the paper's results (Table 5, A* timing, tractor hours) beside its numbers, "
                        "and the studies beyond it (the camera's lens).",
@@ -117,7 +116,7 @@ def astar_timing_cmd(
     md = astar_timing_markdown(rows, machine)
     record = {"repeats": repeats, "rows": rows, "provenance": provenance(("numpy", "numba"))}
     paths = write_output_set(out, {"astar_timing.json": json_writer(record), "astar_timing.md": text_writer(md)})
-    typer.echo(json.dumps(rows, indent=2) if as_json else md)
+    typer.echo(json_text(rows).rstrip("\n") if as_json else md)
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
 
 
@@ -199,7 +198,7 @@ def onboard_timing_cmd(
         summary.update({m: {k: rec[m][k] for k in ("median_ms", "p95_ms", "max_ms", "plans")} for m in ("W", "S")})
         summary["float64"] = {k: v for k, v in rec["float64"].items() if k != "cases"}
         summary["files"] = [str(p) for p in paths]
-        typer.echo(json.dumps(summary))
+        typer.echo(json_text(summary, indent=None), nl=False)
         return
     typer.echo(md)
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
@@ -234,7 +233,8 @@ def camera_cmd(
     mission = load_config(config) if config is not None else MissionConfig()
     spec = CameraStudySpec(hfovs=parse_list(hfovs, float, "--hfovs"), fps=parse_list(fps, float, "--fps"),
                            seeds=seeds, mission=mission)
-    report = run_camera_study(spec, out, scheduler=scheduler, workers=workers, progress=progress)
+    report = run_camera_study(spec, out, scheduler=scheduler, workers=workers, progress=progress,
+                              inputs={"config": config})
     md = table_markdown(report.rows, spec)
     paths = _write_summary(out, "camera", md, table_figure(report.rows, spec), report.dropped_lines, "seed")
     typer.echo(f"{report.seeds} seeds: {report.done_before} already done, {report.ran} run now")

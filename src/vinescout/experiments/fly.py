@@ -55,4 +55,4 @@ def write_flight(out: str | Path, scenario: Scenario, result: EpisodeResult, pro
         speedup = gif_speedup or max(4.0, result.flight_time_s * gif_fps / (gif_max_frames - 2))
         writers["episode.gif"] = lambda p: save_episode_gif(p, scenario.world, result, scenario.plan, fps=gif_fps,
                                                             speedup=speedup, max_frames=gif_max_frames)
-    return write_output_set(out, writers)
+    return write_output_set(out, writers, optional=("episode.gif",))  # a flight without one drops the old one

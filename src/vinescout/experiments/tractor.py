@@ -33,16 +33,8 @@ from matplotlib.figure import Figure
 from vinescout.errors import VinescoutError
 from vinescout.planning.tour import solve_tour, tour_length
 from vinescout.planning.tractor import (
-    SPEED,
-    RowGraph,
-    TractorPlan,
-    UnreachableHotspotError,
-    distance_matrix,
-    drive_time_s,
-    full_pass,
-    ordered_length,
-    plan_tractor,
-    row_graph,
+    SPEED, RowGraph, TractorPlan, UnreachableHotspotError, distance_matrix, drive_time_s, full_pass, ordered_length,
+    plan_tractor, row_graph,
 )
 from vinescout.world.model import World
 
@@ -340,16 +332,13 @@ def read_hotspots(path: str | os.PathLike, frame: Any = None) -> HotspotFile:
     ``label``); features of other kinds (a world file's rows, posts, boundary) are ignored.
     Errors are ``GeoJSONError`` naming the file, the feature index and the field.
     """
+    from vinescout.io import read_json
+    from vinescout.world import geojson
     from vinescout.world.geojson import FRAME, GeoJSONError
 
     src = str(path)
-    try:
-        obj = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise GeoJSONError(f"{src}: cannot read the file: {reason}") from None
-    except json.JSONDecodeError as e:
-        raise GeoJSONError(f"{src}: not valid JSON: {e}") from None
+    obj = read_json(path, error=GeoJSONError, max_bytes=geojson.MAX_FILE_BYTES,
+                    limit_name="vinescout.world.geojson.MAX_FILE_BYTES")
     if not isinstance(obj, dict) or obj.get("type") != "FeatureCollection":
         got = obj.get("type") if isinstance(obj, dict) else type(obj).__name__
         raise GeoJSONError(f"{src}: top level must be a FeatureCollection, got {got!r}")

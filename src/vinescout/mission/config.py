@@ -19,11 +19,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tomllib
 from pathlib import Path
 from typing import Any
 
 from vinescout.errors import VinescoutError
+from vinescout.io import read_toml
 from vinescout.mission.explore import DetectionSettings
 from vinescout.mission.pests import PestSpec
 from vinescout.mission.run import MissionConfig, TractorSettings
@@ -68,18 +68,8 @@ def _build(cls: type, table: Any, where: str, base: Any = None) -> Any:
 def load_config(path: str | os.PathLike, base: MissionConfig = MissionConfig()) -> MissionConfig:
     """``base`` with the settings of the TOML file at ``path``."""
     p = Path(path)
-    try:
-        size = p.stat().st_size
-    except OSError as exc:
-        raise ConfigFileError(f"{p}: cannot read the config file ({exc.strerror or exc})") from None
-    if size > MAX_CONFIG_BYTES:
-        raise ConfigFileError(f"{p}: {size} bytes is more than a mission config may hold ({MAX_CONFIG_BYTES})")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigFileError(f"{p}: not valid TOML ({exc})") from None
-    except OSError as exc:
-        raise ConfigFileError(f"{p}: cannot read the config file ({exc.strerror or exc})") from None
+    data = read_toml(p, error=ConfigFileError, max_bytes=MAX_CONFIG_BYTES,
+                     limit_name="vinescout.mission.config.MAX_CONFIG_BYTES")
     allowed = {"mission", "camera", *_SECTIONS}
     unknown = sorted(set(data) - allowed)
     if unknown:

@@ -27,6 +27,7 @@ detections.json            every detection: sortie, camera, frame, t, label, sco
                            no canopy), the drone pose, the hotspot it joined; and
                            ``thumbnails``: frame id -> JPEG (base64) with the boxes drawn
 mission.png                field, drone paths, hotspots, tractor route
+index.html                 the viewer's page of the folder, built after the set is written
 =========================  ==========================================================
 
 Coordinates are local metres (x east, y north; ``properties.frame`` "local-xy-m") unless
@@ -165,6 +166,7 @@ def _geo(obj: dict, frame: Any) -> dict:
 
 def write_mission(out: str | os.PathLike, result: Any, record: dict) -> list[Path]:
     """Write the folder (see the module docstring); ``record`` is the run's config and provenance."""
+    from vinescout.viewer.page import PAGE_NAME
     from vinescout.viz.mission import plot_mission
     from vinescout.world.geo import world_frame
 
@@ -185,4 +187,6 @@ def write_mission(out: str | os.PathLike, result: Any, record: dict) -> list[Pat
     fig = plot_mission(result)
     writers = {name: (lambda p, t=text: p.write_text(t + "\n", encoding="utf-8")) for name, text in texts.items()}
     writers["mission.png"] = lambda p: fig.savefig(p, format="png", dpi=110, bbox_inches="tight")
-    return write_output_set(out, writers)
+    # the page (index.html) is built from the set after it is written (vinescout.viewer.build_page): the old
+    # page goes with the old set, so that a page failing to build never shows the previous mission
+    return write_output_set(out, writers, optional=(PAGE_NAME,))

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from vinescout.io import read_json as read_input_json
 from vinescout.errors import VinescoutError
 from vinescout.world.geo import GEO_FRAME, LOCAL_FRAME, GeoError, GeoFrame
 from vinescout.world.model import World
@@ -33,13 +34,16 @@ SCHEMA_VERSION = 1
 """The mission output schema this viewer reads (``report.json`` ``schema_version``)."""
 MAP_CELLS = 40
 """Side of a recorded local map in cells (4 m at 0.1 m)."""
+MAX_FILE_BYTES = 512 * 2**20
+"""Largest file of a folder read (512 MiB; a 25-area mission's local maps are some 10 MB).
+Raise ``vinescout.viewer.load.MAX_FILE_BYTES`` for larger ones."""
 
 
 class ViewerInputError(VinescoutError):
     """A folder the viewer cannot show: the message names the file and what is wrong."""
 
 
-@dataclass
+@dataclass(eq=False)
 class Sortie:
     """One flight, keyed like every per-sortie record of the folder."""
 
@@ -86,26 +90,10 @@ class FolderData:
 
 
 def read_json(path: Path) -> Any:
-    """A JSON file, or a ``ViewerInputError`` saying why not (missing, empty, cut short)."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ViewerInputError(f"{path}: missing") from None
-    except IsADirectoryError:
-        raise ViewerInputError(f"{path}: is a folder, not a file") from None
-    except UnicodeDecodeError as e:
-        raise ViewerInputError(f"{path}: not UTF-8 text (byte {e.start}); not a file vinescout wrote") from None
-    except OSError as e:
-        raise ViewerInputError(f"{path}: cannot be read: {e.strerror or e}") from None
-    if not text.strip():
-        raise ViewerInputError(f"{path}: empty file (cut short while it was written?)")
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as e:
-        cut = e.msg.startswith("Unterminated") or e.pos >= len(text.rstrip()) - 1
-        why = "the file ends early: it was cut short (truncated)" if cut else "the file is damaged"
-        raise ViewerInputError(f"{path}: not valid JSON ({e.msg} at line {e.lineno}, column {e.colno}): {why}; "
-                               "write the folder again") from None
+    """A JSON file, or a ``ViewerInputError`` saying why not (missing, empty, cut short,
+    larger than ``MAX_FILE_BYTES``, nested too deeply)."""
+    return read_input_json(path, error=ViewerInputError, max_bytes=MAX_FILE_BYTES,
+                           limit_name="vinescout.viewer.load.MAX_FILE_BYTES")
 
 
 class _Check:

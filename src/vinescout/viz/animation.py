@@ -23,11 +23,10 @@ import numpy as np
 from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import PatchCollection, PolyCollection
+from matplotlib.collections import PolyCollection
 from matplotlib.colors import BoundaryNorm, ListedColormap, to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patches import Patch, Polygon, Rectangle, Wedge
 from PIL import Image
 
@@ -39,6 +38,7 @@ from vinescout.sensing.tof import ToFSpec
 from vinescout.sim.types import EpisodeResult
 from vinescout.viz.episode import EVENT_STYLE
 from vinescout.viz.localmap import CLASS_COLORS, CLASS_LABELS
+from vinescout.viz.world import draw_circles
 from vinescout.world.model import World
 
 if TYPE_CHECKING:
@@ -59,7 +59,7 @@ class FrameCapWarning(UserWarning):
     """The episode needed more frames than ``max_frames``; some were dropped."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class FramePlan:
     """Which trajectory samples become frames (``indices``), and how many the requested
     rate asked for before the cap (``requested``)."""
@@ -106,13 +106,8 @@ def _draw_static_world(ax: Axes, world: World, plan: CoveragePlan | None) -> Non
     rows = [np.asarray(r.footprint.exterior.coords) for r in world.rows]
     if rows:
         ax.add_collection(PolyCollection(rows, facecolors="#3a7d2c", edgecolors="none", alpha=0.85, zorder=1))
-    posts = [CirclePatch((p.x, p.y), max(p.radius, 0.05)) for p in world.posts]
-    if posts:
-        ax.add_collection(PatchCollection(posts, facecolors="0.25", edgecolors="none", zorder=2))
-    barrels = [CirclePatch((b.x, b.y), b.radius) for b in world.barrels]
-    if barrels:
-        ax.add_collection(PatchCollection(barrels, facecolors="#8b5a2b", edgecolors="#4a2f14", linewidths=0.6,
-                                          zorder=2))
+    draw_circles(ax, world.posts, minimum=0.05, facecolors="0.25", edgecolors="none", zorder=2)
+    draw_circles(ax, world.barrels, facecolors="#8b5a2b", edgecolors="#4a2f14", linewidths=0.6, zorder=2)
     if world.hotspots:
         h = np.array([(s.x, s.y) for s in world.hotspots])
         ax.scatter(h[:, 0], h[:, 1], marker="X", s=50, c="#d62728", zorder=3)

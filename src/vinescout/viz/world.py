@@ -35,8 +35,8 @@ def plot_world(world: World, plan: Any = None, *, ax: Any = None, title: str | N
     canopies = [np.asarray(r.footprint.exterior.coords) for r in world.rows if not r.footprint.is_empty]
     if canopies:
         ax.add_collection(PolyCollection(canopies, facecolors="#3a7d2c", edgecolors="none", alpha=0.85))
-    _draw_circles(ax, world.posts, minimum=0.05, facecolors="0.25", edgecolors="none")
-    _draw_circles(ax, world.barrels, facecolors="#8b5a2b", edgecolors="#4a2f14", linewidths=0.6)
+    draw_circles(ax, world.posts, minimum=0.05, facecolors="0.25", edgecolors="none")
+    draw_circles(ax, world.barrels, facecolors="#8b5a2b", edgecolors="#4a2f14", linewidths=0.6)
     if world.hotspots:
         h = np.array([(s.x, s.y) for s in world.hotspots])
         ax.scatter(h[:, 0], h[:, 1], marker="X", s=60, c="#d62728", zorder=5, label="hotspots")
@@ -76,8 +76,9 @@ def _ccw(ring: np.ndarray) -> bool:
     return float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1])) > 0
 
 
-def _draw_circles(ax: Any, circles: tuple[Circle, ...], *, minimum: float = 0.0, **style: Any) -> None:
-    """Circles of their true radius in data units (at least ``minimum``), as one collection."""
+def draw_circles(ax: Any, circles: tuple[Circle, ...], *, minimum: float = 0.0, **style: Any) -> None:
+    """Circles of their true radius in data units (at least ``minimum``), as one collection
+    (posts and barrels here and in the animation; ``style``: the collection's keywords)."""
     if not circles:
         return
     xyr = np.array([(c.x, c.y, c.radius) for c in circles], dtype=float)

@@ -64,6 +64,13 @@ def barrel_count(world: World, percent: float) -> int:
     return int(math.floor(percent / 100.0 * world.area / BARREL_AREA + 0.5))
 
 
+def _what_fits(percent: float | None, n: int, fit: int) -> str:
+    """How much of the area the barrels that fit cover, where they were asked by percent."""
+    if percent is None or n <= 0:
+        return ""
+    return f"; only about {percent * min(fit, n) / n:.3g} % fit in this draw: ask for less"
+
+
 def _is_real(v: Any) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool)
 
@@ -150,15 +157,17 @@ def place_barrels(
     if n == 0:
         return base_world
 
+    asked = "" if percent is None else f"percent {percent:g}: "
     xmin, ymin, xmax, ymax = world.bounds
     if xmax - xmin < 2 * radius or ymax - ymin < 2 * radius:
-        raise BarrelPlacementError(f"placed 0 of {n} barrels: the world is smaller than one barrel", 0, n)
+        raise BarrelPlacementError(f"{asked}placed 0 of {n} barrels: the world is smaller than one barrel", 0, n)
     free_area = float((~body).sum()) * grid.cell**2
     need = n * math.pi * radius**2
     if need > free_area:
         raise BarrelPlacementError(
-            f"placed 0 of {n} barrels: they need {need:.1f} m^2 but only {free_area:.1f} m^2 "
-            f"of the {world.area:.1f} m^2 field is free of rows and posts",
+            f"{asked}placed 0 of {n} barrels: they need {need:.1f} m^2 but only {free_area:.1f} m^2 "
+            f"of the {world.area:.1f} m^2 field is free of rows and posts"
+            + _what_fits(percent, n, int(free_area / (math.pi * radius**2))),
             0,
             n,
         )
@@ -176,8 +185,9 @@ def place_barrels(
     while k < n:
         if attempts >= budget:
             raise BarrelPlacementError(
-                f"placed {k} of {n} barrels: no valid position found in {budget} attempts "
-                "(free space too fragmented, or too crowded to keep the waypoints connected)",
+                f"{asked}placed {k} of {n} barrels: no valid position found in {budget} attempts "
+                "(free space too fragmented, or too crowded to keep the waypoints connected)"
+                + _what_fits(percent, n, k),
                 k,
                 n,
             )

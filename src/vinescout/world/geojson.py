@@ -73,7 +73,6 @@ file attaches that frame to the world.
 from __future__ import annotations
 
 import copy
-import json
 import math
 import os
 from collections.abc import Iterable, Mapping
@@ -87,7 +86,7 @@ import shapely.geometry
 from shapely.geometry import MultiPolygon, Point, Polygon
 
 from vinescout.errors import VinescoutError
-from vinescout.io import atomic_write_json
+from vinescout.io import atomic_write_json, read_json
 from vinescout.world import geo
 from vinescout.world.geo import GEO_FRAME, GeoError, GeoFrame, geojson_to_lonlat, world_frame
 from vinescout.world.model import MAX_COORDINATE, Circle, Field, Hotspot, VineRow, World, WorldError
@@ -349,46 +348,10 @@ def parse_geojson(obj: Any, source: str = "<memory>", *, origin: GeoFrame | None
 # --- reading: the file -----------------------------------------------------------------
 
 
-class _BadNumber(Exception):
-    """Raised inside the JSON parser for a number JSON (RFC 8259) cannot hold."""
-
-
 def _load_json(path: str | os.PathLike) -> Any:
-    """The parsed file, read with a size limit and strict numbers."""
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as e:
-        raise GeoJSONError(f"{path}: cannot read the file: {e.strerror or e}") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise GeoJSONError(f"{path}: the file is larger than MAX_FILE_BYTES ({MAX_FILE_BYTES:,} bytes); "
-                           "split the field, or raise vinescout.world.geojson.MAX_FILE_BYTES")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise GeoJSONError(f"{path}: cannot read the file: not UTF-8 text ({e.reason} at byte {e.start})") from None
-    try:
-        return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float)
-    except json.JSONDecodeError as e:
-        raise GeoJSONError(f"{path}: not valid JSON: {e}") from None
-    except _BadNumber as e:
-        raise GeoJSONError(f"{path}: not valid JSON: {e}") from None
-    except RecursionError:
-        raise GeoJSONError(f"{path}: not readable JSON: arrays or objects nested too deeply "
-                           f"(more than {MAX_DEPTH} levels are refused anyway)") from None
-    except ValueError as e:  # e.g. an integer literal of more than 4300 digits
-        raise GeoJSONError(f"{path}: not valid JSON: {e}") from None
-
-
-def _refuse_constant(name: str) -> Any:
-    raise _BadNumber(f"{name} is not a JSON number (RFC 8259); write a finite number")
-
-
-def _finite_float(text: str) -> float:
-    v = float(text)
-    if not math.isfinite(v):
-        raise _BadNumber(f"the number {text[:40]} overflows a 64-bit float")
-    return v
+    """The parsed file, read with a size limit (``MAX_FILE_BYTES``) and strict numbers."""
+    return read_json(path, error=GeoJSONError, max_bytes=MAX_FILE_BYTES,
+                     limit_name="vinescout.world.geojson.MAX_FILE_BYTES")
 
 
 # --- reading: the collection -----------------------------------------------------------

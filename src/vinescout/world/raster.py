@@ -128,24 +128,6 @@ def outside_cells(world: World, grid: GridSpec | None = None) -> np.ndarray:
     return _paint(grid, [_outside_runs(grid, world.boundary)])
 
 
-def occupancy(
-    grid: GridSpec,
-    *,
-    circles: Iterable[Circle] = (),
-    polygons: Iterable[np.ndarray] = (),
-) -> np.ndarray:
-    """Conservative occupancy of ``grid`` by circles and convex polygons.
-
-    ``polygons`` are (K, 2) vertex arrays (closed or not) of *convex* polygons, e.g. the
-    exterior coordinates of a vine-row footprint; a non-convex polygon would be filled
-    to its per-row x-extent (still conservative, no longer exact).
-    """
-    check_grid_size(grid.shape, grid.cell, "occupancy grid")
-    runs = [_circle_runs(grid, _circle_array(circles))]
-    runs += [_polygon_runs(grid, np.asarray(p, dtype=float)) for p in polygons]
-    return _paint(grid, runs)
-
-
 def _circle_array(circles: Iterable[Circle]) -> np.ndarray:
     return np.array([[c.x, c.y, c.radius] for c in circles], dtype=float).reshape(-1, 3)
 

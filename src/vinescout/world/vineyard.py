@@ -48,21 +48,26 @@ class VineyardSpec:
     name: str = "vineyard"
 
     def __post_init__(self) -> None:
-        bad = [k for k in _NUMBERS if not _finite(getattr(self, k))]
-        if not bad:
+        problems = [f"invalid {k}: must be a finite number, got {getattr(self, k)!r}"
+                    for k in _NUMBERS if not _finite(getattr(self, k))]
+        if not problems:
+            w, cw = self.width, self.canopy_width
             checks = {
-                "width": 0 < self.width <= MAX_COORDINATE,
-                "height": 0 < self.height <= MAX_COORDINATE,
-                "row_spacing": self.row_spacing > self.canopy_width > 0,
-                "canopy_width": self.canopy_width > 0,
-                "canopy_height": self.canopy_height > 0,
-                "headland": 0 <= self.headland < self.width / 2,
-                "post_spacing": self.post_spacing > 0,
-                "post_radius": self.post_radius >= 0,
+                "width": (0 < w <= MAX_COORDINATE, f"must be in (0, {MAX_COORDINATE:g}] m"),
+                "height": (0 < self.height <= MAX_COORDINATE, f"must be in (0, {MAX_COORDINATE:g}] m"),
+                "row_spacing": (self.row_spacing > cw or not cw > 0,
+                                f"must exceed canopy_width = {cw:g} m (an aisle between the rows)"),
+                "canopy_width": (cw > 0, "must be > 0 m"),
+                "canopy_height": (self.canopy_height > 0, "must be > 0 m"),
+                "headland": (0 <= self.headland < w / 2,
+                             f"must be >= 0 and less than width/2 = {w / 2:g} m (a headland at each row end; "
+                             "the rows between them need a length)"),
+                "post_spacing": (self.post_spacing > 0, "must be > 0 m"),
+                "post_radius": (self.post_radius >= 0, "must be >= 0 m"),
             }
-            bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise WorldError(f"VineyardSpec: invalid {', '.join(bad)} in {self}")
+            problems = [f"invalid {k} = {getattr(self, k):g}: {rule}" for k, (ok, rule) in checks.items() if not ok]
+        if problems:
+            raise WorldError(f"VineyardSpec {self.name!r}: {'; '.join(problems)}")
 
 
 _NUMBERS = ("width", "height", "row_spacing", "canopy_width", "canopy_height", "headland", "post_spacing",
