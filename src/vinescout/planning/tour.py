@@ -137,10 +137,6 @@ class FleetSolution:
         """Length of the longest route: the time until the whole fleet is home, at one speed."""
         return max(self.lengths, default=0.0)
 
-    @property
-    def total_length(self) -> float:
-        return float(sum(self.lengths))
-
 
 def solve_fleet(
     distance_matrix: np.ndarray,
