@@ -78,7 +78,7 @@ def test_a_positional_boolean_is_refused_where_it_was_once_taken():
 
 
 def _array_dataclasses():
-    """Dataclasses of the package with a field annotated as an ndarray."""
+    """Dataclasses of the package with a field annotated as an ndarray or a tensor."""
     for info in pkgutil.walk_packages([str(SRC)], "vinescout."):
         if info.name.split(".")[-1].startswith("_") or info.name.startswith("vinescout.onboard.build"):
             continue
@@ -89,7 +89,7 @@ def _array_dataclasses():
         for _, cls in inspect.getmembers(m, inspect.isclass):
             if cls.__module__ != m.__name__ or not dataclasses.is_dataclass(cls):
                 continue
-            if any("ndarray" in str(f.type) for f in dataclasses.fields(cls)):
+            if any("ndarray" in str(f.type) or "Tensor" in str(f.type) for f in dataclasses.fields(cls)):
                 yield cls
 
 

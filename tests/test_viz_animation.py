@@ -137,11 +137,11 @@ def test_a_failure_midway_through_the_frames_keeps_the_old_file(episode, tmp_pat
     real_frame = animation._Animation.frame
     calls = []
 
-    def fails_on_the_fifth(self, i, last):
+    def fails_on_the_fifth(self, i, *, last):
         calls.append(i)
         if len(calls) == 5:
             raise RuntimeError("renderer failed")
-        return real_frame(self, i, last)
+        return real_frame(self, i, last=last)
 
     monkeypatch.setattr(animation._Animation, "frame", fails_on_the_fifth)
     with pytest.raises(RuntimeError, match="renderer failed"):

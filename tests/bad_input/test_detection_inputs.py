@@ -586,12 +586,23 @@ def _model_missing(tmp):
     return ["predict", str(_image(tmp / "a.png")), "--out", str(tmp / "p"), "--model", str(tmp / "nope.onnx")]
 
 
-@case(2, "other.pt", "checkpoint does not fit the detector")
+@case(2, "other.pt", "checkpoint does not fit the detector", "1 unexpected key (conv.weight)", "missing keys (backbone.")
 def _checkpoint_of_another_architecture(tmp):
     import torch
 
     torch.save({"model": {"conv.weight": torch.zeros(3, 3)}}, tmp / "other.pt")
     return ["eval", "--model", str(tmp / "other.pt"), "--data", str(_coco(tmp))]
+
+
+@case(2, "two.pt: checkpoint does not fit the detector for 3 classes", "12 shape mismatches",
+      "head.classification_head.module_list.0.1.weight: 18x672x1x1 in the checkpoint vs 24x672x1x1")
+def _checkpoint_for_two_classes_claiming_three(tmp):
+    import torch
+
+    from vinescout.detection.model import build_model
+
+    torch.save({"model": build_model(2).state_dict(), "classes": list(CLASSES)}, tmp / "two.pt")
+    return ["eval", "--model", str(tmp / "two.pt"), "--data", str(_coco(tmp))]
 
 
 @case(2, "wide.pt: checkpoint", "input_wh 100000x100000 is outside the supported range")
@@ -636,6 +647,75 @@ def _init_for_other_classes(tmp):
 
     torch.save({"model": build_model(2).state_dict(), "classes": ["a", "b"]}, tmp / "two.pt")
     return ["train", "--data", str(_coco(tmp)), "--out", str(tmp / "run"), "--init", str(tmp / "two.pt")]
+
+
+# ---------------------------------------------------------------- output folders (refused before any work)
+
+
+def _a_file(tmp: Path) -> str:
+    (tmp / "afile").write_text("not a folder\n")
+    return str(tmp / "afile")
+
+
+@case(2, "--out", "afile: exists and is not a folder")
+def _synth_out_is_a_file(tmp):
+    return ["synth", "--n", "1", "--out", _a_file(tmp)]
+
+
+@case(2, "--out", "afile: exists and is not a folder")
+def _train_out_is_a_file(tmp):
+    return ["train", "--data", str(_coco(tmp)), "--recipe", "demo", "--epochs", "1", "--out", _a_file(tmp)]
+
+
+@case(2, "--out /dev/null: exists and is not a folder")
+def _eval_out_is_dev_null(tmp):
+    return _eval(_coco(tmp), "--out", "/dev/null")
+
+
+@case(2, "--out", "cannot create files there")
+def _eval_out_where_no_file_can_be_made(tmp):
+    if not Path("/proc/self").exists():  # a read-only folder does not stop root; /proc stops everyone
+        pytest.skip("no /proc here")
+    return _eval(_coco(tmp), "--out", "/proc/vinescout-out")
+
+
+@case(2, "--out", "afile: exists and is not a folder")
+def _predict_out_is_a_file(tmp):
+    return ["predict", str(_image(tmp / "a.png")), "--out", _a_file(tmp)]
+
+
+@case(2, "--out", "is a file, not a folder")
+def _export_out_under_a_file(tmp):
+    return ["export", "--model", str(tmp / "m.pt"), "--calib", str(tmp), "--out", _a_file(tmp) + "/sub"]
+
+
+@case(2, "--out", "afile: exists and is not a folder")
+def _report_out_is_a_file(tmp):
+    return ["report", "--model-dir", str(tmp), "--data", str(_coco(tmp)), "--out", _a_file(tmp)]
+
+
+@case(2, "--out", "afile: exists and is not a folder")
+def _package_out_is_a_file(tmp):
+    return ["package", "--export-dir", str(tmp), "--report", str(tmp / "r.json"), "--run", str(tmp),
+            "--out", _a_file(tmp)]
+
+
+@case(2, "confusion.png: is a folder, but the results need this name for a file")
+def _eval_result_name_taken_by_a_folder(tmp):
+    (tmp / "ev" / "confusion.png").mkdir(parents=True)
+    return _eval(_coco(tmp), "--out", str(tmp / "ev"))
+
+
+@case(2, "images: is a file, but the results need this name for a folder")
+def _synth_images_is_a_file(tmp):
+    (tmp / "s").mkdir()
+    (tmp / "s" / "images").write_text("")
+    return ["synth", "--n", "1", "--out", str(tmp / "s")]
+
+
+@case(2, "a.png", "b/a.png", "would both be drawn as a_det.png")
+def _predict_two_images_of_one_name(tmp):
+    return ["predict", str(_image(tmp / "a.png")), str(_image(tmp / "b" / "a.png")), "--out", str(tmp / "p")]
 
 
 # ---------------------------------------------------------------- the corpus test

@@ -16,11 +16,3 @@ PEST_CLASSES: frozenset[str] = frozenset({"popillia_japonica"})
 
 INPUT_WH: tuple[int, int] = (320, 240)
 """Native network input, width x height (the paper's 320x240x3)."""
-
-
-def class_index(name: str) -> int:
-    """0-based index of a class name (also accepts the display name)."""
-    key = name.strip().lower().replace(" ", "_")
-    if key not in CLASSES:
-        raise KeyError(f"unknown class {name!r}; known: {', '.join(CLASSES)}")
-    return CLASSES.index(key)

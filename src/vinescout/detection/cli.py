@@ -19,6 +19,7 @@ import typer
 
 from vinescout.detection.synth import SynthConfig
 from vinescout.errors import VinescoutError
+from vinescout.io import out_dir_option
 
 app = typer.Typer(help="Pest detector: synthesize data, train, evaluate, export, run.", no_args_is_help=True)
 
@@ -77,7 +78,7 @@ def _friendly(fn: Callable) -> Callable:
     return wrapper
 
 
-def _number_in(lo: float, hi: float = math.inf, lo_open: bool = False) -> Callable:
+def _number_in(lo: float, hi: float = math.inf, *, lo_open: bool = False) -> Callable:
     """An option callback refusing NaN, infinities and values outside [lo, hi] (or (lo, hi])."""
 
     def check(ctx: Any, param: Any, value: Optional[float]) -> Optional[float]:
@@ -113,7 +114,7 @@ SKIP_HELP = "skip invalid annotations and images (counted per reason) instead of
 def synth(
     n: int = typer.Option(100, "--n", min=1, help="number of images"),
     seed: int = typer.Option(0, "--seed", min=0),
-    out: Path = typer.Option(..., "--out", help="output folder (images/ + annotations.json)"),
+    out: Path = typer.Option(..., "--out", callback=out_dir_option, help="output folder (images/ + annotations.json)"),
     width: int = typer.Option(320, "--width", min=32, max=4096),
     height: int = typer.Option(240, "--height", min=32, max=4096),
     photo_backgrounds: float = typer.Option(0.0, "--photo-backgrounds", callback=_number_in(0.0, 1.0),
@@ -151,7 +152,8 @@ def synth(
 @_friendly
 def train(
     data: Path = typer.Option(..., "--data", help="COCO JSON / folder with annotations.json, YOLO or VOC folder"),
-    out: Path = typer.Option(Path("runs/detector"), "--out"),
+    out: Path = typer.Option(Path("runs/detector"), "--out", callback=out_dir_option,
+                               help="training folder (config.json, log.csv, last.pt, model.pt, result.json)"),
     recipe: Recipe = typer.Option(Recipe.paper, "--recipe", help="paper (default: fine-tuning recipe) or demo (from scratch)"),
     epochs: Optional[int] = typer.Option(None, "--epochs", min=1),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", min=2, help="images per step (at least 2: BatchNorm)"),
@@ -233,7 +235,7 @@ def _load_predictor(model: str, threads: int):
     return (lambda s: predict_detector(det, s)), det.classes, desc
 
 
-def _samples(data: Path, split_name: str, seed: int, classes, skip_invalid: bool):
+def _samples(data: Path, split_name: str, seed: int, classes, *, skip_invalid: bool):
     from vinescout.detection.datasets import read_dataset, select_split
 
     ds = read_dataset(data, classes=classes, skip_invalid=skip_invalid)
@@ -263,7 +265,8 @@ def eval_cmd(
     data: Path = typer.Option(..., "--data", help="dataset folder or COCO JSON"),
     split_name: Split = typer.Option(Split.all, "--split", help="all | train | test (the deterministic 80/20 split)"),
     seed: int = typer.Option(0, "--seed", min=0, help="split seed"),
-    out: Optional[Path] = typer.Option(None, "--out", help="folder for eval.json, table4.txt, PR and confusion plots"),
+    out: Optional[Path] = typer.Option(None, "--out", callback=out_dir_option,
+                                         help="folder for eval.json, table4.txt, PR and confusion plots"),
     threads: int = typer.Option(2, "--threads", min=1),
     skip_invalid: bool = typer.Option(False, "--skip-invalid", help=SKIP_HELP),
     json_out: bool = typer.Option(False, "--json"),
@@ -272,28 +275,36 @@ def eval_cmd(
     from vinescout.detection.classes import CLASSES
     from vinescout.detection.datasets import summarize
     from vinescout.detection.evaluate import coco_map, confusion_matrix
+    from vinescout.detection.outputs import check_targets, write_set
     from vinescout.detection.report import table4
     from vinescout.provenance import DETECTION_PACKAGES, run_record
 
+    names = ("eval.json", "table4.txt", "pr_curves.png", "confusion.png")
+    if out is not None:
+        check_targets(out, names)
     predict, classes, desc = _load_predictor(model, threads)
-    samples, ds = _samples(data, split_name.value, seed, classes or CLASSES, skip_invalid)
+    samples, ds = _samples(data, split_name.value, seed, classes or CLASSES, skip_invalid=skip_invalid)
     _require_ground_truth(samples, data, split_name.value)
     preds = predict(samples)
     res = coco_map(samples, preds, classes)
     cm = confusion_matrix(samples, preds, len(classes))
     issues = {"skipped": summarize(ds.issues), "count": len(ds.issues)}
     if out is not None:
-        from vinescout.detection.plots import plot_confusion, plot_pr_curves
-        from vinescout.io import atomic_write_json, atomic_write_text
+        from vinescout.detection.datasets import provenance_input
+        from vinescout.detection.plots import confusion_figure, pr_curves_figure
+        from vinescout.io import figure_writer, json_writer, text_writer
 
         meta = run_record({"model": desc["model"], "backend": desc["backend"], "demo_model": desc["demo"],
                            "data": str(data), "split": split_name.value, "seed": seed, "threads": threads,
-                           "skip_invalid": skip_invalid}, packages=DETECTION_PACKAGES, inputs={"data": data})
-        atomic_write_json(out / "eval.json", {**meta, "result": res, "confusion": cm.tolist(), "classes": list(classes),
-                                              "data_issues": issues})
-        atomic_write_text(out / "table4.txt", table4(res) + "\n")
-        plot_pr_curves(res, out / "pr_curves.png")
-        plot_confusion(cm, classes, out / "confusion.png")
+                           "skip_invalid": skip_invalid}, packages=DETECTION_PACKAGES,
+                          inputs={"model": desc["model"]})
+        meta["provenance"]["inputs"]["data"] = provenance_input(data, ds)
+        write_set(out, dict(zip(names, (
+            json_writer({**meta, "result": res, "confusion": cm.tolist(), "classes": list(classes),
+                         "data_issues": issues}),
+            text_writer(table4(res) + "\n"),
+            figure_writer(pr_curves_figure(res)),
+            figure_writer(confusion_figure(cm, classes))))))
     _no_gt_notes(res, data)
     if json_out:
         _echo_json({"map50": res["map50"], "per_class": res["per_class"], "per_size": res["per_size"],
@@ -311,7 +322,8 @@ def eval_cmd(
 def export(
     model: Path = typer.Option(..., "--model", help="trained model.pt (or last.pt)"),
     calib: Path = typer.Option(..., "--calib", help="dataset whose training split calibrates int8"),
-    out: Path = typer.Option(..., "--out", help="folder for detector_{fp32,fp16,int8}.onnx"),
+    out: Path = typer.Option(..., "--out", callback=out_dir_option,
+                               help="folder for detector_{fp32,fp16,int8}.onnx"),
     calib_n: int = typer.Option(128, "--calib-n", min=1, help="number of calibration images"),
     seed: int = typer.Option(0, "--seed", min=0),
     per_channel: bool = typer.Option(True, "--per-channel/--per-tensor"),
@@ -324,68 +336,94 @@ def export(
                                   help="also write detector_int8_all.onnx (every layer int8, no padding)"),
     skip_invalid: bool = typer.Option(False, "--skip-invalid", help=SKIP_HELP),
 ) -> None:
-    """Export backbone + head to ONNX (float32), then float16 and static int8."""
+    """Export backbone + head to ONNX (float32), then float16 and static int8.
+
+    The ONNX files, a copy of the model and export.json are written as one set: all or none."""
     import shutil
+    import tempfile
 
     import numpy as np
 
+    from vinescout.detection.datasets import provenance_input
     from vinescout.detection.errors import DatasetError
-    from vinescout.detection.export import export_all
+    from vinescout.detection.export import export_names, write_exports
+    from vinescout.detection.outputs import check_targets, move_writer, write_set
     from vinescout.detection.train import load_trained
+    from vinescout.io import json_writer
     from vinescout.provenance import DETECTION_PACKAGES, run_record
-    from vinescout.io import atomic_write_json
 
+    names = [*export_names(int8_all=int8_all), "model.pt", "export.json"]
+    check_targets(out, names)
     m, classes, wh = load_trained(model)
-    train_s, _ = _samples(calib, "train", seed, classes, skip_invalid)
+    train_s, ds = _samples(calib, "train", seed, classes, skip_invalid=skip_invalid)
     if not train_s:
         raise DatasetError(f"{calib}: the training split holds no image to calibrate int8 with")
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(train_s), size=min(calib_n, len(train_s)), replace=False)
     images = [train_s[i].image for i in sorted(pick)]
-    files = export_all(m, out, images, classes, wh, per_channel=per_channel, decompose_hardswish=decompose_hardswish,
-                       pad_depthwise=pad_depthwise, float_stem_blocks=float_stem_blocks, int8_all=int8_all)
-    if model.resolve() != (out / "model.pt").resolve():
-        shutil.copyfile(model, out / "model.pt")
     meta = run_record({"model": str(model), "calib": str(calib), "calib_n": len(images), "seed": seed,
                        "per_channel": per_channel, "decompose_hardswish": decompose_hardswish,
                        "pad_depthwise": pad_depthwise, "float_stem_blocks": float_stem_blocks, "int8_all": int8_all},
-                      packages=DETECTION_PACKAGES, inputs={"model": model, "calib": calib})
-    meta["files"] = {k: {"path": str(v), "bytes": v.stat().st_size} for k, v in files.items()}
-    atomic_write_json(out / "export.json", meta)
+                      packages=DETECTION_PACKAGES, inputs={"model": model})
+    meta["provenance"]["inputs"]["calib"] = provenance_input(calib, ds)
+    with tempfile.TemporaryDirectory(prefix="vinescout-export-") as tmp:
+        staged = write_exports(m, tmp, images, classes, wh, per_channel=per_channel,
+                               decompose_hardswish=decompose_hardswish, pad_depthwise=pad_depthwise,
+                               float_stem_blocks=float_stem_blocks, int8_all=int8_all)
+        files = {k: out / f.name for k, f in staged.items()}
+        sizes = {k: f.stat().st_size for k, f in staged.items()}
+        meta["files"] = {k: {"path": str(files[k]), "bytes": sizes[k]} for k in files}
+        write_set(out, {**{f.name: move_writer(f) for f in staged.values()},
+                        "model.pt": lambda p: shutil.copyfile(model, p), "export.json": json_writer(meta)},
+                  optional=export_names(int8_all=True))  # a run without --int8-all drops an earlier one's
     for k, v in files.items():
-        typer.echo(f"{k}: {v} ({v.stat().st_size / 1e6:.2f} MB)")
+        typer.echo(f"{k}: {v} ({sizes[k] / 1e6:.2f} MB)")
 
 
 @app.command()
 @_friendly
 def predict(
     images: List[Path] = typer.Argument(..., help="image files"),
-    out: Path = typer.Option(..., "--out", help="folder for the drawn images and detections.json"),
+    out: Path = typer.Option(..., "--out", callback=out_dir_option,
+                               help="folder for the drawn images and detections.json"),
     model: str = typer.Option("demo", "--model", help="ONNX file, 'demo' or 'demo-small' (synthetic-data weights, not for real fields)"),
     score: float = typer.Option(0.4, "--score", callback=_number_in(0.0, 1.0), help="score threshold"),
     threads: int = typer.Option(2, "--threads", min=1),
 ) -> None:
-    """Detect beetles and draw the boxes; also writes detections.json."""
+    """Detect beetles and draw the boxes; also writes detections.json (with the provenance:
+    the model's and every image's content hash). The drawings and detections.json are
+    written as one set, once every image is done: all or none."""
+    from vinescout.detection.errors import OptionError
+    from vinescout.detection.images import image_size
+    from vinescout.detection.outputs import check_targets, write_set
     from vinescout.detection.plots import draw_detections
     from vinescout.detection.runtime import Detector, load_image
-    from vinescout.io import atomic_write_json
+    from vinescout.io import json_writer
+    from vinescout.provenance import DETECTION_PACKAGES, provenance
 
-    from vinescout.detection.images import image_size
-
+    drawn: dict[str, Path] = {}
+    for p in images:
+        name = f"{p.stem}_det.png"
+        if drawn.setdefault(name, p) != p:
+            raise OptionError(f"{drawn[name]} and {p} would both be drawn as {name} in --out; "
+                              "give images with different file names")
+    check_targets(out, [*drawn, "detections.json"])
     det = Detector(model, threads=threads, score_thresh=score)
     for p in images:
         image_size(p)  # every file is checked (exists, an image, within the pixel limit) before any output
     typer.echo(f"model: {det.describe()}")
-    results = {}
-    for p in images:
-        rgb = load_image(p)
-        d = det.detect(rgb)
-        draw_detections(rgb, d, out / f"{p.stem}_det.png")
-        results[str(p)] = d.to_list()
+    found = {}
+    for p in drawn.values():
+        found[p] = d = det.detect(load_image(p))
         typer.echo(f"{p}: " + (", ".join(f"{x['class']} {x['score']:.2f}" for x in d.to_list()) or "nothing"))
-    atomic_write_json(out / "detections.json", {"model": str(det.path), "precision": det.precision,
-                                                "demo_model": det.is_demo, "score_thresh": score,
-                                                "detections": results})
+    inputs = {"model": det.path, **{f"image_{k}": p for k, p in enumerate(drawn.values(), start=1)}}
+    writers = {name: (lambda t, p=p: draw_detections(load_image(p), found[p]).save(t, format="PNG"))
+               for name, p in drawn.items()}
+    writers["detections.json"] = json_writer({
+        "model": str(det.path), "precision": det.precision, "demo_model": det.is_demo, "score_thresh": score,
+        "detections": {str(p): d.to_list() for p, d in found.items()},
+        "provenance": provenance(DETECTION_PACKAGES, inputs=inputs)})
+    write_set(out, writers)
 
 
 @app.command()
@@ -418,7 +456,8 @@ def bench(
 def report(
     model_dir: Path = typer.Option(..., "--model-dir", help="folder from `detect export`"),
     data: Path = typer.Option(..., "--data", help="test set"),
-    out: Optional[Path] = typer.Option(None, "--out", help="folder for deploy.json and table6.txt"),
+    out: Optional[Path] = typer.Option(None, "--out", callback=out_dir_option,
+                                         help="folder for deploy.json and table6.txt"),
     threads: int = typer.Option(2, "--threads", min=1),
     runs: int = typer.Option(50, "--runs", min=1),
     skip_invalid: bool = typer.Option(False, "--skip-invalid", help=SKIP_HELP),
@@ -428,22 +467,28 @@ def report(
 
     Latency: best of 3 interleaved rounds of RUNS frames per model, after all evaluations."""
     from vinescout.detection.classes import CLASSES
-    from vinescout.detection.report import deployment_rows, table6
-    from vinescout.provenance import DETECTION_PACKAGES, run_record
+    from vinescout.detection.datasets import provenance_input
+    from vinescout.detection.outputs import check_targets, write_set
+    from vinescout.detection.report import DEPLOY_PRECISIONS, deployment_rows, table6
     from vinescout.detection.runtime import Detector
-    from vinescout.io import atomic_write_json, atomic_write_text
+    from vinescout.io import json_writer, text_writer
+    from vinescout.provenance import DETECTION_PACKAGES, run_record
 
+    names = ("deploy.json", "table6.txt")
+    if out is not None:
+        check_targets(out, names)
     classes = Detector(model_dir / "detector_fp32.onnx", threads=1).classes if \
         (model_dir / "detector_fp32.onnx").is_file() else CLASSES
-    samples, _ = _samples(data, "all", 0, classes, skip_invalid)
+    samples, ds = _samples(data, "all", 0, classes, skip_invalid=skip_invalid)
     _require_ground_truth(samples, data, "all")
     rows = deployment_rows(model_dir, samples, threads=threads, runs=runs)
     text = table6(rows)
     if out is not None:
+        models = {f"model_{p}": model_dir / f"detector_{p}.onnx" for p in DEPLOY_PRECISIONS}
         meta = run_record({"model_dir": str(model_dir), "data": str(data), "threads": threads, "runs": runs},
-                          packages=DETECTION_PACKAGES, inputs={"data": data})
-        atomic_write_json(out / "deploy.json", {**meta, "rows": rows})
-        atomic_write_text(out / "table6.txt", text + "\n")
+                          packages=DETECTION_PACKAGES, inputs={k: f for k, f in models.items() if f.is_file()})
+        meta["provenance"]["inputs"]["data"] = provenance_input(data, ds)
+        write_set(out, dict(zip(names, (json_writer({**meta, "rows": rows}), text_writer(text + "\n")))))
     if json_out:
         _echo_json(rows)
     else:
@@ -456,7 +501,7 @@ def package(
     export_dir: Path = typer.Option(..., "--export-dir", help="folder from `detect export`"),
     report_json: Path = typer.Option(..., "--report", help="deploy.json from `detect report` on the unseen test set"),
     run_dir: Path = typer.Option(..., "--run", help="training folder (config.json, log.csv)"),
-    out: Path = typer.Option(..., "--out", help="destination, e.g. src/vinescout/data"),
+    out: Path = typer.Option(..., "--out", callback=out_dir_option, help="destination, e.g. src/vinescout/data"),
     note: str = typer.Option("synthetic-data weights: trained only on `vinescout detect synth` images; "
                              "not validated on real beetles", "--note"),
     false_alarms: Optional[Path] = typer.Option(None, "--false-alarms",
@@ -469,7 +514,8 @@ def package(
     from vinescout.detection.errors import OptionError
     from vinescout.detection.package import package_metadata
     from vinescout.detection.runtime import SHIPPED_MODELS, Detector
-    from vinescout.io import json_writer, write_output_set
+    from vinescout.detection.outputs import write_set
+    from vinescout.io import json_writer
 
     if name not in SHIPPED_MODELS:
         raise OptionError(f"--name must be one of {', '.join(SHIPPED_MODELS)}, got {name!r}")
@@ -479,5 +525,5 @@ def package(
     meta = package_metadata(export_dir, report_json, run_dir, note, false_alarms, file, detectability)
     model_bytes = src.read_bytes()
     meta_name = Path(file).with_suffix(".json").name
-    write_output_set(out, {file: lambda p: p.write_bytes(model_bytes), meta_name: json_writer(meta)})
+    write_set(out, {file: lambda p: p.write_bytes(model_bytes), meta_name: json_writer(meta)})
     typer.echo(f"{out / file} ({meta['bytes'] / 1e6:.2f} MB), {out / meta_name}")

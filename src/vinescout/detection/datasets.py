@@ -30,7 +30,8 @@ from vinescout.detection.classes import CLASSES
 from vinescout.detection.errors import DatasetError, DatasetWarning, ImageError, OptionError
 
 __all__ = ["Dataset", "DatasetError", "DatasetWarning", "IMAGE_EXTS", "Issue", "KINDS", "SPLITS", "Sample", "read_coco",
-           "read_dataset", "read_voc", "read_yolo", "select_split", "split", "summarize", "write_coco"]
+           "provenance_input", "read_dataset", "read_voc", "read_yolo", "select_split", "split", "summarize",
+           "write_coco"]
 
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 KINDS = {
@@ -52,21 +53,16 @@ SKIP_HINT = "fix them, or pass --skip-invalid (library: skip_invalid=True) to sk
 Scope = Literal["annotation", "image", "entry"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Sample:
-    """One image and its boxes (pixels, xyxy) with 0-based labels."""
+    """One image and its boxes (pixels, xyxy) with 0-based labels. Compared by identity
+    (arrays have no single truth value); compare fields with numpy where needed."""
 
     image: Path
     width: int
     height: int
     boxes: np.ndarray  # (N, 4) float32
     labels: np.ndarray  # (N,) int64
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, Sample):
-            return NotImplemented
-        return (self.image == other.image and self.width == other.width and self.height == other.height
-                and np.allclose(self.boxes, other.boxes, atol=1e-3) and np.array_equal(self.labels, other.labels))
 
 
 @dataclass(frozen=True)
@@ -96,10 +92,8 @@ class Dataset:
     samples: list[Sample]
     issues: list[Issue]
     classes: tuple[str, ...]
-
-    @property
-    def num_boxes(self) -> int:
-        return sum(len(s.boxes) for s in self.samples)
+    sources: tuple[Path, ...] = ()
+    """The annotation files read (COCO JSON; YOLO labels and classes.txt; VOC XML)."""
 
 
 @dataclass
@@ -375,7 +369,8 @@ def read_coco(ann_file: str | Path, image_root: str | Path | None = None, classe
             issues.append(Issue(ann_file, line, got.kind, got.message))
         else:
             got[0].anns.append(got[1])
-    return _finalize(list(images.values()), tuple(classes), skip_invalid, check_images, issues, ann_file)
+    return _finalize(list(images.values()), tuple(classes), issues, ann_file, skip_invalid=skip_invalid,
+                     check_images=check_images, sources=(ann_file,))
 
 
 # ---------------------------------------------------------------- YOLO
@@ -476,7 +471,9 @@ def read_yolo(root: str | Path, classes: Sequence[str] | None = None, *, skip_in
         raw = _RawImage(img_path or img_dir / f"{stem}.jpg", lbl if lbl.is_file() else img_dir, 0)
         if not lbl.is_file() or _yolo_labels(raw, lbl, names, issues):
             raws.append(raw)
-    return _finalize(raws, target, skip_invalid, check_images, issues, root)
+    names_file = [root / "classes.txt"] if file_names is not None else []
+    return _finalize(raws, target, issues, root, skip_invalid=skip_invalid, check_images=check_images,
+                     sources=(*names_file, *labels))
 
 
 # ---------------------------------------------------------------- Pascal VOC
@@ -603,7 +600,8 @@ def read_voc(root: str | Path, classes: Sequence[str] = CLASSES, *, skip_invalid
         raise DatasetError(f"{ann_dir}: empty dataset: no .xml annotation files")
     issues: list[Issue] = []
     raws = [r for r in (_voc_file(x, img_dir, issues) for x in xmls) if r is not None]
-    return _finalize(raws, tuple(classes), skip_invalid, check_images, issues, root)
+    return _finalize(raws, tuple(classes), issues, root, skip_invalid=skip_invalid, check_images=check_images,
+                     sources=tuple(xmls))
 
 
 # ---------------------------------------------------------------- all formats
@@ -660,7 +658,7 @@ def _actual_size(raw: _RawImage) -> tuple[int, int] | Issue:
         return Issue(raw.file, raw.line, kind, str(exc), "image", n)
 
 
-def _size_of(raw: _RawImage, check_images: bool) -> tuple[int, int] | Issue:
+def _size_of(raw: _RawImage, *, check_images: bool) -> tuple[int, int] | Issue:
     w, h = raw.width, raw.height
     if not check_images and w is not None and h is not None:
         return w, h
@@ -722,11 +720,11 @@ def _fix_order(issue: Issue) -> tuple[int, str, int]:
     return _SCOPE_RANK[issue.scope], str(issue.file), issue.line
 
 
-def _finalize(raws: list[_RawImage], classes: tuple[str, ...], skip_invalid: bool, check_images: bool,
-              issues: list[Issue], source: Path) -> Dataset:
+def _finalize(raws: list[_RawImage], classes: tuple[str, ...], issues: list[Issue], source: Path, *,
+              skip_invalid: bool, check_images: bool, sources: tuple[Path, ...]) -> Dataset:
     samples: list[Sample] = []
     for raw in raws:
-        size = _size_of(raw, check_images)
+        size = _size_of(raw, check_images=check_images)
         if isinstance(size, Issue):
             issues.append(size)
         else:
@@ -739,7 +737,7 @@ def _finalize(raws: list[_RawImage], classes: tuple[str, ...], skip_invalid: boo
         raise DatasetError(f"{source}: empty dataset: {reason}", issues)
     if issues:
         _warn_skipped(source, issues)
-    return Dataset(samples, issues, classes)
+    return Dataset(samples, issues, classes, tuple(sources))
 
 
 SPLITS = ("all", "train", "test")
@@ -766,6 +764,35 @@ def split(samples: Sequence[Sample], train_frac: float = 0.8, seed: int = 0) -> 
         h = hashlib.sha1(f"{seed}:{s.image.name}".encode()).digest()
         (train if int.from_bytes(h[:8], "big") / 2**64 < train_frac else test).append(s)
     return train, test
+
+
+def provenance_input(path: str | Path, ds: Dataset) -> dict:
+    """The provenance record of the data set ``ds`` read from ``path``: what
+    :func:`vinescout.provenance.input_file` records for the path (a COCO file's hash, a
+    folder's listing of names and sizes) plus the content that was read: ``annotations``
+    (the annotation files) and ``images`` (the samples' images), each as a file count,
+    bytes and the SHA-256 of one line ``name<TAB>bytes<TAB>sha256`` per file, in name
+    order, names relative to the data set's folder (so a moved copy has the same digest)."""
+    from vinescout.provenance import input_file
+
+    p = Path(path)
+    root = p if p.is_dir() else p.parent
+    return {**input_file(p), "annotations": _content_digest(ds.sources, root),
+            "images": _content_digest((s.image for s in ds.samples), root)}
+
+
+def _content_digest(files: Iterable[Path], root: Path) -> dict:
+    import os
+
+    from vinescout.provenance import file_sha256
+
+    lines, total = [], 0
+    for f in {Path(f) for f in files}:
+        size = f.stat().st_size
+        total += size
+        lines.append(f"{Path(os.path.relpath(f, root)).as_posix()}\t{size}\t{file_sha256(f)}")
+    lines.sort()
+    return {"files": len(lines), "bytes": total, "sha256": hashlib.sha256("\n".join(lines).encode("utf-8")).hexdigest()}
 
 
 def write_coco(samples: Sequence[Sample], out_file: str | Path, classes: Sequence[str] = CLASSES) -> Path:

@@ -26,9 +26,9 @@ from vinescout.detection.errors import DatasetError, OptionError
 SIZE_RANGES: dict[str, tuple[float, float]] = {"all": (0.0, 1.0), "small": (0.0, 0.10), "medium": (0.10, 0.25), "large": (0.25, 1.0)}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Prediction:
-    """Detections for one image, pixels xyxy, labels 0-based."""
+    """Detections for one image, pixels xyxy, labels 0-based (compared by identity: arrays)."""
 
     boxes: np.ndarray  # (N, 4)
     scores: np.ndarray  # (N,)
@@ -210,7 +210,7 @@ def confusion_matrix(samples: Sequence[Sample], preds: Sequence[Prediction], num
     return m
 
 
-def predict_torch(model, samples: Sequence[Sample], batch_size: int = 8, device: str = "cpu",
+def predict_torch(model, samples: Sequence[Sample], batch_size: int = 8, device: str = "cpu", *,
                   progress: bool = False) -> list[Prediction]:
     """Run the torch model (its own resize and post-processing) on samples."""
     import torch
@@ -233,7 +233,7 @@ def predict_torch(model, samples: Sequence[Sample], batch_size: int = 8, device:
     return out
 
 
-def predict_detector(detector, samples: Sequence[Sample], progress: bool = False) -> list[Prediction]:
+def predict_detector(detector, samples: Sequence[Sample], *, progress: bool = False) -> list[Prediction]:
     """Run an ONNX :class:`~vinescout.detection.runtime.Detector` with mAP-style thresholds."""
     it: Sequence[Sample] | object = samples
     if progress:

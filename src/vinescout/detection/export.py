@@ -27,8 +27,8 @@ from vinescout.detection.model_format import (
     set_metadata,
 )
 
-__all__ = ["FORMAT_TAG", "INPUT_NAME", "OUTPUT_NAMES", "calibration_batches", "convert_fp16", "export_all",
-           "export_onnx", "quantize_int8"]
+__all__ = ["FORMAT_TAG", "INPUT_NAME", "OUTPUT_NAMES", "calibration_batches", "convert_fp16", "export_all", "export_names",
+           "export_onnx", "quantize_int8", "write_exports"]
 
 
 def _source_spec(src: str | Path):
@@ -107,7 +107,7 @@ def stem_cut_tensor(model, blocks: int) -> str:
                      f"so at most {max(found)} can stay float")
 
 
-def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str | Path], per_channel: bool = True,
+def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str | Path], *, per_channel: bool = True,
                   quant_format: str = "qdq", decompose_hardswish: bool = True, calibrate_method: str = "minmax",
                   weight_type: str = "int8", fold_scale: bool = True, pad_depthwise: bool = True,
                   float_stem_blocks: int = FLOAT_STEM_BLOCKS) -> Path:
@@ -188,33 +188,51 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
     return _save_onnx(q, Path(dst))
 
 
+def export_names(*, int8_all: bool = True) -> list[str]:
+    """The ONNX files :func:`export_all` writes."""
+    return [f"detector_{p}.onnx" for p in ("fp32", "fp16", "int8", *(("int8_all",) if int8_all else ()))]
+
+
+def write_exports(model, folder: str | Path, calib_images: Sequence[str | Path], classes: Sequence[str] = CLASSES,
+                  input_wh: tuple[int, int] = INPUT_WH, *, per_channel: bool = True, decompose_hardswish: bool = True,
+                  pad_depthwise: bool = True, float_stem_blocks: int = FLOAT_STEM_BLOCKS,
+                  int8_all: bool = True) -> dict[str, Path]:
+    """The ONNX files of :func:`export_all`, each written straight into ``folder`` (a
+    staging folder: a failure leaves the files written before it there)."""
+    stage = Path(folder)
+    fp32 = export_onnx(model, stage / "detector_fp32.onnx", classes, input_wh)
+    files = {"fp32": fp32, "fp16": convert_fp16(fp32, stage / "detector_fp16.onnx")}
+    files["int8"] = quantize_int8(fp32, stage / "detector_int8.onnx", calib_images, per_channel=per_channel,
+                                  decompose_hardswish=decompose_hardswish, pad_depthwise=pad_depthwise,
+                                  float_stem_blocks=float_stem_blocks)
+    if int8_all:
+        files["int8_all"] = quantize_int8(fp32, stage / "detector_int8_all.onnx", calib_images,
+                                          per_channel=per_channel, decompose_hardswish=decompose_hardswish,
+                                          pad_depthwise=False, float_stem_blocks=0)
+    return files
+
+
 def export_all(model, out_dir: str | Path, calib_images: Sequence[str | Path], classes: Sequence[str] = CLASSES,
-               input_wh: tuple[int, int] = INPUT_WH, per_channel: bool = True, decompose_hardswish: bool = True,
+               input_wh: tuple[int, int] = INPUT_WH, *, per_channel: bool = True, decompose_hardswish: bool = True,
                pad_depthwise: bool = True, float_stem_blocks: int = FLOAT_STEM_BLOCKS,
                int8_all: bool = True) -> dict[str, Path]:
-    """fp32, fp16 and int8 ONNX files in ``out_dir``.
+    """fp32, fp16 and int8 ONNX files in ``out_dir``, written as one set: all of them or none.
 
     ``detector_int8.onnx`` is the CPU model (stem in float32, depthwise channels padded);
     with ``int8_all`` also ``detector_int8_all.onnx``: every layer int8 and no padding, the
-    configuration whose memory figures compare with a microcontroller deployment.
+    configuration whose memory figures compare with a microcontroller deployment. They are
+    built in a temporary folder, then written into ``out_dir`` with
+    :func:`vinescout.detection.outputs.write_set`; other files there are left alone.
     """
-    import shutil
     import tempfile
 
+    from vinescout.detection.outputs import check_targets, move_writer, write_set
+
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    # everything is written to a staging folder first: a failure leaves ``out_dir`` as it was
-    with tempfile.TemporaryDirectory(dir=out, prefix=".export-") as tmp:
-        stage = Path(tmp)
-        fp32 = export_onnx(model, stage / "detector_fp32.onnx", classes, input_wh)
-        files = {"fp32": fp32, "fp16": convert_fp16(fp32, stage / "detector_fp16.onnx")}
-        files["int8"] = quantize_int8(fp32, stage / "detector_int8.onnx", calib_images, per_channel=per_channel,
-                                      decompose_hardswish=decompose_hardswish, pad_depthwise=pad_depthwise,
-                                      float_stem_blocks=float_stem_blocks)
-        if int8_all:
-            files["int8_all"] = quantize_int8(fp32, stage / "detector_int8_all.onnx", calib_images,
-                                              per_channel=per_channel, decompose_hardswish=decompose_hardswish,
-                                              pad_depthwise=False, float_stem_blocks=0)
-        for k, f in files.items():
-            files[k] = Path(shutil.move(str(f), str(out / f.name)))
-    return files
+    check_targets(out, export_names(int8_all=int8_all))  # before the work, not after it
+    with tempfile.TemporaryDirectory(prefix="vinescout-export-") as tmp:
+        files = write_exports(model, tmp, calib_images, classes, input_wh, per_channel=per_channel,
+                              decompose_hardswish=decompose_hardswish, pad_depthwise=pad_depthwise,
+                              float_stem_blocks=float_stem_blocks, int8_all=int8_all)
+        write_set(out, {f.name: move_writer(f) for f in files.values()}, optional=export_names(int8_all=True))
+    return {k: out / f.name for k, f in files.items()}

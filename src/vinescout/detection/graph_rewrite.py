@@ -150,7 +150,7 @@ def _drop_unused_constants(graph) -> None:
         graph.node.remove(n)
 
 
-def decompose_hard_activations(model, fold_scale: bool = True, keep: frozenset[str] | set[str] = frozenset()):
+def decompose_hard_activations(model, *, fold_scale: bool = True, keep: frozenset[str] | set[str] = frozenset()):
     """Replace HardSwish / HardSigmoid nodes with Add, Clip, Mul (quantizable) equivalents.
 
     ``fold_scale``: the ``/ 6`` of each decomposed activation is moved into the weights of

@@ -1,8 +1,10 @@
-"""Precision-recall curves, the confusion matrix and drawn detections (matplotlib / PIL)."""
+"""Precision-recall curves, the confusion matrix and drawn detections (matplotlib / PIL).
+
+Each function returns the figure or image; the commands write them as part of their
+output set (:func:`vinescout.io.figure_writer`), so nothing here touches a file."""
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -12,20 +14,12 @@ from vinescout.detection.classes import DISPLAY_NAMES
 COLOURS = ((230, 60, 40), (40, 120, 230), (240, 200, 30))
 
 
-def _save_fig(fig, path: Path) -> Path:
-    from vinescout.io import atomic_write
+def pr_curves_figure(result: Mapping):
+    """Precision against recall per class (a matplotlib ``Figure``, no pyplot state)."""
+    from matplotlib.figure import Figure
 
-    atomic_write(path, lambda p: fig.savefig(p, format=path.suffix.lstrip(".") or "png", dpi=120, bbox_inches="tight"))
-    return path
-
-
-def plot_pr_curves(result: Mapping, path: str | Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 4))
+    fig = Figure(figsize=(5, 4))
+    ax = fig.subplots()
     for cls, curve in result.get("pr_curves", {}).items():
         p = np.asarray(curve["precision"], float)
         r = np.asarray(curve["recall"], float)
@@ -38,19 +32,16 @@ def plot_pr_curves(result: Mapping, path: str | Path) -> Path:
     m = result["map50"]
     ax.set_title(f"PR at IoU 0.5, mAP50 {'n/a (no ground truth)' if m is None else f'{m:.3f}'}")
     ax.legend(loc="lower left", fontsize=8)
-    out = _save_fig(fig, Path(path))
-    plt.close(fig)
-    return out
+    return fig
 
 
-def plot_confusion(matrix: np.ndarray, classes: Sequence[str], path: str | Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def confusion_figure(matrix: np.ndarray, classes: Sequence[str]):
+    """The confusion matrix of :func:`vinescout.detection.evaluate.confusion_matrix` (a ``Figure``)."""
+    from matplotlib.figure import Figure
 
     labels = [DISPLAY_NAMES.get(c, c) for c in classes]
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    fig = Figure(figsize=(5.5, 4.5))
+    ax = fig.subplots()
     ax.imshow(matrix, cmap="Blues")
     ax.set_xticks(range(len(labels) + 1), labels + ["missed"], rotation=30, ha="right", fontsize=8)
     ax.set_yticks(range(len(labels) + 1), labels + ["background (FP)"], fontsize=8)
@@ -61,16 +52,12 @@ def plot_confusion(matrix: np.ndarray, classes: Sequence[str], path: str | Path)
             ax.text(j, i, str(int(matrix[i, j])), ha="center", va="center", fontsize=8,
                     color="white" if matrix[i, j] > matrix.max() / 2 else "black")
     ax.set_title("confusion at IoU 0.5")
-    out = _save_fig(fig, Path(path))
-    plt.close(fig)
-    return out
+    return fig
 
 
-def draw_detections(rgb: np.ndarray, detections, path: str | Path) -> Path:
-    """Boxes, class names and scores drawn over the image (written as PNG/JPEG by suffix)."""
+def draw_detections(rgb: np.ndarray, detections):
+    """Boxes, class names and scores drawn over the image (a PIL image)."""
     from PIL import Image, ImageDraw
-
-    from vinescout.io import atomic_write
 
     img = Image.fromarray(rgb)
     d = ImageDraw.Draw(img)
@@ -78,7 +65,4 @@ def draw_detections(rgb: np.ndarray, detections, path: str | Path) -> Path:
         c = COLOURS[int(l) % len(COLOURS)]
         d.rectangle([float(v) for v in b], outline=c, width=2)
         d.text((float(b[0]) + 2, float(b[1]) + 1), f"{detections.classes[int(l)]} {s:.2f}", fill=c)
-    path = Path(path)
-    fmt = "JPEG" if path.suffix.lower() in (".jpg", ".jpeg") else "PNG"
-    atomic_write(path, lambda p: img.save(p, format=fmt))
-    return path
+    return img

@@ -89,10 +89,10 @@ def check_threshold(name: str, value: float) -> float:
     return float(value)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Detections:
     """Boxes (x1, y1, x2, y2) in pixels of the input image, scores and labels (0-based),
-    sorted by decreasing score."""
+    sorted by decreasing score. Compared by identity (arrays have no single truth value)."""
 
     boxes: np.ndarray
     scores: np.ndarray

@@ -463,45 +463,57 @@ def render_scene(rng: np.random.Generator, objects: Sequence[SceneObject], width
     return img, truth
 
 
-def generate(n: int, seed: int, out_dir: str | Path, cfg: SynthConfig = SynthConfig(), progress: bool = False) -> Path:
-    """Write ``n`` JPEG images and ``out_dir/annotations.json`` (COCO); returns the JSON path.
+def generate(n: int, seed: int, out_dir: str | Path, cfg: SynthConfig = SynthConfig(), *, progress: bool = False) -> Path:
+    """Write ``n`` JPEG images into ``out_dir/images`` and ``out_dir/annotations.json`` (COCO);
+    returns the JSON path.
 
     Image ``i`` depends only on ``(seed, i)``, so sets of different sizes share a prefix.
+    The two are one output set (:func:`vinescout.detection.outputs.write_folder_set`): the
+    images are written to a staging folder beside ``images/`` and swapped in with the new
+    annotations once all are done, so ``images/`` is replaced whole (an earlier run's
+    images do not stay beside the new ones) and a failure or an interrupt leaves the
+    previous set as it was. Other files in ``out_dir`` are left alone.
     """
-    from vinescout.io import atomic_write, atomic_write_json
+    from vinescout.detection.outputs import check_targets, write_folder_set
+    from vinescout.io import json_writer
 
     if isinstance(n, bool) or not isinstance(n, int) or n < 0:
         raise OptionError(f"the number of images must be a whole number >= 0, got {n!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise OptionError(f"seed must be a whole number >= 0, got {seed!r}")
     out = Path(out_dir)
+    check_targets(out, files=["annotations.json"], folders=["images"])  # before the work, not after it
     info = {"description": "vinescout synthetic beetles (test/demo data, not field images)", "seed": seed,
             "config": cfg.__dict__}
     if cfg.photo_prob > 0:  # which photographs the backgrounds were cut from (checked before any image)
         from vinescout.detection.photos import photo_manifest
 
         info["photos"] = photo_manifest(cfg.photos())
-    (out / "images").mkdir(parents=True, exist_ok=True)
-    images, anns = [], []
-    it = range(n)
-    if progress:
-        from tqdm import tqdm
 
-        it = tqdm(it, desc="synth", unit="img")
-    for i in it:
-        rng = np.random.default_rng([seed, i])
-        img, objects = make_image(rng, cfg)
-        name = f"images/synth_{seed}_{i:06d}.jpg"
-        atomic_write(out / name, lambda p, im=img: im.save(p, format="JPEG", quality=92))
-        images.append({"id": i + 1, "file_name": name, "width": cfg.width, "height": cfg.height})
-        for box, cls in objects:
-            w, h = box[2] - box[0], box[3] - box[1]
-            anns.append({"id": len(anns) + 1, "image_id": i + 1, "category_id": cls + 1,
-                         "bbox": [box[0], box[1], w, h], "area": w * h, "iscrowd": 0})
-    coco = {
-        "info": info,
-        "images": images,
-        "annotations": anns,
-        "categories": [{"id": k + 1, "name": c} for k, c in enumerate(CLASSES)],
-    }
-    return atomic_write_json(out / "annotations.json", coco)
+    def fill(stage: Path) -> dict:
+        images, anns = [], []
+        it = range(n)
+        if progress:
+            from tqdm import tqdm
+
+            it = tqdm(it, desc="synth", unit="img")
+        for i in it:
+            rng = np.random.default_rng([seed, i])
+            img, objects = make_image(rng, cfg)
+            name = f"synth_{seed}_{i:06d}.jpg"
+            img.save(stage / name, format="JPEG", quality=92)
+            images.append({"id": i + 1, "file_name": f"images/{name}", "width": cfg.width, "height": cfg.height})
+            for box, cls in objects:
+                w, h = box[2] - box[0], box[3] - box[1]
+                anns.append({"id": len(anns) + 1, "image_id": i + 1, "category_id": cls + 1,
+                             "bbox": [box[0], box[1], w, h], "area": w * h, "iscrowd": 0})
+        coco = {
+            "info": info,
+            "images": images,
+            "annotations": anns,
+            "categories": [{"id": k + 1, "name": c} for k, c in enumerate(CLASSES)],
+        }
+        return {"annotations.json": json_writer(coco)}
+
+    write_folder_set(out, "images", fill)
+    return out / "annotations.json"

@@ -20,7 +20,7 @@ from pathlib import Path
 from vinescout.detection.classes import CLASSES, INPUT_WH
 from vinescout.detection.errors import DatasetError, ModelError, OptionError
 from vinescout.detection.postprocess import STANDARD_SCALES
-from vinescout.io import atomic_write, atomic_write_json, atomic_write_text
+from vinescout.io import Writer, json_writer, text_writer
 from vinescout.provenance import DETECTION_PACKAGES, run_record
 
 
@@ -80,7 +80,7 @@ def recipe(name: str, **overrides) -> TrainConfig:
     return cfg
 
 
-def _whole(cfg: TrainConfig, name: str, lo: int, optional: bool = False) -> None:
+def _whole(cfg: TrainConfig, name: str, lo: int, *, optional: bool = False) -> None:
     v = getattr(cfg, name)
     if optional and v is None:
         return
@@ -88,7 +88,7 @@ def _whole(cfg: TrainConfig, name: str, lo: int, optional: bool = False) -> None
         raise OptionError(f"{name} must be a whole number >= {lo}, got {v!r}")
 
 
-def _real(cfg: TrainConfig, name: str, lo: float, hi: float = math.inf, lo_open: bool = False) -> None:
+def _real(cfg: TrainConfig, name: str, lo: float, hi: float = math.inf, *, lo_open: bool = False) -> None:
     v = getattr(cfg, name)
     ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and lo <= v <= hi
     if not ok or (lo_open and v == lo):
@@ -138,23 +138,37 @@ def lr_at(step: int, steps_per_epoch: int, cfg: TrainConfig) -> float:
     return cfg.min_lr + 0.5 * (cfg.lr - cfg.min_lr) * (1 + math.cos(math.pi * min(1.0, t)))
 
 
-def _save_torch(path: Path, obj) -> None:
+RUN_FILES = ("config.json", "log.csv", "last.pt", "model.pt", "result.json")
+"""The files :func:`train` writes into ``cfg.out``."""
+
+
+def _torch_writer(obj) -> Writer:
+    """Serialize now (the checkpoint of this moment), write when the set is written."""
     import torch
 
     buf = _io.BytesIO()
     torch.save(obj, buf)
-    atomic_write(path, lambda p: p.write_bytes(buf.getvalue()))
+    data = buf.getvalue()
+    return lambda p: p.write_bytes(data)
 
 
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    if not rows:
-        return
+def _csv_writer(rows: list[dict]) -> Writer:
     keys = list(dict.fromkeys(k for r in rows for k in r))
     s = _io.StringIO()
     w = csv.DictWriter(s, fieldnames=keys)
     w.writeheader()
     w.writerows(rows)
-    atomic_write_text(path, s.getvalue())
+    return text_writer(s.getvalue())
+
+
+def _start_afresh(out: Path, keep: set[Path]) -> None:
+    """Remove an earlier run's files from ``out`` (not those this run reads, ``keep``), so
+    that none of them is taken for this run's: no old model.pt beside a new config.json,
+    no old last.pt that a later ``--resume`` would continue with the new settings."""
+    for name in RUN_FILES:
+        f = out / name
+        if f.is_file() and f.resolve() not in keep:
+            f.unlink()
 
 
 def _read_csv(path: Path) -> list[dict]:
@@ -183,13 +197,26 @@ def check_device(device: str) -> None:
         raise OptionError(f"device {device!r}: only {torch.cuda.device_count()} CUDA device(s) here")
 
 
-def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
+def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> dict:
     """Train; returns a summary. Files in ``cfg.out``: config.json, log.csv, last.pt
-    (full checkpoint), model.pt (weights), result.json."""
+    (full checkpoint), model.pt (weights), result.json.
+
+    The folder is written as training goes, not staged and renamed at the end: ``last.pt``
+    must be in place after every epoch for ``resume``. What holds instead is that old and
+    new never mix: a fresh run (no ``resume``, or no last.pt to resume from) first removes
+    an earlier run's files (except one this run reads as ``init`` or ``pretrained``),
+    once the data and the starting weights are known to be usable; last.pt and log.csv
+    are written together after each epoch, model.pt and result.json together at the end
+    (:func:`vinescout.detection.outputs.write_set`). Other files in the folder are left alone.
+    config.json records the training data's content (:func:`~vinescout.detection.datasets.provenance_input`).
+    """
     import torch
+
+    from vinescout.detection.outputs import check_targets, write_set
 
     validate_config(cfg)
     check_device(cfg.device)
+    check_targets(cfg.out, RUN_FILES)  # before the work, not after it
 
     from vinescout.detection.augment import (
         DetectionDataset,
@@ -197,7 +224,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         eval_transforms,
         train_transforms,
     )
-    from vinescout.detection.datasets import read_dataset, split
+    from vinescout.detection.datasets import provenance_input, read_dataset, split
     from vinescout.detection.evaluate import coco_map, predict_torch
     from vinescout.detection.model import build_model
 
@@ -212,8 +239,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         _load_init(model, cfg)
     model.empty_negatives = bool(cfg.empty_negatives)
     model = model.to(cfg.device)
-    out = Path(cfg.out)  # created only once the data and the starting weights are known to be usable
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(cfg.out)  # created (or an earlier run's files removed) only once the data and weights are usable
     params = [p for p in model.parameters() if p.requires_grad]
     if cfg.optimizer == "sgd":
         opt = torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
@@ -229,15 +255,21 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
 
     start_epoch, log = 0, []
     ckpt_path = out / "last.pt"
-    if resume and ckpt_path.exists():
+    fresh = not (resume and ckpt_path.exists())
+    if not fresh:
         start_epoch = _resume(ckpt_path, model, opt, cfg)
         log = [r for r in _read_csv(out / "log.csv") if str(r.get("epoch", "")).isdigit() and int(r["epoch"]) <= start_epoch]
     from vinescout.detection.datasets import summarize
 
     meta = run_record(cfg, packages=DETECTION_PACKAGES, inputs={"init": cfg.init, "pretrained": cfg.pretrained})
+    meta["provenance"]["inputs"] = {"data": provenance_input(cfg.data, ds), **meta["provenance"]["inputs"]}
     meta.update({"num_train": len(train_s), "num_val": len(val_s), "data_issues": [str(i) for i in ds.issues[:200]],
                  "data_issue_counts": summarize(ds.issues)})
-    atomic_write_json(out / "config.json", meta)
+    config_json = json_writer(meta)  # serialized before an earlier run's files are removed
+    if fresh:
+        out.mkdir(parents=True, exist_ok=True)
+        _start_afresh(out, {Path(f).resolve() for f in (cfg.init, cfg.pretrained) if f is not None})
+    write_set(out, {"config.json": config_json})
 
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
@@ -280,16 +312,17 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
             row["val_map50"] = coco_map(val_s, predict_torch(model, val_s, device=cfg.device), cfg.classes)["map50"]
             model.train()
         log.append(row)
-        _save_torch(ckpt_path, {"model": model.state_dict(), "optimizer": opt.state_dict(), "epoch": epoch + 1,
-                                "config": dataclasses.asdict(cfg)})
-        _write_csv(out / "log.csv", log)
+        write_set(out, {"last.pt": _torch_writer({"model": model.state_dict(), "optimizer": opt.state_dict(),
+                                                  "epoch": epoch + 1, "config": dataclasses.asdict(cfg)}),
+                        "log.csv": _csv_writer(log)})
         if progress:
             print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
-    _save_torch(out / "model.pt", {"model": model.state_dict(), "classes": list(cfg.classes),
-                                   "input_wh": list(cfg.input_wh), "anchor_scales": list(cfg.anchor_scales),
-                                   "recipe": cfg.recipe, "seed": cfg.seed})
     result = {**meta, "final": log[-1] if log else None, "epochs_done": len(log)}
-    atomic_write_json(out / "result.json", result)
+    write_set(out, {"model.pt": _torch_writer({"model": model.state_dict(), "classes": list(cfg.classes),
+                                               "input_wh": list(cfg.input_wh),
+                                               "anchor_scales": list(cfg.anchor_scales), "recipe": cfg.recipe,
+                                               "seed": cfg.seed}),
+                    "result.json": json_writer(result)})
     return result
 
 
@@ -330,10 +363,15 @@ def _resume(ckpt_path: Path, model, opt, cfg: TrainConfig) -> int:
         raise ModelError(f"{ckpt_path}: 'epoch' must be a whole number >= 0, got {epoch!r}")
     try:
         model.load_state_dict(ck["model"])
+    except (RuntimeError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ModelError(f"{ckpt_path}: checkpoint does not fit this model "
+                         f"({state_dict_mismatch(model, ck['model'], exc) if isinstance(ck['model'], dict) else exc}); "
+                         "resume with the recipe it was trained with, or start afresh without --resume") from None
+    try:
         opt.load_state_dict(ck["optimizer"])
     except (RuntimeError, ValueError, KeyError, TypeError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ModelError(f"{ckpt_path}: checkpoint does not fit this model and optimizer ({first}); "
+        raise ModelError(f"{ckpt_path}: checkpoint does not fit this optimizer ({first}); "
                          "resume with the recipe it was trained with, or start afresh without --resume") from None
     return epoch
 
@@ -349,8 +387,6 @@ def _checkpoint_anchor_scales(ck: dict, path: Path) -> tuple[float, ...]:
 
 def load_trained(path: str | Path, device: str = "cpu"):
     """A torch model from ``model.pt`` or ``last.pt`` (classes/input size from the file)."""
-    import torch
-
     from vinescout.detection.model import build_model, load_torch_file
     from vinescout.detection.model_format import check_classes, check_input_wh
 
@@ -366,6 +402,31 @@ def load_trained(path: str | Path, device: str = "cpu"):
     try:
         model.load_state_dict(ck["model"])
     except (RuntimeError, TypeError, AttributeError) as exc:
-        raise ModelError(f"{path}: checkpoint does not fit the detector for {len(classes)} classes "
-                         f"({str(exc).splitlines()[0]})") from None
+        raise ModelError(f"{path}: checkpoint does not fit the detector for {len(classes)} classes at "
+                         f"{wh[0]}x{wh[1]}: {state_dict_mismatch(model, ck['model'], exc)}") from None
     return model.eval(), classes, wh
+
+
+def state_dict_mismatch(model, state: dict, exc: BaseException | None = None, first: int = 3) -> str:
+    """What keeps ``state`` from loading into ``model``: the missing and unexpected keys and
+    the shape mismatches, each counted with its first ``first`` names (torch's own message
+    lists hundreds of keys over many lines, or nothing past its first line)."""
+    expected = model.state_dict()
+
+    def some(names: list[str]) -> str:
+        return ", ".join(names[:first]) + (", ..." if len(names) > first else "")
+
+    def shape(v) -> str:
+        return "x".join(str(d) for d in v.shape) if hasattr(v, "shape") else type(v).__name__
+
+    missing = [str(k) for k in expected if k not in state]
+    unexpected = [str(k) for k in state if k not in expected]
+    shapes = [f"{k}: {shape(state[k])} in the checkpoint vs {shape(v)}" for k, v in expected.items()
+              if k in state and (not hasattr(state[k], "shape") or tuple(state[k].shape) != tuple(v.shape))]
+    parts = [f"{len(xs)} {one if len(xs) == 1 else many} ({some(xs)})" for one, many, xs in
+             (("missing key", "missing keys", missing), ("unexpected key", "unexpected keys", unexpected),
+              ("shape mismatch", "shape mismatches", shapes)) if xs]
+    if parts:
+        return "; ".join(parts)
+    text = str(exc).strip().splitlines() if exc is not None else []
+    return text[0] if text else (type(exc).__name__ if exc is not None else "unknown mismatch")

@@ -315,7 +315,7 @@ class _Animation:
         ax_w.set_visible(True)
         self.background = self.canvas.copy_from_bbox(self.fig.bbox)
 
-    def frame(self, i: int, last: bool) -> Image.Image:
+    def frame(self, i: int, *, last: bool) -> Image.Image:
         """Trajectory sample ``i`` as a palette image (1 byte a pixel, so hundreds fit in memory)."""
         if self.background is None:
             self._capture_background(i)
@@ -335,7 +335,7 @@ class _Animation:
 
     def frames(self, indices: np.ndarray) -> Iterator[Image.Image]:
         for k, i in enumerate(indices):
-            yield self.frame(int(i), k == len(indices) - 1)
+            yield self.frame(int(i), last=k == len(indices) - 1)
 
 
 def _write_gif(path: Path, frames: Iterator[Image.Image], duration_ms: int) -> None:
