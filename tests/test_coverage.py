@@ -206,6 +206,33 @@ def test_a_hole_cuts_an_aisle_into_pieces_flown_one_after_the_other() -> None:
         assert not LineString([a.start, a.end]).intersects(hole.buffer(0.3 - 1e-9))
 
 
+def test_a_turn_squeezed_by_a_hole_keeps_the_drones_body_clear() -> None:
+    """Rows end 0.5 m short of a hole (a shed, a pond): the headland turns pass through
+    that gap, and the drone's body, not only its centre, must stay out of the hole, the
+    outline and the canopy."""
+    from vinescout.grid import body_clearance
+    from vinescout.world.model import DRONE_RADIUS
+
+    field = Polygon([(0, 0), (40, 0), (40, 25), (0, 25)], [[(37.5, 5), (39.5, 5), (39.5, 20), (37.5, 20)]])
+    rows = tuple(VineRow((3.0, y), (37.0, y), 0.6) for y in 3.0 + 2.8 * np.arange(8))
+    world = World((0.0, 0.0, 40.0, 25.0), rows=rows, name="pinch", boundary=field)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CoverageBudgetWarning)
+        plan = plan_coverage(world, CoverageSpec(aisles_per_pass=2))
+    pts = shapely.points(plan.path[:, :2])
+    hole = Polygon(field.interiors[0])
+    canopy = shapely.union_all([r.footprint for r in rows])
+    assert shapely.distance(hole, pts).min() >= DRONE_RADIUS
+    assert shapely.distance(field.exterior, pts).min() >= DRONE_RADIUS
+    assert shapely.distance(canopy, pts).min() >= DRONE_RADIUS
+    # the rule on the grid: side neighbours of occupied cells, not diagonal ones
+    occ = np.zeros((5, 5), dtype=bool)
+    occ[2, 2] = True
+    ring = body_clearance(occ, DRONE_RADIUS, 0.1)
+    assert sorted(map(tuple, np.argwhere(ring))) == [(1, 2), (2, 1), (2, 3), (3, 2)]
+    assert body_clearance(occ, 0.08, 0.1).sum() == 8 and not body_clearance(occ, 0.05, 0.1).any()
+
+
 def test_the_bounding_box_is_not_flown_any_more() -> None:
     """The case of the issue: an L-shaped field read from a file gave 84 path points outside it."""
     from vinescout.world.geojson import world_from_geojson, world_to_geojson

@@ -6,6 +6,7 @@ A cell ``(r, c)`` covers ``[x0 + c*cell, x0 + (c+1)*cell) x [y0 + r*cell, y0 + (
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -105,6 +106,31 @@ def safety_ring(occupied: np.ndarray, cells: int = 2) -> np.ndarray:
     if occupied.ndim != 2:
         raise VinescoutError(f"safety_ring: need a 2-D grid, got shape {occupied.shape}")
     return _kernels().chebyshev_ring(np.ascontiguousarray(occupied), int(cells))
+
+
+def body_clearance(occupied: np.ndarray, radius: float, cell: float) -> np.ndarray:
+    """Free cells whose centre lies closer than ``radius`` to an occupied cell's square.
+
+    A planner that moves a point from cell centre to cell centre keeps a body of that
+    radius clear only if it never enters these: with 0.1 m cells and the Crazyflie's
+    0.065 m, the four side neighbours of every occupied cell (their centres are 0.05 m
+    from its edge), not the diagonal ones (0.071 m from its corner).
+    """
+    occupied = np.asarray(occupied, dtype=bool)
+    if occupied.ndim != 2:
+        raise VinescoutError(f"body_clearance: need a 2-D grid, got shape {occupied.shape}")
+    if not (math.isfinite(radius) and radius >= 0 and math.isfinite(cell) and cell > 0):
+        raise VinescoutError(f"body_clearance: radius must be >= 0 and cell > 0, got {radius!r} and {cell!r}")
+    k = int(math.ceil(radius / cell - 0.5 - 1e-12))
+    if k <= 0 or not occupied.any():
+        return np.zeros_like(occupied)
+    if k > 50:
+        raise VinescoutError(f"body_clearance: radius {radius} m is {k} cells of {cell} m; at most 50 cells")
+    from scipy import ndimage  # here: most users of the grid never grow anything
+
+    off = np.maximum(np.abs(np.arange(-k, k + 1)) - 0.5, 0.0) * cell
+    footprint = np.hypot(off[:, None], off[None, :]) < radius
+    return ndimage.binary_dilation(occupied, structure=footprint) & ~occupied
 
 
 def polyline_cells(grid: GridSpec, xy: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ from shapely.geometry import LineString, box
 
 from vinescout.errors import VinescoutError
 from vinescout.geometry import lookahead_yaw
-from vinescout.grid import L_CELL, CellClass, GridSpec, polyline_cells, safety_ring
+from vinescout.grid import L_CELL, CellClass, GridSpec, body_clearance, polyline_cells, safety_ring
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import CostScheme, cell_costs
 from vinescout.world.model import DRONE_RADIUS, World
@@ -568,18 +568,21 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
 
 
 def flight_occupancy(world: World, grid: GridSpec, waypoints_xy: np.ndarray, *, known_barrels: bool) -> np.ndarray:
-    """Cells a coverage flight may not enter: rows, posts and outside the field, and with
-    ``known_barrels`` the barrels grown by the drone's half-width (as the layout was
-    checked, so a flight planned on it clears them), the waypoints' own cells kept free."""
-    occupied = rasterize(world, grid, include_barrels=known_barrels)
+    """Cells a coverage flight may not enter: rows, posts and outside the field, with the
+    cells beside them where the drone's body would touch them (``grid.body_clearance``: a
+    turn squeezed between a row end and a hole in the field must keep the body, not only
+    its centre, inside), and with ``known_barrels`` the barrels grown by the drone's
+    half-width (as the layout was checked, so a flight planned on it clears them). The
+    waypoints' own cells are kept free."""
+    static = rasterize(world, grid, include_barrels=known_barrels)
+    grown = body_clearance(static, DRONE_RADIUS, grid.cell)
     if known_barrels and world.barrels:
         fat = tuple(dataclasses.replace(b, radius=b.radius + DRONE_RADIUS) for b in world.barrels)
-        grown = rasterize(World(world.bounds, barrels=fat), grid, include_barrels=True)
-        wc = grid.to_cell(np.asarray(waypoints_xy, dtype=float).reshape(-1, 2))
-        ok = grid.contains(wc)
-        grown[wc[ok, 0], wc[ok, 1]] = False
-        occupied = occupied | grown
-    return occupied
+        grown |= rasterize(World(world.bounds, barrels=fat), grid, include_barrels=True)
+    wc = grid.to_cell(np.asarray(waypoints_xy, dtype=float).reshape(-1, 2))
+    ok = grid.contains(wc)
+    grown[wc[ok, 0], wc[ok, 1]] = False
+    return static | grown
 
 
 def _check_one_part(world: World, flown: list[Aisle]) -> None:
