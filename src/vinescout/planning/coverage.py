@@ -568,21 +568,39 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
 
 
 def flight_occupancy(world: World, grid: GridSpec, waypoints_xy: np.ndarray, *, known_barrels: bool) -> np.ndarray:
-    """Cells a coverage flight may not enter: rows, posts and outside the field, with the
-    cells beside them where the drone's body would touch them (``grid.body_clearance``: a
-    turn squeezed between a row end and a hole in the field must keep the body, not only
-    its centre, inside), and with ``known_barrels`` the barrels grown by the drone's
-    half-width (as the layout was checked, so a flight planned on it clears them). The
-    waypoints' own cells are kept free."""
-    static = rasterize(world, grid, include_barrels=known_barrels)
-    grown = body_clearance(static, DRONE_RADIUS, grid.cell)
+    """Cells a coverage flight may not enter: rows, posts and outside the field, the cells
+    whose centre lies within the drone's half-width of them (a turn squeezed between row
+    ends and a hole in the field must keep the body, not only its centre, inside), and
+    with ``known_barrels`` the barrels grown by the drone's half-width (as the layout was
+    checked, so a flight planned on it clears them). The waypoints' own cells are kept free.
+
+    The half-width is measured to the true shapes, not to their cells: the raster already
+    closes every cell a shape touches, and growing it by whole cells would close passages
+    the layout keeps open (``grid.body_clearance`` only picks the cells to measure).
+    """
+    occupied = rasterize(world, grid, include_barrels=known_barrels)
+    grown = _within_body(world, grid, occupied)
     if known_barrels and world.barrels:
         fat = tuple(dataclasses.replace(b, radius=b.radius + DRONE_RADIUS) for b in world.barrels)
         grown |= rasterize(World(world.bounds, barrels=fat), grid, include_barrels=True)
     wc = grid.to_cell(np.asarray(waypoints_xy, dtype=float).reshape(-1, 2))
     ok = grid.contains(wc)
     grown[wc[ok, 0], wc[ok, 1]] = False
-    return static | grown
+    return occupied | grown
+
+
+def _within_body(world: World, grid: GridSpec, occupied: np.ndarray) -> np.ndarray:
+    """Free cells whose centre is closer than ``DRONE_RADIUS`` to a row, a post or the
+    field's edge. Only a cell beside an occupied one can be (``grid.body_clearance``)."""
+    near = body_clearance(occupied, DRONE_RADIUS, grid.cell)
+    out = np.zeros_like(occupied)
+    if not near.any():
+        return out
+    rc = np.argwhere(near)
+    walls = [*world.static_obstacles(), world.boundary.boundary]
+    close = shapely.distance(shapely.union_all(walls), shapely.points(grid.to_metric(rc))) < DRONE_RADIUS
+    out[rc[close, 0], rc[close, 1]] = True
+    return out
 
 
 def _check_one_part(world: World, flown: list[Aisle]) -> None:
