@@ -41,6 +41,7 @@ def write_flight(out: str | Path, scenario: Scenario, result: EpisodeResult, pro
     """``gif_speedup`` None: at least 4x real time, more for a long flight so that the
     animation keeps every sampled frame within ``gif_max_frames``."""
     from vinescout.io import write_output_set
+    from vinescout.viewer.page import PAGE_NAME
     from vinescout.viz.episode import plot_episode
 
     record = episode_record(scenario, result, provenance)
@@ -55,4 +56,6 @@ def write_flight(out: str | Path, scenario: Scenario, result: EpisodeResult, pro
         speedup = gif_speedup or max(4.0, result.flight_time_s * gif_fps / (gif_max_frames - 2))
         writers["episode.gif"] = lambda p: save_episode_gif(p, scenario.world, result, scenario.plan, fps=gif_fps,
                                                             speedup=speedup, max_frames=gif_max_frames)
-    return write_output_set(out, writers, optional=("episode.gif",))  # a flight without one drops the old one
+    # a flight without an animation drops the old one; a viewer page (``vinescout view``)
+    # shows the earlier flight, so it goes too and is made again for this one on demand
+    return write_output_set(out, writers, optional=("episode.gif", PAGE_NAME))
