@@ -231,8 +231,9 @@ def test_a_flight_without_an_animation_removes_the_previous_ones(tmp_path):
     assert runner.invoke(app, ["view", str(out)]).exit_code == 0 and (out / "index.html").is_file()
     res = runner.invoke(app, ["fly", "--env", "env1", "--battery-s", "3", "--seed", "3", "--no-gif", "--out", str(out)])
     assert res.exit_code == 0, res.output
-    # no seed-0 gif beside seed 3, and no viewer page of the seed-0 flight either
+    # no seed-0 gif beside seed 3, and no viewer page of the seed-0 flight either; both said
     assert sorted(p.name for p in out.iterdir()) == ["episode.json", "episode.png"]
+    assert f"removed {out / 'episode.gif'}, {out / 'index.html'} (of the earlier flight" in res.output
     assert json.loads((out / "episode.json").read_text())["episode"]["seed"] == 3
 
 

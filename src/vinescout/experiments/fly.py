@@ -9,6 +9,12 @@ from pathlib import Path
 from vinescout.mission.scenario import Scenario
 from vinescout.sim.episode import run_episode
 from vinescout.sim.types import EpisodeConfig, EpisodeResult
+from vinescout.viewer.page import PAGE_NAME
+
+OPTIONAL_MEMBERS = ("episode.gif", PAGE_NAME)
+"""Members of a flight's folder that a run may not write: a flight without an animation
+drops the old one, and the viewer page (``vinescout view``) shows the flight it was made
+for, so a new flight removes it (``view`` makes it again)."""
 
 
 def fly(scenario: Scenario, planner: str = "W", *, backend: str = "kinematic", seed: int = 0,
@@ -41,7 +47,6 @@ def write_flight(out: str | Path, scenario: Scenario, result: EpisodeResult, pro
     """``gif_speedup`` None: at least 4x real time, more for a long flight so that the
     animation keeps every sampled frame within ``gif_max_frames``."""
     from vinescout.io import write_output_set
-    from vinescout.viewer.page import PAGE_NAME
     from vinescout.viz.episode import plot_episode
 
     record = episode_record(scenario, result, provenance)
@@ -56,6 +61,4 @@ def write_flight(out: str | Path, scenario: Scenario, result: EpisodeResult, pro
         speedup = gif_speedup or max(4.0, result.flight_time_s * gif_fps / (gif_max_frames - 2))
         writers["episode.gif"] = lambda p: save_episode_gif(p, scenario.world, result, scenario.plan, fps=gif_fps,
                                                             speedup=speedup, max_frames=gif_max_frames)
-    # a flight without an animation drops the old one; a viewer page (``vinescout view``)
-    # shows the earlier flight, so it goes too and is made again for this one on demand
-    return write_output_set(out, writers, optional=("episode.gif", PAGE_NAME))
+    return write_output_set(out, writers, optional=OPTIONAL_MEMBERS)
