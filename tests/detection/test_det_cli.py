@@ -230,6 +230,23 @@ def _package_inputs(tmp_path, onnx_dir):
     return exp, rep
 
 
+@pytest.mark.parametrize("text, words", [
+    ("[" * 100000 + "]" * 100000, "nested too deeply"),
+    ('{"rows": [{"map50": NaN}]}', "NaN is not a JSON number"),
+    ("[1, 2]", "must be a JSON object"),
+])
+def test_package_inputs_are_read_bounded_and_strict(tmp_path, text, words):
+    from vinescout.detection.errors import OptionError
+    from vinescout.detection.package import read_json
+
+    (tmp_path / "r.json").write_text(text)
+    with pytest.raises(OptionError, match="r.json") as err:
+        read_json(tmp_path / "r.json", "the report")
+    assert words in str(err.value) and "the report" in str(err.value)
+    with pytest.raises(OptionError, match="the report not found"):
+        read_json(tmp_path / "absent.json", "the report")
+
+
 def test_package_records_the_training_data_and_the_false_alarms(tmp_path, onnx_dir, synth_dir):
     """The demo model's metadata says how its training images were made (generator seed and
     settings, read from the data set) and carries the false-alarm benchmark given to it."""

@@ -10,10 +10,10 @@ as far as their folders are still there (each start is identified by its sha256)
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 from typing import Any
 
+from vinescout import io
 from vinescout.detection.errors import OptionError
 
 MAX_LINEAGE = 32
@@ -21,13 +21,11 @@ MAX_LINEAGE = 32
 
 
 def read_json(path: Path, what: str) -> dict:
-    """A JSON object from ``path``, or an error naming the file and what it should be."""
-    try:
-        obj = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise OptionError(f"{what} not found: {path}") from None
-    except (ValueError, RecursionError) as exc:
-        raise OptionError(f"{path}: {what} is not valid JSON ({type(exc).__name__})") from None
+    """A JSON object from ``path`` (``vinescout.io.read_json``: bounded, strict numbers), or
+    an error naming the file and what it should be."""
+    if not Path(path).exists():
+        raise OptionError(f"{what} not found: {path}")
+    obj = io.read_json(path, error=lambda msg: OptionError(f"{msg} ({what})"))
     if not isinstance(obj, dict):
         raise OptionError(f"{path}: {what} must be a JSON object")
     return obj
