@@ -370,7 +370,7 @@ def fly(
     """Fly one closed-loop episode: the drone follows its coverage path, senses at 15 Hz
     and replans with PLANNER. Writes episode.json, episode.png and episode.gif to OUT."""
     from vinescout.experiments.fly import fly as fly_episode
-    from vinescout.experiments.fly import OPTIONAL_MEMBERS, write_flight
+    from vinescout.experiments.fly import stale_members, write_flight
     from vinescout.mission.scenario import ScenarioConfig, build_scenario
     from vinescout.provenance import provenance
     from vinescout.sim.backends.base import BACKENDS
@@ -389,7 +389,7 @@ def fly(
         scenario = build_scenario(ScenarioConfig(env=env if given is None else str(world), barrel_percent=pct,
                                                  seed=seed, passage_margin=passage_margin), world=given)
         result = fly_episode(scenario, planner, backend=backend, seed=seed, config=config)
-    stale = [out / n for n in OPTIONAL_MEMBERS if (out / n).is_file() and not (gif and n == "episode.gif")]
+    stale = stale_members(out, gif=gif)
     paths = write_flight(out, scenario, result, provenance(("numpy", "shapely", "numba"), inputs={"world": world}),
                          gif=gif)
     m = result.metrics()

@@ -223,6 +223,16 @@ def test_a_folder_in_the_place_of_a_later_file_leaves_the_whole_previous_set(tmp
     assert snapshot(out) == before and (out / blocked).is_dir()  # no file of the new set moved in
 
 
+def test_only_the_members_a_flight_replaces_or_drops_are_called_stale(tmp_path):
+    from vinescout.experiments.fly import stale_members
+
+    assert stale_members(tmp_path, gif=False) == []
+    (tmp_path / "episode.gif").write_bytes(b"old")
+    (tmp_path / "index.html").write_text("old")
+    assert stale_members(tmp_path, gif=True) == [tmp_path / "index.html"]  # the gif is written anew
+    assert stale_members(tmp_path, gif=False) == [tmp_path / "episode.gif", tmp_path / "index.html"]
+
+
 def test_a_flight_without_an_animation_removes_the_previous_ones(tmp_path):
     out = tmp_path / "fly"
     runner = CliRunner()

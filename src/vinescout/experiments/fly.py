@@ -17,6 +17,11 @@ drops the old one, and the viewer page (``vinescout view``) shows the flight it 
 for, so a new flight removes it (``view`` makes it again)."""
 
 
+def stale_members(out: str | Path, *, gif: bool) -> list[Path]:
+    """The files of an earlier flight in ``out`` that :func:`write_flight` will remove."""
+    return [Path(out) / n for n in OPTIONAL_MEMBERS if (Path(out) / n).is_file() and not (gif and n == "episode.gif")]
+
+
 def fly(scenario: Scenario, planner: str = "W", *, backend: str = "kinematic", seed: int = 0,
         config: EpisodeConfig = EpisodeConfig(), progress=None) -> EpisodeResult:
     return run_episode(scenario.world, scenario.plan, planner, backend=backend, seed=seed, config=config,
