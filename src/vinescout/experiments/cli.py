@@ -27,10 +27,11 @@ def _out(help: str = "Output folder (created if missing; other files in it are l
 def waypoints(
     envs: str = typer.Option("1,2,3", "--envs", help="Environments: 1, 2, 3 (presets env1-env3)."),
     densities: str = typer.Option("0,1,2,5,10", "--densities", help="Barrel area percentages."),
-    planners: str = typer.Option("B,R,W,S,reactive,WM,WMO,known,oracle", "--planners",
+    planners: str = typer.Option("B,R,W,S,reactive,WM,WMO,known,oracle,oracle-flown", "--planners",
                                  help="Planners by name; 'known' is the reference flight made with the barrels "
                                       "known, 'oracle' the most waypoints any route in the battery visits "
-                                      "(computed, not flown)."),
+                                      "(computed, not flown), 'oracle-flown' that route flown with the barrels "
+                                      "known (the most this drone reaches)."),
     seeds: int = typer.Option(5, "--seeds", help="Seeds per cell: 0 .. N-1 (the paper ran one layout)."),
     backend: str = typer.Option("kinematic", "--backend", help="kinematic or mujoco."),
     battery_s: float = typer.Option(360.0, "--battery-s", callback=finite_option,

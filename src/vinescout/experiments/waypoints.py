@@ -43,10 +43,16 @@ ORACLE = "oracle"
 """Not flown: the most waypoints any drone could reach in the battery, in any order, with
 every barrel known, turning on the spot at cruise speed (``planning.orienteering``). It
 separates what the layout allows from what a planner and the flight make of it."""
+ORACLE_FLOWN = "oracle-flown"
+"""The oracle's route flown: the waypoints in the order the ``ORACLE`` visits them (those it
+leaves out after), routed with every barrel known and followed blind through the same
+dynamics as every planner (acceleration, yaw rate, the corner and heading speed rules).
+The most this drone reaches in the battery: a planner that discovers the barrels in
+flight cannot do better, whatever its order."""
 ORACLE_TIME_LIMIT_S = 5.0
 """OR-Tools' search time per oracle route (guided local search spends all of it)."""
-PSEUDO_PLANNERS: tuple[str, ...] = (KNOWN, ORACLE)
-DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM", "WMO", KNOWN, ORACLE)
+PSEUDO_PLANNERS: tuple[str, ...] = (KNOWN, ORACLE, ORACLE_FLOWN)
+DEFAULT_PLANNERS: tuple[str, ...] = ("B", "R", "W", "S", "reactive", "WM", "WMO", KNOWN, ORACLE, ORACLE_FLOWN)
 
 COLUMNS: tuple[str, ...] = (
     "env", "density_pct", "planner", "seed", "backend", "barrels", "waypoints_total", "waypoints_reached",
@@ -186,6 +192,19 @@ def oracle_visits(env: int, density_pct: float, seed: int, episode: EpisodeConfi
     return most_visits(d, budget, 0, time_limit_s=time_limit_s), len(d)
 
 
+def oracle_plan(env: int, density_pct: float, seed: int, episode: EpisodeConfig,
+                passage_margin: float | None = None):
+    """The ``ORACLE_FLOWN`` plan: the layout's waypoints in the oracle's order (the ones it
+    leaves out after, in the plan's order), routed with the barrels known."""
+    from vinescout.planning.coverage import reorder_plan
+
+    visits, n = oracle_visits(env, density_pct, seed, episode, passage_margin)
+    first = set(visits.order)
+    order = np.array([*visits.order, *(i for i in range(n) if i not in first)], dtype=np.int64)
+    return reorder_plan(_scenario(env, density_pct, seed, passage_margin).world,
+                        known_plan(env, density_pct, seed, passage_margin), order, known_barrels=True)
+
+
 def _oracle_metrics(task: dict, episode: EpisodeConfig) -> dict:
     """A results row's fields for the ``ORACLE`` (as if flown at cruise speed)."""
     visits, n = oracle_visits(task["env"], task["density_pct"], task["seed"], episode, _margin(task))
@@ -216,10 +235,12 @@ def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
         if task["planner"] == ORACLE:
             row.update(_oracle_metrics(task, episode))
         else:
-            if task["planner"] == KNOWN:
+            if task["planner"] in (KNOWN, ORACLE_FLOWN):
                 from vinescout.sim.planners.blind import BlindPlanner
 
-                plan, planner = known_plan(task["env"], task["density_pct"], task["seed"], pm), BlindPlanner(None)
+                plan = (known_plan(task["env"], task["density_pct"], task["seed"], pm) if task["planner"] == KNOWN
+                        else oracle_plan(task["env"], task["density_pct"], task["seed"], episode, pm))
+                planner = BlindPlanner(None)
             else:
                 plan, planner = sc.plan, task["planner"]
             res = run_episode(sc.world, plan, planner, backend=task["backend"], seed=task["seed"], config=episode)
@@ -387,7 +408,11 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
                 "same battery." if KNOWN in spec.planners else "")
              + (f" `{ORACLE}` is not flown: the most waypoints a route within the battery at cruise speed "
                 "visits in any order, every barrel known and turns taken on the spot (OR-Tools on the grid's "
-                "shortest paths): what the layout allows any drone." if ORACLE in spec.planners else ""), ""]
+                "shortest paths): what the layout allows any drone." if ORACLE in spec.planners else "")
+             + (f" `{ORACLE_FLOWN}` is that route flown blind with the barrels known, through the same dynamics "
+                "as every planner (acceleration, yaw rate, corner and heading speeds): the most this drone "
+                "reaches in the battery, whatever a planner's order." if ORACLE_FLOWN in spec.planners else ""),
+             ""]
     head = ["area occupied [%]"] + [f"Env {e} {p}" for e in spec.envs for p in spec.planners]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for d in spec.densities:

@@ -24,11 +24,10 @@ dense path by ``MAX_PATH_POINTS``.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import numbers
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import shapely
@@ -536,10 +535,7 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
         notes.append(f"{int((~keep).sum())} waypoint(s) fell on static obstacles and were dropped")
         waypoints_xy, cells = waypoints_xy[keep], cells[keep]
 
-    dense, index = _route_through(costs, grid, waypoints_xy, cells)
-    yaw = lookahead_yaw(dense, spec.yaw_lookahead)
-    z = np.full(len(dense), spec.altitude)
-    path = np.column_stack([dense, z, yaw])
+    path, index = _path(costs, grid, waypoints_xy, cells, spec)
     waypoints = path[index]
 
     once, both = _seen(blk, flown)
@@ -567,6 +563,28 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
     return plan
 
 
+def _path(costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray,
+          spec: CoverageSpec) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 4) x, y, z, yaw path through the waypoints in order, and their indices in it."""
+    dense, index = _route_through(costs, grid, xy, cells)
+    yaw = lookahead_yaw(dense, spec.yaw_lookahead)
+    return np.column_stack([dense, np.full(len(dense), spec.altitude), yaw]), index
+
+
+def reorder_plan(world: World, plan: CoveragePlan, order: np.ndarray, *, known_barrels: bool) -> CoveragePlan:
+    """``plan`` with its waypoints visited in ``order`` (a permutation of their indices):
+    the path routed through them as ``plan_coverage`` routes it, on the same grid."""
+    order = np.asarray(order, dtype=np.int64)
+    n = len(plan.waypoints)
+    if order.shape != (n,) or not np.array_equal(np.sort(order), np.arange(n)):
+        raise CoverageError(f"order must be a permutation of the plan's {n} waypoint indices")
+    grid = world_grid(world)
+    xy = plan.waypoints[order, :2]
+    costs = _costs(flight_occupancy(world, grid, plan.waypoints[:, :2], known_barrels=known_barrels), plan.spec)
+    path, index = _path(costs, grid, xy, grid.to_cell(xy), plan.spec)
+    return replace(plan, waypoints=path[index], path=path, waypoint_index=index)
+
+
 def flight_occupancy(world: World, grid: GridSpec, waypoints_xy: np.ndarray, *, known_barrels: bool) -> np.ndarray:
     """Cells a coverage flight may not enter: rows, posts and outside the field, the cells
     whose centre lies within the drone's half-width of them (a turn squeezed between row
@@ -581,7 +599,7 @@ def flight_occupancy(world: World, grid: GridSpec, waypoints_xy: np.ndarray, *, 
     occupied = rasterize(world, grid, include_barrels=known_barrels)
     grown = _within_body(world, grid, occupied)
     if known_barrels and world.barrels:
-        fat = tuple(dataclasses.replace(b, radius=b.radius + DRONE_RADIUS) for b in world.barrels)
+        fat = tuple(replace(b, radius=b.radius + DRONE_RADIUS) for b in world.barrels)
         grown |= rasterize(World(world.bounds, barrels=fat), grid, include_barrels=True)
     wc = grid.to_cell(np.asarray(waypoints_xy, dtype=float).reshape(-1, 2))
     ok = grid.contains(wc)

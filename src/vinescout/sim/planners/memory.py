@@ -24,6 +24,13 @@ the detour flip sides. The paper names the remedies and leaves them open; WM add
 * skip: still stuck after the base station's tries (the waypoint lies inside an
   unexpected obstacle, or behind one with no way round) -> aim at the next waypoint
   instead of ending the flight; the skipped one stays missed and the replan says so.
+
+Two options trade the paper's rules for time, off by default (WM's Table 5 and mission
+numbers are made with them off; WMO turns them on): ``hold_to_base_s``, a drone the
+local A* leaves without a route for that long asks the base station at once instead of
+waiting out the stuck rule and its random recoveries (the global map holds everything
+the local one does, and more); ``base_scheme``, the base station's cell costs
+(``BASE_STATION_COSTS``: distance first; by default the local map's, W).
 """
 
 from __future__ import annotations
@@ -36,13 +43,21 @@ import numpy as np
 from vinescout.geometry import arc_lengths, body_to_world, lookahead_yaw, world_to_body
 from vinescout.grid import CellClass, GridSpec, polyline_mask, safety_ring
 from vinescout.planning.astar import astar
-from vinescout.planning.costs import cell_costs
+from vinescout.planning.costs import CostScheme, cell_costs
 from vinescout.sensing.localmap import LocalMap, build_local_map, local_map_from_frame
 from vinescout.sensing.tof import RayScene, ToFSensor
 from vinescout.sim.planners.base import MissionInfo, Observation, PlanResult, PlanStatus, register_planner
 from vinescout.sim.planners.local_astar import LocalAStarPlanner
 from vinescout.sim.types import WAYPOINTS_AHEAD
 from vinescout.world.raster import rasterize
+
+BASE_STATION_COSTS = CostScheme(global_path=0.0, free=0.0, unknown=0.3, safety=3.0)
+"""Cell costs of the base station's A* on the world grid, on top of each step's length.
+There, unlike in the 4x4 m local map, unseen space is mostly an aisle between rows the
+static map holds, open unless a barrel stands in it: a route pays 30 % more per metre
+through it than through space seen free, not about 2x as with W's costs, which sent the drone on
+~80 m ways round through aisles flown before (Env 3 at 10 %). Next to an obstacle a
+metre costs 4x, so routes keep off barrels where the aisle allows."""
 
 
 class WorldMemory:
@@ -150,8 +165,11 @@ class MemoryPlanner(LocalAStarPlanner):
 
     def __init__(self, *, stuck_after_s: float = 6.0, recoveries: int = 2, step_m: float = 0.8,
                  global_replans: int = 6, hit_range: float = 1.5, subgoal_m: float = 3.0,
+                 base_scheme: CostScheme | None = None, hold_to_base_s: float | None = None,
                  **kwargs) -> None:
         super().__init__(**kwargs)
+        self.base_scheme = self.scheme if base_scheme is None else base_scheme
+        self.hold_to_base_s = hold_to_base_s
         self.stuck_after_s = stuck_after_s
         self.recoveries = recoveries
         self.step_m = step_m
@@ -180,6 +198,7 @@ class MemoryPlanner(LocalAStarPlanner):
         self.base_route: np.ndarray | None = None
         self.base_along = np.zeros(0)
         self.skip_to = 0  # the first waypoint not given up on (the events say which were)
+        self.hold_since: float | None = None
         return super().reset(mission, rng)
 
     # -- progress and stuck ---------------------------------------------------------------
@@ -351,10 +370,10 @@ class MemoryPlanner(LocalAStarPlanner):
         classes[mem.free_mask() | mem.flown] = CellClass.FREE
         classes[safety_ring(obstacle, self.map_spec.safety_cells)] = CellClass.SAFETY
         classes[obstacle] = CellClass.OBSTACLE
-        costs = cell_costs(classes, "W", self.scheme).copy()
+        costs = cell_costs(classes, "W", self.base_scheme).copy()
         for c in ends:
             if not np.isfinite(costs[c]):
-                costs[c] = self.scheme.safety
+                costs[c] = self.base_scheme.safety
         return costs
 
     # -- the loop's entry point -------------------------------------------------------------
@@ -385,10 +404,21 @@ class MemoryPlanner(LocalAStarPlanner):
             return self._recovery_step(obs, lm) if obs.route_done else PlanResult(PlanStatus.KEEP, local_map=lm)
         if self._stuck(obs):
             self.best_t = obs.t  # give the remedy its own time
+            self.hold_since = None
             if self.tries < self.recoveries:
                 self.tries += 1
                 return self._recover(obs, lm)
             if self.global_tries < self.global_replans:
                 return self._global_replan(obs, lm)
             return self._skip(obs, lm, episode_next)
-        return self._navigate(obs, lm)
+        res = self._navigate(obs, lm)
+        if res.status is not PlanStatus.NO_PLAN:
+            self.hold_since = None
+            return res
+        if self.hold_since is None:
+            self.hold_since = obs.t
+        if (self.hold_to_base_s is not None and obs.t - self.hold_since >= self.hold_to_base_s
+                and self.global_tries < self.global_replans):
+            self.hold_since = None
+            return self._global_replan(obs, lm)
+        return res

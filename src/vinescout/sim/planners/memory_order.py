@@ -18,6 +18,12 @@ WM flies a base-station route; otherwise it replans as WM does. Env 3 at 10 %, 2
 layouts (docs/results/table5_env3_10pct_20seeds.md): 70 % of the waypoints against WM's
 67 %, more than WM on 4 layouts (by 3-25), fewer on 1 (by 2).
 
+It also turns on WM's two time-saving options (``ORDERING_DEFAULTS``): the base station
+is asked after 0.5 s without a local route, and plans on distance-first costs. And when
+its order is done with waypoints passed by (a leg reached one past them), it goes back
+for those as an order of their own (``sweeps`` times at most) instead of hovering out the
+battery. On Env 3 at 10 %, seeds 0-9, the two options took WMO from 73 % to 78 %.
+
 Scoring: a waypoint counts whenever the drone comes within the reach radius
 (``targets_waypoints = False``), because the order is the planner's own; the plan's
 order means nothing to it. Everything else is WM's.
@@ -34,9 +40,11 @@ from vinescout.planning.astar import astar
 from vinescout.planning.orienteering import grid_distances
 from vinescout.planning.tour import solve_tour
 from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus, register_planner
-from vinescout.sim.planners.memory import MemoryPlanner
+from vinescout.sim.planners.memory import BASE_STATION_COSTS, MemoryPlanner
 from vinescout.sim.types import WAYPOINTS_AHEAD
 
+ORDERING_DEFAULTS = {"hold_to_base_s": 0.5, "base_scheme": BASE_STATION_COSTS}
+"""WM's options WMO sets (see ``sim.planners.memory``); a keyword given to WMO wins."""
 UNREACHABLE_M = 1e6
 """Stand-in length (m) for a pair no known path joins: visited last, not refused."""
 
@@ -52,8 +60,10 @@ class OrderingMemoryPlanner(MemoryPlanner):
     name = "WMO"
     targets_waypoints = False
 
-    def __init__(self, *, reorder_gain_m: float = 20.0, order_time_limit_s: float = 10.0, **kwargs) -> None:
-        super().__init__(**kwargs)
+    def __init__(self, *, reorder_gain_m: float = 20.0, order_time_limit_s: float = 10.0, sweeps: int = 2,
+                 **kwargs) -> None:
+        super().__init__(**{**ORDERING_DEFAULTS, **kwargs})
+        self.sweeps = sweeps
         self.reorder_gain_m = reorder_gain_m
         self.order_time_limit_s = order_time_limit_s
 
@@ -62,6 +72,7 @@ class OrderingMemoryPlanner(MemoryPlanner):
         self.order = np.arange(len(mission.waypoints))  # position in the flown order -> plan index
         self.cursor = 0  # position of the waypoint aimed at
         self.reorders = 0
+        self.sweeps_done = 0
         return super().reset(mission, rng)
 
     # -- the flown order -------------------------------------------------------------------
@@ -86,7 +97,15 @@ class OrderingMemoryPlanner(MemoryPlanner):
     def update(self, obs: Observation) -> PlanResult:
         obs = self._in_order(obs)
         if obs.next_waypoint >= len(self.order):
-            return KEEP  # every waypoint of the order passed; the episode ends on its own rules
+            # every waypoint of the order passed: go back for the ones passed by, as an
+            # order of their own, up to ``sweeps`` times; then hover (the episode ends on
+            # its own rules)
+            if self.sweeps_done < self.sweeps and not obs.reached.all():
+                self.sweeps_done += 1
+                res = self._reorder(obs, sweep=True)
+                if res is not None:
+                    return res
+            return KEEP
         return super().update(obs)
 
     def _skip(self, obs: Observation, lm, episode_next: int) -> PlanResult:
@@ -105,12 +124,13 @@ class OrderingMemoryPlanner(MemoryPlanner):
             return res
         return super()._global_replan(obs, lm)
 
-    def _reorder(self, obs: Observation) -> PlanResult | None:
+    def _reorder(self, obs: Observation, *, sweep: bool = False) -> PlanResult | None:
         """Order the waypoints left as an open tour from the drone and plan through them;
-        None when nothing is left to order (WM's own replan then)."""
+        None when nothing is left to order, or (unless ``sweep``: the order is done and
+        these were passed by) the new order is not clearly shorter (WM's own replan then)."""
         reached = obs.reached  # in the flown order (``update`` made ``obs`` so)
         left = np.flatnonzero(~reached)  # positions in the flown order, missed ones included
-        if len(left) < 2:
+        if len(left) < (1 if sweep else 2):
             return None
         mem = self.memory
         wps = self.plan_mission.waypoints[self.order[left], :2]
@@ -125,9 +145,12 @@ class OrderingMemoryPlanner(MemoryPlanner):
         m[n, 1:n] = UNREACHABLE_M * 10  # ... and left only back to the start
         # greedy descent: the same map always gives the same order (guided local search
         # would give what fits in its time, and the episode would depend on the load)
-        tour = solve_tour(m, depot=0, time_limit_s=self.order_time_limit_s, metaheuristic="GREEDY_DESCENT")
-        seq = [k - 1 for k in tour if 0 < k < n]  # indices into ``left``
-        if _length(d, seq) > _length(d, range(len(left))) - self.reorder_gain_m:
+        if len(left) == 1:
+            seq = [0]
+        else:
+            tour = solve_tour(m, depot=0, time_limit_s=self.order_time_limit_s, metaheuristic="GREEDY_DESCENT")
+            seq = [k - 1 for k in tour if 0 < k < n]  # indices into ``left``
+        if not sweep and _length(d, seq) > _length(d, range(len(left))) - self.reorder_gain_m:
             return None  # not clearly shorter than the order flown: WM's own replan
         k0 = len(reached) - len(left)  # the reached ones keep the front of the order
         new_order = np.concatenate([self.order[np.flatnonzero(reached)], self.order[left[seq]]])
