@@ -278,3 +278,23 @@ def test_plans_compare_by_identity_and_options_are_keywords() -> None:
         plan_coverage(world, CoverageSpec(), (0.0, 0.0))  # type: ignore[misc]
     with pytest.raises(TypeError):
         vineyard_aisles(world, 1.0, 0.3)  # type: ignore[misc]
+
+
+def test_reorder_plan_routes_the_same_waypoints_in_the_order_given():
+    """The plan's own order gives back its path exactly; the reverse order visits the same
+    waypoints backwards on a path as long (the same legs, flown the other way); anything
+    but a permutation of the indices is refused."""
+    from vinescout.planning.coverage import CoverageError, reorder_plan
+
+    world = generate_vineyard("env1")
+    plan = plan_coverage(world)
+    n = len(plan.waypoints)
+    same = reorder_plan(world, plan, np.arange(n), known_barrels=False)
+    assert np.array_equal(same.path, plan.path) and np.array_equal(same.waypoint_index, plan.waypoint_index)
+    back = reorder_plan(world, plan, np.arange(n)[::-1], known_barrels=False)
+    assert np.allclose(back.waypoints[:, :2], plan.waypoints[::-1, :2])
+    assert np.allclose(back.path[back.waypoint_index, :2], back.waypoints[:, :2])
+    assert back.length == pytest.approx(plan.length, rel=0.02)
+    for bad in (np.arange(n - 1), np.r_[0, np.arange(n - 1)], np.arange(1, n + 1)):
+        with pytest.raises(CoverageError, match="permutation"):
+            reorder_plan(world, plan, bad, known_barrels=False)

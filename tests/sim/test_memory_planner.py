@@ -262,3 +262,52 @@ def test_wmo_hands_over_the_reached_first_then_the_shortest_order_left():
     q.cursor = 5
     q._global_replan(obs, None)
     assert q.order.tolist() == list(range(8)) and q.reorders == 0
+
+
+def test_wm_keeps_the_papers_rules_and_wmo_turns_on_the_time_savers():
+    """WM's base station plans on its local costs (W) and waits out the stuck rule; WMO asks
+    the base station after 0.5 s without a route, on distance-first costs; a keyword wins."""
+    from vinescout.planning.costs import METRIC_W
+    from vinescout.sim.planners.memory import BASE_STATION_COSTS
+
+    wm, wmo = make_planner("WM"), make_planner("WMO")
+    assert (wm.hold_to_base_s, wm.base_scheme) == (None, METRIC_W)
+    assert (wmo.hold_to_base_s, wmo.base_scheme) == (0.5, BASE_STATION_COSTS)
+    assert make_planner("WMO", hold_to_base_s=None).hold_to_base_s is None
+    world = aisle_world()
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    for p, free, unknown in ((wm, 25.0, 50.0), (wmo, 0.0, 0.3)):
+        p.reset(_mission(world, plan), np.random.default_rng(0))
+        seen = p.memory.grid.to_cell(np.array([2.0, 1.4]))
+        p.memory.seen[seen[0], seen[1]] = True
+        p.memory.logodds[seen[0], seen[1]] = -1.0
+        costs = p._global_costs(p.static.copy(), ())
+        away = p.memory.grid.to_cell(np.array([9.0, 1.4]))
+        assert (costs[seen[0], seen[1]], costs[away[0], away[1]]) == (free, unknown)
+
+
+def test_a_held_drone_asks_the_base_station_before_any_random_recovery():
+    """The closed aisle of the test above: with ``hold_to_base_s`` the first remedy is the
+    base station's route, asked half a second into a hold without a local route, where WM
+    waits 6 s and turns at random twice first."""
+    world = aisle_world(barrels=((6.0, 0.85), (6.0, 1.95)))
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    r = run_episode(world, plan, make_planner("WM", hold_to_base_s=0.5), seed=0)
+    replans = [e for e in r.events if e.kind == "replan" and e.info.get("route") in ("recovery_turn", "global_replan")]
+    assert replans and replans[0].info["route"] == "global_replan"
+    held = [e.t for e in r.events if e.kind == "no_plan"]
+    assert any(replans[0].t - 0.7 <= t <= replans[0].t - 0.4 for t in held)
+    assert not r.collided
+
+
+def test_wmo_goes_back_for_waypoints_its_route_passed_by():
+    """Env 2 at 10 %, seed 3: ways round reach waypoints past some the drone could not get
+    to yet, which the order then counts as passed by. At the order's end WMO goes back for
+    them as an order of their own and reaches all 28, where hovering out the battery left 26."""
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+
+    sc = build_scenario(ScenarioConfig("env2", 10.0, 3))
+    with_sweep = run_episode(sc.world, sc.plan, "WMO", seed=3)
+    without = run_episode(sc.world, sc.plan, make_planner("WMO", sweeps=0), seed=3)
+    assert (with_sweep.waypoints_reached, without.waypoints_reached) == (28, 26)
+    assert not with_sweep.collided

@@ -4,7 +4,7 @@ and the same rows from a Dask cluster as from local execution."""
 from __future__ import annotations
 
 import csv
-
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -230,6 +230,37 @@ def test_the_oracle_row_is_the_best_route_any_order_within_the_battery(tmp_path)
     assert 1 < int(o["waypoints_reached"]) < 8 and o["end_reason"] == "battery"
     assert float(o["distance_m"]) <= 8.0 and float(o["flight_time_s"]) == pytest.approx(2 * float(o["distance_m"]), abs=0.002)
     assert 1 <= int(o["waypoints_reached_exploring"]) < int(o["waypoints_reached"])
+
+
+def test_the_flown_oracle_flies_the_oracles_order_blind_and_reaches_no_more(tmp_path):
+    """`oracle-flown` flies the oracle's route (its order first, every barrel known) through
+    the same dynamics: no collision, never more waypoints than the oracle; all 8 of Env 1
+    at 10 % in the battery, a few in 8 m of it."""
+    from vinescout.experiments.waypoints import ORACLE, ORACLE_FLOWN, _scenario, oracle_plan, oracle_visits
+    from vinescout.sim.types import EpisodeConfig
+
+    ep = EpisodeConfig()
+    visits, n = oracle_visits(1, 10.0, 0, ep)
+    plan = oracle_plan(1, 10.0, 0, ep)
+    wps = _scenario(1, 10.0, 0).plan.waypoints[:, :2]
+    assert np.allclose(plan.waypoints[: visits.count, :2], wps[list(visits.order)])
+    assert sorted(map(tuple, plan.waypoints[:, :2].round(6))) == sorted(map(tuple, wps.round(6)))
+    short = EpisodeConfig(battery_s=16.0, exploring_s=8.0, cruise_speed=0.5)  # 8 m at 0.5 m/s
+    for episode, sub in ((ep, "full"), (short, "short")):
+        spec = _small(densities=(10.0,), planners=(ORACLE, ORACLE_FLOWN), episode=episode)
+        rep = run_sweep(spec, tmp_path / sub, workers=1, progress=False)
+        by = {r["planner"]: r for r in rep.rows}
+        f, o = by[ORACLE_FLOWN], by[ORACLE]
+        assert f["collided"] == "false" and not f["error"]
+        assert 1 < int(f["waypoints_reached"]) <= int(o["waypoints_reached"])
+        assert (f["waypoints_reached"] == "8") == (sub == "full")
+        if sub == "full":  # the row is that plan's flight, blind
+            from vinescout.sim.episode import run_episode
+            from vinescout.sim.planners.blind import BlindPlanner
+
+            flown = run_episode(_scenario(1, 10.0, 0).world, plan, BlindPlanner(None), seed=0, config=ep)
+            assert float(f["distance_m"]) == pytest.approx(flown.metrics()["distance_m"], abs=1e-3)
+    assert "`oracle-flown`" in table_markdown(rep.rows, spec)
 
 
 def test_the_cli_default_planners_are_the_library_defaults():

@@ -31,7 +31,7 @@ def waypoints(
                                  help="Planners by name; 'known' is the reference flight made with the barrels "
                                       "known, 'oracle' the most waypoints any route in the battery visits "
                                       "(computed, not flown), 'oracle-flown' that route flown with the barrels "
-                                      "known (the most this drone reaches)."),
+                                      "known (what this drone reaches knowing them)."),
     seeds: int = typer.Option(5, "--seeds", help="Seeds per cell: 0 .. N-1 (the paper ran one layout)."),
     backend: str = typer.Option("kinematic", "--backend", help="kinematic or mujoco."),
     battery_s: float = typer.Option(360.0, "--battery-s", callback=finite_option,

@@ -47,8 +47,10 @@ ORACLE_FLOWN = "oracle-flown"
 """The oracle's route flown: the waypoints in the order the ``ORACLE`` visits them (those it
 leaves out after), routed with every barrel known and followed blind through the same
 dynamics as every planner (acceleration, yaw rate, the corner and heading speed rules).
-The most this drone reaches in the battery: a planner that discovers the barrels in
-flight cannot do better, whatever its order."""
+What this drone reaches with every barrel known, on the route that is best when turns
+cost nothing: a planner that finds the barrels in flight would need a better route than
+that, flown as fast, to do better (the order ignores turns, so it is not a proof: the
+plan's own order, ``KNOWN``, beats it on some layouts)."""
 ORACLE_TIME_LIMIT_S = 5.0
 """OR-Tools' search time per oracle route (guided local search spends all of it)."""
 PSEUDO_PLANNERS: tuple[str, ...] = (KNOWN, ORACLE, ORACLE_FLOWN)
@@ -410,8 +412,8 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
                 "visits in any order, every barrel known and turns taken on the spot (OR-Tools on the grid's "
                 "shortest paths): what the layout allows any drone." if ORACLE in spec.planners else "")
              + (f" `{ORACLE_FLOWN}` is that route flown blind with the barrels known, through the same dynamics "
-                "as every planner (acceleration, yaw rate, corner and heading speeds): the most this drone "
-                "reaches in the battery, whatever a planner's order." if ORACLE_FLOWN in spec.planners else ""),
+                "as every planner (acceleration, yaw rate, corner and heading speeds): what this drone reaches "
+                "knowing every barrel, on the route that is best when turns cost nothing." if ORACLE_FLOWN in spec.planners else ""),
              ""]
     head = ["area occupied [%]"] + [f"Env {e} {p}" for e in spec.envs for p in spec.planners]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

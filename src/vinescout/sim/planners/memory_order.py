@@ -14,15 +14,15 @@ cell; unseen space open). It takes that order only when it is at least
 ``reorder_gain_m`` (20 m) shorter on that map than the order it flies (unseen space may
 be closed, and a reorder through it was what lost time in the trials), plans the new
 coverage path through the waypoints in that order, and the drone flies the first leg as
-WM flies a base-station route; otherwise it replans as WM does. Env 3 at 10 %, 20
-layouts (docs/results/table5_env3_10pct_20seeds.md): 70 % of the waypoints against WM's
-67 %, more than WM on 4 layouts (by 3-25), fewer on 1 (by 2).
+WM flies a base-station route; otherwise it replans as WM does.
 
 It also turns on WM's two time-saving options (``ORDERING_DEFAULTS``): the base station
 is asked after 0.5 s without a local route, and plans on distance-first costs. And when
 its order is done with waypoints passed by (a leg reached one past them), it goes back
 for those as an order of their own (``sweeps`` times at most) instead of hovering out the
-battery. On Env 3 at 10 %, seeds 0-9, the two options took WMO from 73 % to 78 %.
+battery. On Env 3 at 10 %, seeds 0-9, the two options took WMO from 73 % to 78 %. Over
+20 layouts (docs/results/table5_env3_10pct_20seeds.md) WMO reaches 75 % of the waypoints
+against WM's 67 %, more than WM on 13 layouts (by 1-39), fewer on 1 (by 5).
 
 Scoring: a waypoint counts whenever the drone comes within the reach radius
 (``targets_waypoints = False``), because the order is the planner's own; the plan's
