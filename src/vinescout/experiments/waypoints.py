@@ -413,7 +413,8 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
                 "shortest paths): what the layout allows any drone." if ORACLE in spec.planners else "")
              + (f" `{ORACLE_FLOWN}` is that route flown blind with the barrels known, through the same dynamics "
                 "as every planner (acceleration, yaw rate, corner and heading speeds): what this drone reaches "
-                "knowing every barrel, on the route that is best when turns cost nothing." if ORACLE_FLOWN in spec.planners else ""),
+                "knowing every barrel, on the route that is best when turns cost nothing."
+                if ORACLE_FLOWN in spec.planners else ""),
              ""]
     head = ["area occupied [%]"] + [f"Env {e} {p}" for e in spec.envs for p in spec.planners]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

@@ -8,7 +8,7 @@ does not load it.
 
 from vinescout.planning.astar import AStarResult, astar
 from vinescout.planning.costs import METRIC_W, CostScheme, Metric, cell_costs
-from vinescout.planning.coverage import CoveragePlan, CoverageSpec, plan_coverage
+from vinescout.planning.coverage import CoveragePlan, CoverageSpec, plan_coverage, reorder_plan
 from vinescout.planning.local import LocalPlan, path_blocked, replan
 from vinescout.planning.orienteering import grid_distances, most_visits
 from vinescout.planning.tour import FleetSolution, held_karp, solve_fleet, solve_tour, tour_length
@@ -20,7 +20,7 @@ from vinescout.planning.tractor import (
 __all__ = [
     "AStarResult", "astar",
     "METRIC_W", "CostScheme", "Metric", "cell_costs",
-    "CoveragePlan", "CoverageSpec", "plan_coverage",
+    "CoveragePlan", "CoverageSpec", "plan_coverage", "reorder_plan",
     "LocalPlan", "path_blocked", "replan",
     "grid_distances", "most_visits",
     "FleetSolution", "held_karp", "solve_fleet", "solve_tour", "tour_length",

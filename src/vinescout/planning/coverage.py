@@ -573,7 +573,8 @@ def _path(costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray,
 
 def reorder_plan(world: World, plan: CoveragePlan, order: np.ndarray, *, known_barrels: bool) -> CoveragePlan:
     """``plan`` with its waypoints visited in ``order`` (a permutation of their indices):
-    the path routed through them as ``plan_coverage`` routes it, on the same grid."""
+    the path routed through them as ``plan_coverage`` routes it, on the same grid. The
+    rest (aisles, rows seen, notes) is ``plan``'s: the same waypoints see the same rows."""
     order = np.asarray(order, dtype=np.int64)
     n = len(plan.waypoints)
     if order.shape != (n,) or not np.array_equal(np.sort(order), np.arange(n)):
