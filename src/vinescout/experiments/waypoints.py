@@ -411,9 +411,9 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
              + (f" `{ORACLE}` is not flown: the most waypoints a route within the battery at cruise speed "
                 "visits in any order, every barrel known and turns taken on the spot (OR-Tools on the grid's "
                 "shortest paths): what the layout allows any drone." if ORACLE in spec.planners else "")
-             + (f" `{ORACLE_FLOWN}` is that route flown blind with the barrels known, through the same dynamics "
-                "as every planner (acceleration, yaw rate, corner and heading speeds): what this drone reaches "
-                "knowing every barrel, on the route that is best when turns cost nothing."
+             + (f" `{ORACLE_FLOWN}` is the oracle's route flown blind with the barrels known, through the same "
+                "dynamics as every planner (acceleration, yaw rate, corner and heading speeds): what this drone "
+                "reaches knowing every barrel, on the route that is best when turns cost nothing."
                 if ORACLE_FLOWN in spec.planners else ""),
              ""]
     head = ["area occupied [%]"] + [f"Env {e} {p}" for e in spec.envs for p in spec.planners]
