@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from vinescout.cli import app
 from vinescout.geometry import arc_lengths
-from vinescout.world.geojson import write_geojson
+from vinescout.world.geojson import GeoJSONError, write_geojson
 from vinescout.world.vineyard import generate_vineyard
 
 runner = CliRunner()
@@ -195,3 +195,29 @@ def test_reproduce_tractor_bad_input_exits_2(tmp_path, extra, needle):
     assert res.exit_code == 2, res.output
     assert "error:" in res.output and needle in res.output
     assert not (tmp_path / "o").exists()
+
+
+def test_a_hotspot_file_without_a_frame_is_lonlat_as_a_field_file_is(tmp_path):
+    """RFC 7946: no properties.frame means WGS84 lon/lat (what a GIS exports), for hotspot
+    files as for field files: projected with the file's origin or the field's, the same
+    points as the file that says "wgs84"; with no origin anywhere, refused saying why;
+    units 'm' with no frame, refused."""
+    from vinescout.experiments.tractor import read_hotspots
+    from vinescout.world.geo import parse_origin
+
+    geo = parse_origin("45.07,7.68")
+    lon, lat = geo.to_lonlat(np.array([3.0, 7.0]), np.array([4.0, 2.2]))
+    lonlat = list(zip(lon.tolist(), lat.tolist()))
+    said = hotspot_doc(lonlat, frame="wgs84")
+    bare = hotspot_doc(lonlat, frame=None)
+    a = read_hotspots(write(tmp_path / "said.geojson", said), geo)
+    b = read_hotspots(write(tmp_path / "bare.geojson", bare), geo)
+    assert np.allclose(a.xy, b.xy) and np.allclose(b.xy, [[3.0, 4.0], [7.0, 2.2]], atol=1e-6)
+    bare["properties"]["origin"] = geo.to_dict()
+    assert np.allclose(read_hotspots(write(tmp_path / "own.geojson", bare)).xy, b.xy)
+    with pytest.raises(GeoJSONError, match="no top-level properties.frame, so its hotspots are WGS84"):
+        read_hotspots(write(tmp_path / "nowhere.geojson", hotspot_doc(lonlat, frame=None)))
+    metres = hotspot_doc(frame=None)
+    metres["properties"]["units"] = "m"
+    with pytest.raises(GeoJSONError, match="units 'm' but give no frame"):
+        read_hotspots(write(tmp_path / "m.geojson", metres))

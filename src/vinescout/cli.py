@@ -411,7 +411,8 @@ def fly(
 @app.command()
 def tractor(
     hotspots: Path = typer.Option(..., "--hotspots", help="GeoJSON FeatureCollection of hotspot Points, local "
-                                  "metres or WGS84 (as `vinescout mission` writes them)."),
+                                  "metres (properties.frame 'local-xy-m') or WGS84 lon/lat (as `vinescout mission` "
+                                  "writes them, or a GIS exports them without a frame)."),
     world: Optional[Path] = typer.Option(None, "--world", help="The field as a GeoJSON world file."),
     env: Optional[str] = typer.Option(None, "--env", help="Or a built-in preset (see `vinescout presets`)."),
     speed: float = _float(0.2, "--speed", help="Tractor speed in m/s (paper: 0.2)."),

@@ -325,8 +325,9 @@ def read_hotspots(path: str | os.PathLike, frame: Any = None) -> HotspotFile:
     WGS84 longitude/latitude projected into the field's frame.
 
     Top-level ``properties.frame`` must be ``"local-xy-m"`` (as in world files: the
-    coordinates are metres, x east, y north) or ``"wgs84"`` (as ``vinescout mission``
-    writes for a field with a geographic origin); lon/lat points are projected with the
+    coordinates are metres, x east, y north), or ``"wgs84"`` (as ``vinescout mission``
+    writes for a field with a geographic origin) or absent (RFC 7946 lon/lat, as a GIS
+    exports it, read as field files are); lon/lat points are projected with the
     file's ``properties.origin`` or else ``frame`` (the field's ``GeoFrame``). Every feature that
     is a Point with no ``kind`` or kind ``"hotspot"`` is a hotspot (optional ``count`` >= 1,
     ``label``); features of other kinds (a world file's rows, posts, boundary) are ignored.
@@ -345,18 +346,26 @@ def read_hotspots(path: str | os.PathLike, frame: Any = None) -> HotspotFile:
     top = obj.get("properties")
     from vinescout.world.geo import GEO_FRAME, GeoFrame
 
-    file_frame = top.get("frame") if isinstance(top, dict) else None
+    if top is not None and not isinstance(top, dict):
+        raise GeoJSONError(f"{src}: top-level 'properties' must be an object, got {type(top).__name__}")
+    top = top or {}
+    file_frame = top.get("frame")
+    if file_frame not in (None, FRAME, GEO_FRAME):
+        raise GeoJSONError(f"{src}: top-level properties.frame must be {FRAME!r} (local metres, x east, y north), "
+                           f"or {GEO_FRAME!r} or absent (WGS84 longitude/latitude, RFC 7946), got {file_frame!r}")
+    if file_frame is None and top.get("units") == "m":
+        raise GeoJSONError(f"{src}: top-level properties say units 'm' but give no frame: for local metres, "
+                           f"top-level properties.frame must be {FRAME!r}; for WGS84 longitude/latitude, drop 'units'")
     geo = None
-    if file_frame == GEO_FRAME:
+    if file_frame != FRAME:  # as a field file: lon/lat unless it says local metres
         origin = top.get("origin")
         geo = GeoFrame.from_dict(origin, f"{src}: properties.origin") if origin is not None else frame
         if geo is None:
-            raise GeoJSONError(f"{src}: the hotspots are WGS84 longitude/latitude but neither the file "
-                               "(properties.origin) nor the field (a WGS84 field file, or --origin) says where the "
-                               "field's local frame is")
-    elif file_frame != FRAME:
-        raise GeoJSONError(f"{src}: top-level properties.frame must be {FRAME!r} (local metres, x east, y north) "
-                           f"or {GEO_FRAME!r} (longitude/latitude), got {file_frame!r}")
+            said = f"properties.frame {GEO_FRAME!r}" if file_frame else "no top-level properties.frame"
+            raise GeoJSONError(f"{src}: the file has {said}, so its hotspots are WGS84 longitude/latitude (RFC "
+                               "7946), but neither the file (properties.origin) nor the field (a WGS84 field file, or "
+                               f"--origin) says where the field's local frame is; if the positions are local metres, "
+                               f"the top-level properties.frame must be {FRAME!r}")
     feats = obj.get("features")
     if not isinstance(feats, list):
         raise GeoJSONError(f"{src}: 'features' must be a list, got {type(feats).__name__}")
@@ -378,8 +387,8 @@ def read_hotspots(path: str | os.PathLike, frame: Any = None) -> HotspotFile:
             raise GeoJSONError(f"{where}: geometry must be a Point, got {got!r}")
         c = geom.get("coordinates")
         if not (isinstance(c, list) and len(c) == 2 and all(_finite_number(v) for v in c)):
-            raise GeoJSONError(f"{where}: geometry 'coordinates' must be [x, y], two finite numbers in metres, "
-                               f"got {c!r}")
+            unit = "[x, y], two finite numbers in metres" if geo is None else "[lon, lat], two finite numbers in degrees"
+            raise GeoJSONError(f"{where}: geometry 'coordinates' must be {unit}, got {c!r}")
         count = props.get("count", 1)
         if not (isinstance(count, int) and not isinstance(count, bool) and count >= 1):
             raise GeoJSONError(f"{where}: property 'count' must be an integer >= 1, got {count!r}")
