@@ -42,10 +42,7 @@ def atomic_write(path: str | os.PathLike, write: Writer) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; results should be readable
+    tmp_path = staging_file(path.parent, path.name)
     try:
         write(tmp_path)
         os.replace(tmp_path, path)
@@ -55,7 +52,9 @@ def atomic_write(path: str | os.PathLike, write: Writer) -> Path:
     return path
 
 
-def _umask() -> int:
+def current_umask() -> int:
+    """The process's umask (read by setting and restoring it): the permissions a staged
+    result gets, as if it had been created in place."""
     mask = os.umask(0)
     os.umask(mask)
     return mask
@@ -138,7 +137,7 @@ def write_output_set(out_dir: str | os.PathLike, writers: dict[str, Writer], *,
     try:
         for name, write in writers.items():
             _remove_stale(out, name)
-            tmp_path = _guarded(out / name, _staging_file, out, name)
+            tmp_path = _guarded(out / name, staging_file, out, name)
             staged.append((tmp_path, out / name))
             _guarded(out / name, write, tmp_path)
         for final in dropped:
@@ -224,10 +223,12 @@ def _guarded(target: Path, step: Callable[..., Any], *args: Any, **kwargs: Any) 
         raise err from exc
 
 
-def _staging_file(out: Path, name: str) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
+def staging_file(folder: str | os.PathLike, name: str) -> Path:
+    """A new empty temporary file for ``name`` in ``folder`` (``.name.*.tmp``, readable as a
+    result created in place would be: mkstemp makes 0600)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
     os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())
+    os.chmod(tmp, 0o666 & ~current_umask())
     return Path(tmp)
 
 

@@ -18,7 +18,7 @@ import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
-from vinescout.io import OutputFolderError, Writer, write_output_set
+from vinescout.io import OutputFolderError, Writer, current_umask, staging_file, write_output_set
 
 
 def check_targets(out: str | os.PathLike, files: Iterable[str] = (), folders: Iterable[str] = ()) -> None:
@@ -48,12 +48,6 @@ def move_writer(src: str | os.PathLike) -> Writer:
     return lambda p: shutil.move(os.fspath(src), os.fspath(p))
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def write_folder_set(out: str | os.PathLike, folder: str,
                      fill: Callable[[Path], Mapping[str, Writer]]) -> Path:
     """Write ``out/folder`` (many files) and a few files beside it as one set; returns the folder.
@@ -76,7 +70,7 @@ def write_folder_set(out: str | os.PathLike, folder: str,
         if stale.is_dir() and not stale.is_symlink():
             shutil.rmtree(stale, ignore_errors=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{folder}.", suffix=".tmp", dir=out))
-    os.chmod(stage, 0o777 & ~_umask())  # mkdtemp makes 0700; results should be readable
+    os.chmod(stage, 0o777 & ~current_umask())  # mkdtemp makes 0700; results should be readable
     staged: list[tuple[Path, Path]] = []
     aside: Path | None = None
     swapped = False
@@ -84,11 +78,9 @@ def write_folder_set(out: str | os.PathLike, folder: str,
         writers = fill(stage)
         check_targets(out, files=writers, folders=[folder])
         for name, write in writers.items():
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
-            os.close(fd)
-            os.chmod(tmp, 0o666 & ~_umask())
-            staged.append((Path(tmp), out / name))
-            write(Path(tmp))
+            tmp = staging_file(out, name)
+            staged.append((tmp, out / name))
+            write(tmp)
         if os.path.lexists(target):
             aside = Path(tempfile.mkdtemp(prefix=f".{folder}.", suffix=".old", dir=out))
             os.rmdir(aside)

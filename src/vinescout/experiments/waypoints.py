@@ -182,11 +182,14 @@ def oracle_distances(env: int, density_pct: float, seed: int, passage_margin: fl
     return grid_distances(blocked, grid.cell, grid.to_cell(xy))
 
 
+@lru_cache(maxsize=8)
 def oracle_visits(env: int, density_pct: float, seed: int, episode: EpisodeConfig,
                   passage_margin: float | None = None, time_limit_s: float = ORACLE_TIME_LIMIT_S):
     """The ``ORACLE`` route of a layout: ``planning.orienteering.most_visits`` over
     ``oracle_distances``, within ``battery_s`` at ``cruise_speed``, from the first
-    waypoint. Returns (``Visits``, number of waypoints)."""
+    waypoint. Returns (``Visits``, number of waypoints). Cached, so that the ``ORACLE`` row
+    and the ``ORACLE_FLOWN`` row of a layout run in one process share one time-limited
+    search (and so one route)."""
     from vinescout.planning.orienteering import most_visits
 
     d = oracle_distances(env, density_pct, seed, passage_margin)

@@ -145,11 +145,8 @@ class OrderingMemoryPlanner(MemoryPlanner):
         m[n, 1:n] = UNREACHABLE_M * 10  # ... and left only back to the start
         # greedy descent: the same map always gives the same order (guided local search
         # would give what fits in its time, and the episode would depend on the load)
-        if len(left) == 1:
-            seq = [0]
-        else:
-            tour = solve_tour(m, depot=0, time_limit_s=self.order_time_limit_s, metaheuristic="GREEDY_DESCENT")
-            seq = [k - 1 for k in tour if 0 < k < n]  # indices into ``left``
+        tour = solve_tour(m, depot=0, time_limit_s=self.order_time_limit_s, metaheuristic="GREEDY_DESCENT")
+        seq = [k - 1 for k in tour if 0 < k < n]  # indices into ``left``
         if not sweep and _length(d, seq) > _length(d, range(len(left))) - self.reorder_gain_m:
             return None  # not clearly shorter than the order flown: WM's own replan
         k0 = len(reached) - len(left)  # the reached ones keep the front of the order
