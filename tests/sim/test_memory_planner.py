@@ -311,3 +311,19 @@ def test_wmo_goes_back_for_waypoints_its_route_passed_by():
     without = run_episode(sc.world, sc.plan, make_planner("WMO", sweeps=0), seed=3)
     assert (with_sweep.waypoints_reached, without.waypoints_reached) == (28, 26)
     assert not with_sweep.collided
+
+
+@pytest.mark.parametrize("name, options, words", [
+    ("WM", {"stuck_after_s": -1.0}, "stuck_after_s must be a finite number > 0"),
+    ("WM", {"recoveries": 1.5}, "recoveries must be a whole number >= 0"),
+    ("WM", {"hold_to_base_s": float("nan")}, "hold_to_base_s must be a finite number >= 0 or None"),
+    ("WM", {"base_scheme": "W"}, "base_scheme must be a CostScheme or None"),
+    ("WMO", {"sweeps": -1}, "sweeps must be a whole number >= 0"),
+    ("WMO", {"reorder_gain_m": None}, "reorder_gain_m must be a finite number >= 0"),
+    ("WMO", {"order_time_limit_s": 0}, "order_time_limit_s must be a finite number > 0"),
+])
+def test_memory_planner_options_out_of_range_are_refused_by_name(name, options, words):
+    from vinescout.errors import VinescoutError
+
+    with pytest.raises(VinescoutError, match=f"planner '{name}': {words}"):
+        make_planner(name, **options)

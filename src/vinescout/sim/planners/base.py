@@ -17,6 +17,8 @@ Adding a planner is one class in one file::
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Protocol, runtime_checkable
@@ -124,3 +126,23 @@ def planner_names() -> list[str]:
 def make_planner(name: str, **options) -> Planner:
     """A fresh planner by registered name (options go to its constructor)."""
     return PLANNERS.make(name, **options)
+
+
+def check_options(planner: str, *, positive: dict | None = None, non_negative: dict | None = None,
+                  off_or_non_negative: dict | None = None, counts: dict | None = None) -> None:
+    """Refuse a planner's numeric options outside their range, all problems in one error:
+    ``positive`` finite numbers > 0, ``non_negative`` finite numbers >= 0,
+    ``off_or_non_negative`` the same or None (the option off), ``counts`` whole numbers >= 0."""
+    def real(v) -> bool:
+        return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+    problems = [f"{k} must be a finite number > 0, got {v!r}" for k, v in (positive or {}).items()
+                if not (real(v) and v > 0)]
+    problems += [f"{k} must be a finite number >= 0, got {v!r}" for k, v in (non_negative or {}).items()
+                 if not (real(v) and v >= 0)]
+    problems += [f"{k} must be a finite number >= 0 or None, got {v!r}"
+                 for k, v in (off_or_non_negative or {}).items() if v is not None and not (real(v) and v >= 0)]
+    problems += [f"{k} must be a whole number >= 0, got {v!r}" for k, v in (counts or {}).items()
+                 if not (isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 0)]
+    if problems:
+        raise VinescoutError(f"planner {planner!r}: " + "; ".join(problems))

@@ -40,13 +40,15 @@ import math
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import arc_lengths, body_to_world, lookahead_yaw, world_to_body
 from vinescout.grid import CellClass, GridSpec, polyline_mask, safety_ring
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import CostScheme, cell_costs
 from vinescout.sensing.localmap import LocalMap, build_local_map, local_map_from_frame
 from vinescout.sensing.tof import RayScene, ToFSensor
-from vinescout.sim.planners.base import MissionInfo, Observation, PlanResult, PlanStatus, register_planner
+from vinescout.sim.planners.base import (MissionInfo, Observation, PlanResult, PlanStatus, check_options,
+                                         register_planner)
 from vinescout.sim.planners.local_astar import LocalAStarPlanner
 from vinescout.sim.types import WAYPOINTS_AHEAD
 from vinescout.world.raster import rasterize
@@ -167,6 +169,13 @@ class MemoryPlanner(LocalAStarPlanner):
                  global_replans: int = 6, hit_range: float = 1.5, subgoal_m: float = 3.0,
                  base_scheme: CostScheme | None = None, hold_to_base_s: float | None = None,
                  **kwargs) -> None:
+        check_options(self.name, positive={"stuck_after_s": stuck_after_s, "step_m": step_m,
+                                           "hit_range": hit_range, "subgoal_m": subgoal_m},
+                      off_or_non_negative={"hold_to_base_s": hold_to_base_s},
+                      counts={"recoveries": recoveries, "global_replans": global_replans})
+        if base_scheme is not None and not isinstance(base_scheme, CostScheme):
+            raise VinescoutError(f"planner {self.name!r}: base_scheme must be a CostScheme or None, "
+                                 f"got {type(base_scheme).__name__}")
         super().__init__(**kwargs)
         self.base_scheme = self.scheme if base_scheme is None else base_scheme
         self.hold_to_base_s = hold_to_base_s

@@ -39,7 +39,8 @@ from vinescout.geometry import arc_lengths, lookahead_yaw
 from vinescout.planning.astar import astar
 from vinescout.planning.orienteering import grid_distances
 from vinescout.planning.tour import solve_tour
-from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus, register_planner
+from vinescout.sim.planners.base import (KEEP, MissionInfo, Observation, PlanResult, PlanStatus, check_options,
+                                         register_planner)
 from vinescout.sim.planners.memory import BASE_STATION_COSTS, MemoryPlanner
 from vinescout.sim.types import WAYPOINTS_AHEAD
 
@@ -62,6 +63,8 @@ class OrderingMemoryPlanner(MemoryPlanner):
 
     def __init__(self, *, reorder_gain_m: float = 20.0, order_time_limit_s: float = 10.0, sweeps: int = 2,
                  **kwargs) -> None:
+        check_options(self.name, positive={"order_time_limit_s": order_time_limit_s},
+                      non_negative={"reorder_gain_m": reorder_gain_m}, counts={"sweeps": sweeps})
         super().__init__(**{**ORDERING_DEFAULTS, **kwargs})
         self.sweeps = sweeps
         self.reorder_gain_m = reorder_gain_m
