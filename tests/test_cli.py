@@ -153,3 +153,50 @@ def test_local_names_the_standoff(tmp_path, standoff, words):
     assert res.exit_code == 2
     assert res.output.startswith("error: --standoff: ") and words in res.output
     assert not (tmp_path / "o").exists()
+
+
+def _commands(cmd, path=()):
+    yield path, cmd
+    for name, sub in getattr(cmd, "commands", {}).items():  # a group's
+        yield from _commands(sub, (*path, name))
+
+
+def test_help_texts_survive_rich_markup():
+    """--help renders help as rich markup, where "[m]" or "[seed, N, r]" is a tag and
+    vanishes: no command or option help may hold text that markup would eat."""
+    import typer.main
+    from rich.text import Text
+
+    checked = 0
+    for path, cmd in _commands(typer.main.get_command(app)):
+        for text in [cmd.help or ""] + [p.help or "" for p in cmd.params if getattr(p, "help", None)]:
+            assert Text.from_markup(text).plain == text, f"vinescout {' '.join(path)} --help garbles {text!r}"
+            checked += 1
+    assert checked > 100
+
+
+def test_help_shows_units_and_exits_quietly_into_a_closed_pipe(capsys):
+    import errno
+
+    res = runner.invoke(app, ["fly", "--help"])
+    assert res.exit_code == 0 and "battery ends (s)." in " ".join(res.output.replace("│", " ").split())
+
+    # `vinescout ... | head -40`: once head has exited, a write raises EPIPE
+    import typer
+
+    from vinescout.cli import VinescoutGroup
+
+    probe = typer.Typer(cls=VinescoutGroup)
+
+    @probe.command()
+    def spill():
+        raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+
+    @probe.command()
+    def other():
+        pass
+
+    with pytest.raises(SystemExit) as exc:
+        probe(["spill"], prog_name="vinescout")
+    assert exc.value.code == 1  # click's quiet exit, not exit 2 with "error: [Errno 32] Broken pipe"
+    assert capsys.readouterr().err == ""

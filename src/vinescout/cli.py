@@ -37,6 +37,8 @@ class VinescoutGroup(TyperGroup):
             except typer.BadParameter as exc:  # an option of the wrong type, e.g. --seed nan
                 hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
                 fail(exc.format_message() + hint)
+            except BrokenPipeError:  # the reader went away (`vinescout ... | head`): click exits quietly
+                raise
             except (VinescoutError, OSError) as exc:  # bad input; any other error is a bug and keeps its traceback
                 fail(describe(exc))
 
@@ -178,8 +180,8 @@ def plan(
     ),
     seed: int = typer.Option(0, help="Seed of the barrel placement."),
     aisles_per_pass: int = typer.Option(2, help="Fly every k-th aisle (2: each row seen from one side)."),
-    spacing: float = _float(3.0, help="Waypoint spacing along an aisle [m]."),
-    budget: float = _float(300.0, help="Exploring battery budget [s] (paper: ~5 min)."),
+    spacing: float = _float(3.0, help="Waypoint spacing along an aisle (m)."),
+    budget: float = _float(300.0, help="Exploring battery budget in s (paper: ~5 min)."),
     out: Path = _out("out/plan"),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
@@ -230,7 +232,7 @@ def local(
     env: str = typer.Option("env3", help="Built-in vineyard preset."),
     barrels: float = _float(2.0, help="Area covered by random barrels, in %."),
     seed: int = typer.Option(0, help="Seed of the barrel placement and of the ToF noise."),
-    standoff: float = _float(1.5, help="Distance along the path before the first blocking barrel [m]."),
+    standoff: float = _float(1.5, help="Distance along the path before the first blocking barrel (m)."),
     out: Path = _out("out/local"),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
@@ -359,10 +361,10 @@ def fly(
     planner: str = typer.Option("W", help="B, R, W, S, reactive, WM, WMO (or any registered planner)."),
     backend: str = typer.Option("kinematic", help="kinematic or mujoco."),
     seed: int = typer.Option(0, help="Seed of the barrels, the sensor noise and the planner."),
-    battery_s: float = _float(360.0, "--battery-s", help="Flight time before the battery ends [s]."),
-    pose_noise: float = _float(0.0, "--pose-noise", help="Std of the pose estimate's x/y error [m]."),
+    battery_s: float = _float(360.0, "--battery-s", help="Flight time before the battery ends (s)."),
+    pose_noise: float = _float(0.0, "--pose-noise", help="Std of the pose estimate's x/y error (m)."),
     passage_margin: float = _float(0.10, "--passage-margin", help="Room each side of the drone in the passage "
-                                   "the random barrels must leave [m] (0: a gap the body fits)."),
+                                   "the random barrels must leave, in m (0: a gap the body fits)."),
     gif: bool = typer.Option(True, "--gif/--no-gif", help="Also write the animation."),
     out: Path = _out("out/fly"),
     as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON."),

@@ -35,9 +35,9 @@ def waypoints(
     seeds: int = typer.Option(5, "--seeds", help="Seeds per cell: 0 .. N-1 (the paper ran one layout)."),
     backend: str = typer.Option("kinematic", "--backend", help="kinematic or mujoco."),
     battery_s: float = typer.Option(360.0, "--battery-s", callback=finite_option,
-                                    help="Flight time before the battery ends [s]."),
+                                    help="Flight time before the battery ends (s)."),
     passage_margin: float = typer.Option(0.10, "--passage-margin", callback=finite_option,
-                                         help="Room each side of the drone in the passage every layout keeps [m] "
+                                         help="Room each side of the drone in the passage every layout keeps, in m "
                                               "(0: a gap the body fits)."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: local processes)."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: CPU count)."),
@@ -125,7 +125,7 @@ def astar_timing_cmd(
 def tractor_cmd(
     counts: str = typer.Option("0,5,10,15,20,25,30,35,40,45,50", "--counts", help="Hotspot counts N."),
     runs: int = typer.Option(5, "--runs", help="Random draws per N (paper: 5)."),
-    seed: int = typer.Option(0, "--seed", help="Run r of count N draws with default_rng([seed, N, r])."),
+    seed: int = typer.Option(0, "--seed", help="Run r of count N draws with default_rng((seed, N, r))."),
     env: str = typer.Option("field", "--env", help="Built-in field: field (one 200x200 m block) or blocks (the mission's 5x5 blocks with alleys)."),
     placement: str = typer.Option("vines", "--placement", help="vines (in the canopies) or field (anywhere)."),
     speed: float = typer.Option(0.2, "--speed", callback=finite_option, help="Tractor speed in m/s (paper: 0.2)."),
