@@ -54,7 +54,7 @@ def test_local_routing_goes_around_a_barrel_that_blocks_the_path(planner, dy):
 def test_battery_end_and_exploring_share(aisle_plan):
     r = run_episode(aisle_world(), aisle_plan, "W", seed=0, config=EpisodeConfig(battery_s=5.0, exploring_s=3.0))
     assert r.end_reason is EndReason.BATTERY
-    assert r.flight_time_s == pytest.approx(5.0, abs=0.021)
+    assert r.flight_time_s == pytest.approx(5.0, abs=1e-6)  # at the limit, not a step after it
     assert r.waypoints_reached == 3  # 0.5 (t=0), 2.5, 4.5 m
     assert r.waypoints_reached_exploring == 2
 
@@ -345,3 +345,63 @@ def test_an_obstacle_between_the_drone_and_its_route_counts_as_blocking(planner,
     classes2[wall2[:, 0], wall2[:, 1]] = CellClass.OBSTACLE
     pl.reset(mission, np.random.default_rng(0))
     assert pl._navigate(obs, LocalMap(classes2, spec.grid, pose, spec)).status is PlanStatus.KEEP
+
+
+def _plan_of(xy, idx):
+    from vinescout.geometry import lookahead_yaw
+    from vinescout.planning.coverage import CoveragePlan, CoverageSpec
+
+    xy = np.asarray(xy, dtype=float)
+    path = np.column_stack([xy, np.ones(len(xy)), lookahead_yaw(xy)])
+    idx = np.asarray(idx)
+    return CoveragePlan(path[idx].copy(), path, idx, (), 0, 0, 0, CoverageSpec())
+
+
+def test_a_waypoint_more_than_two_past_the_target_does_not_count_when_passed():
+    """Out along the aisle to x = 13 and back to x = 6: the last waypoint (x = 6) lies on
+    the way out, but then it is three past the target and must wait for the way back."""
+    out = np.column_stack([np.linspace(0.5, 13.0, 126), np.full(126, 1.4)])
+    back = np.column_stack([np.linspace(12.9, 6.0, 70), np.full(70, 1.4)])
+    xy = np.vstack([out, back])
+    plan = _plan_of(xy, [0, 115, 120, 125, len(xy) - 1])  # x = 0.5, 12, 12.5, 13, then 6
+    r = run_episode(aisle_world(), plan, "B", seed=0)
+    assert r.end_reason is EndReason.COMPLETE and r.waypoints_reached == 5
+    assert r.reached_t[4] > r.reached_t[3] > 12.0  # on the way back, not at t ~ 5.5 on the way out
+
+
+@pytest.mark.parametrize("heading", ["east", "west", "north", "south"])
+def test_the_geofence_ends_a_flight_that_leaves_the_field_box(heading):
+    from vinescout.world.model import World
+
+    c, far = 5.0, {"east": (12.0, 5.0), "west": (-2.0, 5.0), "north": (5.0, 12.0), "south": (5.0, -2.0)}[heading]
+    xy = np.column_stack([np.linspace(c, far[0], 81), np.linspace(c, far[1], 81)])
+    r = run_episode(World((0.0, 0.0, 10.0, 10.0)), _plan_of(xy, [0, 80]), "B", seed=0)
+    assert r.end_reason is EndReason.GEOFENCE
+    x, y = r.trajectory[-1, 1:3]
+    gone = {"east": x - 11.0, "west": -1.0 - x, "north": y - 11.0, "south": -1.0 - y}[heading]
+    assert 0.0 < gone <= 0.021  # one 2 cm step past the 1 m margin
+
+
+def test_pose_noise_is_independent_in_x_and_y():
+    class Recorder:
+        name = "recorder"
+        stuck_timeout_s = None
+
+        def reset(self, mission, rng):
+            self.seen = []
+            return PlanResult(PlanStatus.NEW, mission.global_path, kind="global")
+
+        def update(self, obs):
+            self.seen.append((obs.t, obs.pose.x, obs.pose.y))
+            return KEEP
+
+    rec = Recorder()
+    sigma = 0.05
+    r = run_episode(aisle_world(), straight_plan(0.5, 12.5, 1.4), rec, seed=0,
+                    config=EpisodeConfig(pose_noise_xy=sigma))
+    seen = np.array(rec.seen)
+    k = np.searchsorted(r.trajectory[:, 0], seen[:, 0] - 1e-9)
+    ex, ey = seen[:, 1] - r.trajectory[k, 1], seen[:, 2] - r.trajectory[k, 2]
+    assert len(ex) > 100
+    assert np.std(ex) == pytest.approx(sigma, rel=0.25) and np.std(ey) == pytest.approx(sigma, rel=0.25)
+    assert abs(np.corrcoef(ex, ey)[0, 1]) < 0.3
