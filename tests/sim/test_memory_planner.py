@@ -14,7 +14,7 @@ from tests.sim.conftest import aisle_world, straight_plan
 from vinescout.geometry import Pose
 from vinescout.grid import CellClass
 from vinescout.sensing.localmap import LocalMap, LocalMapSpec
-from vinescout.sim import EndReason, make_planner, run_episode
+from vinescout.sim import EndReason, EpisodeConfig, make_planner, run_episode
 from vinescout.sim.planners.base import MissionInfo, Observation
 from vinescout.sim.planners.memory import WorldMemory
 from vinescout.sensing.tof import ToFSensor, ToFSpec
@@ -327,3 +327,99 @@ def test_memory_planner_options_out_of_range_are_refused_by_name(name, options, 
 
     with pytest.raises(VinescoutError, match=f"planner '{name}': {words}"):
         make_planner(name, **options)
+
+
+def _wm(world=None, plan=None, **options):
+    world = aisle_world() if world is None else world
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0) if plan is None else plan
+    wm = make_planner("WM", **options)
+    wm.reset(_mission(world, plan), np.random.default_rng(0))
+    return wm, world, plan
+
+
+def test_memory_counts_a_cell_hit_and_seen_free_in_one_frame_as_hit_and_clamps_its_log_odds():
+    lm_spec = LocalMapSpec()
+    mem = WorldMemory((0.0, 0.0, 10.0, 10.0))
+    lm = LocalMap(np.zeros((40, 40), np.uint8), lm_spec.grid, Pose(1.0, 5.0, 1.0, 0.0), lm_spec)
+    cell, none = np.zeros((40, 40), bool), np.zeros((40, 40), bool)
+    cell[20, 20] = True
+    mem.update(lm, cell, cell)
+    assert mem.sample(lm, mem.logodds)[20, 20] == pytest.approx(mem.hit)
+    for _ in range(20):
+        mem.update(lm, cell, none)
+    assert mem.logodds.max() == pytest.approx(mem.clamp)  # a surface seen often, not unbounded
+    for _ in range(40):
+        mem.update(lm, none, cell)
+    assert mem.logodds.min() == pytest.approx(-mem.clamp)
+    for _ in range(5):  # ... so a few hits bring back what 40 misses cleared
+        mem.update(lm, cell, none)
+    assert mem.sample_obstacle(lm)[20, 20]
+
+
+def test_the_global_path_is_cheap_only_where_it_has_been_seen_free():
+    """A barrel 2 m ahead on the path: the path cells in front of it are GLOBAL_PATH, the
+    ones behind it (never seen) are UNKNOWN, so a detour cannot rejoin through them."""
+    wm, world, plan = _wm(aisle_world(barrels=((4.0, 1.4),)))
+    frame = ToFSensor(ToFSpec(), None).scan(world, Pose(2.0, 1.4, 1.0, 0.0))
+    lm = wm.local_map(Observation(0.0, frame.pose, frame, 1, np.zeros(5, bool), plan.path, 0.0, False))
+    cls = lambda x: lm.classes[tuple(lm.from_world(np.array([[x, 1.4]]))[0])]  # noqa: E731
+    assert cls(2.8) == CellClass.GLOBAL_PATH
+    assert cls(3.95 + BARREL_RADIUS) == CellClass.UNKNOWN
+
+
+def test_a_recovery_step_stops_a_tenth_short_of_the_first_blocked_cell():
+    wm, _, _ = _wm()
+    spec = LocalMapSpec()
+    classes = np.full((40, 40), CellClass.FREE, np.uint8)
+    classes[:, 5] = CellClass.OBSTACLE  # body x in [0.5, 0.6)
+    pose = Pose(3.0, 1.4, 1.0, np.pi / 2)
+    lm = LocalMap(classes, spec.grid, pose, spec)
+    obs = Observation(0.0, pose, None, 1, np.zeros(5, bool), np.zeros((1, 4)), 0.0, True)
+    res = wm._recovery_step(obs, lm)
+    assert res.kind == "recovery_step" and res.info["length"] == pytest.approx(0.4)
+    np.testing.assert_allclose(res.route[-1, :2], [3.0, 1.8], atol=1e-9)  # north, the way it faces
+    classes[:, 1] = CellClass.SAFETY  # blocked at 0.1 m: no step at all
+    assert wm._recovery_step(obs, dataclasses.replace(lm, classes=classes)).kind == "recovery_blocked"
+
+
+def test_the_base_station_route_ends_on_the_waypoint_and_keeps_static_obstacles_under_a_trail():
+    wm, _, plan = _wm()
+    obs = Observation(0.0, Pose(3.5, 1.4, 1.0, 0.0), None, 3, np.zeros(5, bool), plan.path, 0.0, False)
+    res = wm._global_replan(obs, None)
+    np.testing.assert_array_equal(res.route[-1, :2], plan.waypoints[3, :2])  # not its cell's centre
+    np.testing.assert_array_equal(res.route[0, :2], [3.5, 1.4])
+    wm.memory.flown[:] = True  # a trail everywhere (a pose estimate off by metres)
+    assert wm._base_station_obstacles(1)[wm.static].all()  # the rows known before the flight stay
+
+
+def test_wm_skips_at_most_as_far_as_the_episode_still_counts():
+    wm, world, plan = _wm()
+    frame = ToFSensor(ToFSpec(), None).scan(world, Pose(3.5, 1.4, 1.0, 0.0))
+    obs = Observation(0.0, frame.pose, frame, 2, np.zeros(5, bool), plan.path, 0.0, False)
+    lm = wm.local_map(obs)
+    assert wm._skip(obs, lm, episode_next=1).kind == "skip_waypoint"  # 3 is within the window after 1
+    assert wm.skip_to == 3
+    far = dataclasses.replace(obs, next_waypoint=3)
+    assert wm._skip(far, lm, episode_next=1).status.value == "give_up"  # 4 is not
+
+
+def test_each_remedy_gets_its_own_stuck_time_and_a_new_waypoint_restarts_them():
+    world = aisle_world(barrels=((6.0, 0.85), (6.0, 1.95)))  # the closed aisle
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    r = run_episode(world, plan, "WM", seed=0)
+    remedies = [e.t for e in r.events if e.kind == "replan" and e.info.get("route") in ("recovery_turn", "global_replan")]
+    assert len(remedies) >= 3
+    assert min(np.diff(remedies)) >= 6.0 - 0.1  # stuck_after_s between one remedy and the next
+    wm, _, _ = _wm()
+    wm.tries, wm.global_tries, wm.progress_wp = 2, 6, 1
+    obs = Observation(30.0, Pose(3.5, 1.4, 1.0, 0.0), None, 2, np.zeros(5, bool), plan.path, 0.0, False)
+    assert not wm._stuck(obs) and (wm.tries, wm.global_tries) == (0, 0)
+
+
+def test_a_held_drone_asks_the_base_station_no_more_often_than_allowed():
+    world = aisle_world(barrels=((6.0, 0.85), (6.0, 1.95)))
+    plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
+    r = run_episode(world, plan, make_planner("WM", hold_to_base_s=0.5, global_replans=0), seed=0,
+                    config=EpisodeConfig(battery_s=40.0))
+    kinds = [e.info.get("route") for e in r.events if e.kind == "replan"]
+    assert "recovery_turn" in kinds and "global_replan" not in kinds

@@ -67,11 +67,11 @@ class WorldMemory:
 
     Hits come from the cells a measured range's arc crosses (no accuracy band: the band
     would be painted again at every distance and grow into a wall as the drone comes
-    closer), misses from the cells seen free in front of a return. A local obstacle cell
-    is written to every world cell under its centre and corners (a rotated 0.1 m cell
-    overlaps up to four), a free cell to the one under its centre. The usual clamped
-    log-odds update lets a cell that a noisy range marked once be cleared by the frames
-    that see through it, and keeps a surface seen many times.
+    closer), misses from the cells seen free in front of a return. Each local cell is
+    written to the world cell under its centre; a world cell one frame both hits and sees
+    free counts as hit. The usual clamped log-odds update lets a cell that a noisy range
+    marked once be cleared by the frames that see through it, and keeps a surface seen
+    many times.
     """
 
     def __init__(self, bounds: tuple[float, float, float, float], cell: float = 0.1, margin: float = 4.0,
@@ -91,21 +91,18 @@ class WorldMemory:
         rc = rc[self.grid.contains(rc)]
         return np.unique(rc[:, 0] * self.grid.shape[1] + rc[:, 1])
 
-    def _body_points(self, lm: LocalMap) -> tuple[np.ndarray, np.ndarray]:
-        """Body-frame centres (n*n, 2) and centres+corners (n*n, 5, 2) of the map's cells."""
+    def _body_points(self, lm: LocalMap) -> np.ndarray:
+        """Body-frame centres (n*n, 2) of the map's cells (kept per map geometry)."""
         key = (lm.grid.origin, lm.grid.shape, lm.grid.cell)
         if key not in self._offsets:
             n_r, n_c = lm.grid.shape
             rr, cc = np.meshgrid(np.arange(n_r), np.arange(n_c), indexing="ij")
-            centres = lm.grid.to_metric(np.stack([rr.ravel(), cc.ravel()], axis=1))
-            h = lm.grid.cell / 2.0
-            corners = centres[:, None, :] + np.array([[0, 0], [-h, -h], [-h, h], [h, -h], [h, h]])[None]
-            self._offsets[key] = (centres, corners)
+            self._offsets[key] = lm.grid.to_metric(np.stack([rr.ravel(), cc.ravel()], axis=1))
         return self._offsets[key]
 
     def update(self, lm: LocalMap, obstacle: np.ndarray, free: np.ndarray) -> None:
         # cell index sets, not full-grid masks: a frame touches ~1600 of ~10^5 cells
-        centres, _ = self._body_points(lm)
+        centres = self._body_points(lm)
         hit = self._flat(body_to_world(lm.pose, centres[obstacle.ravel()]))
         miss = self._flat(body_to_world(lm.pose, centres[free.ravel()]))
         miss = miss[~np.isin(miss, hit, assume_unique=True)]
@@ -137,7 +134,7 @@ class WorldMemory:
         last map's, kept: one frame samples several layers at one pose)."""
         key = (lm.pose, lm.grid.origin, lm.grid.shape, lm.grid.cell)
         if getattr(self, "_under_key", None) != key:
-            centres, _ = self._body_points(lm)
+            centres = self._body_points(lm)
             rc = self.grid.to_cell(body_to_world(lm.pose, centres))
             self._under = (rc, self.grid.contains(rc))
             self._under_key = key
