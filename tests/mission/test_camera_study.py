@@ -92,6 +92,24 @@ def test_a_study_resumes_and_refuses_another_configuration(study):
         run_camera_study(other, out, workers=1, progress=False)
 
 
+@pytest.mark.parametrize("cells, words", [
+    ({"recall": "1.5"}, "recall must be at most 1"), ({"hotspots_found": "-1"}, "hotspots_found must be a whole"),
+    ({"hotspots_found": "99"}, "hotspots_found 99 is more than hotspots_true"),
+])
+def test_a_hand_edited_study_row_is_refused_by_line(study, tmp_path, cells, words):
+    import csv
+
+    out, _ = study
+    rows = list(csv.DictReader((out / "camera.csv").read_text().splitlines()))
+    rows[1].update(cells)
+    with (tmp_path / "camera.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    with pytest.raises(SweepError, match=f"camera.csv:3: {words}"):
+        run_camera_study(SPEC, tmp_path, workers=1, progress=False)
+
+
 def test_the_table_marks_the_best_lens(study):
     _, report = study
     md = table_markdown(report.rows, SPEC)

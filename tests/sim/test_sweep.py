@@ -112,6 +112,56 @@ def test_foreign_or_other_config_results_are_refused(tmp_path):
         read_results(bad / "waypoints.csv")
 
 
+@pytest.fixture(scope="module")
+def finished_csv(tmp_path_factory):
+    out = tmp_path_factory.mktemp("finished")
+    run_sweep(_small(densities=(0.0,)), out, workers=1, progress=False)
+    return (out / "waypoints.csv").read_text()
+
+
+def _edited(text: str, line: int, **cells) -> str:
+    rows = list(csv.DictReader(text.splitlines()))
+    rows[line - 2].update(cells)
+    import io
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("cells, words", [
+    ({"waypoints_reached": "999", "waypoints_reached_pct": "12487.5"}, "<= waypoints_total"),
+    ({"waypoints_reached_pct": "nan"}, "waypoints_reached_pct must be a finite number >= 0, got 'nan'"),
+    ({"waypoints_reached_pct": "50.0"}, "waypoints_reached_pct 50.0 is not 100 \\* 8 / 8"),
+    ({"flight_time_s": "-5"}, "flight_time_s must be a finite number >= 0"),
+    ({"collided": "yes"}, "collided must be true or false"),
+    ({"waypoints_total": "0", "waypoints_reached": "0", "waypoints_reached_exploring": "0"}, "total \\(> 0\\)"),
+])
+def test_a_results_row_the_sweep_cannot_have_written_is_refused_by_line(tmp_path, finished_csv, cells, words):
+    """A hand-edited results file must not reach Table 5 (999 of 8 waypoints gave a cell
+    of 6294 %): the resumed sweep refuses it, naming the file, the line and the field."""
+    (tmp_path / "waypoints.csv").write_text(_edited(finished_csv, 3, **cells))
+    with pytest.raises(SweepError, match=f"waypoints.csv:3: .*{words}"):
+        run_sweep(_small(densities=(0.0,)), tmp_path, workers=1, progress=False)
+
+
+def test_a_finished_episode_twice_is_refused_but_a_retry_after_a_failure_is_not(tmp_path, finished_csv):
+    lines = finished_csv.splitlines(keepends=True)
+    (tmp_path / "waypoints.csv").write_text("".join(lines) + _edited(finished_csv, 2, waypoints_reached="0",
+                                                                     waypoints_reached_pct="0.0",
+                                                                     waypoints_reached_exploring="0").splitlines(
+        keepends=True)[1])
+    with pytest.raises(SweepError, match="waypoints.csv:4: repeats the finished row on line 2"):
+        run_sweep(_small(densities=(0.0,)), tmp_path, workers=1, progress=False)
+    failed = _edited(finished_csv, 2, error="RuntimeError: boom", end_reason="error").splitlines(keepends=True)
+    (tmp_path / "waypoints.csv").write_text(failed[0] + failed[1] + "".join(lines[1:]))  # the failure, then its retry
+    rows, _ = read_results(tmp_path / "waypoints.csv")
+    assert len(rows) == 3
+    assert run_sweep(_small(densities=(0.0,)), tmp_path, workers=1, progress=False).ran == 0
+
+
 def test_bad_specs_name_the_problem():
     for kw, words in (({"envs": (4,)}, "envs must be among 1, 2, 3"), ({"planners": ("X",)}, "unknown planner"),
                       ({"densities": (float("nan"),)}, "densities"), ({"seeds": 0}, "seeds must be a count"),

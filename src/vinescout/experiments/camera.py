@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vinescout.experiments.results_file import ResultsFile, SweepError, latest_rows
+from vinescout.experiments.results_file import ResultsFile, SweepError, latest_rows, number_problems
 from vinescout.mission.run import MissionConfig
 from vinescout.sensing.camera import CANOPY_DISTANCE_M, POPILLIA_LENGTH_M, CameraError, CameraSpec
 
@@ -53,6 +53,24 @@ COLUMNS: tuple[str, ...] = (
 
 def row_key(row: dict) -> tuple:
     return (int(row["seed"]), float(row["hfov_deg"]), float(row["fps"]))
+
+
+def check_row(row: dict) -> str | None:
+    """What is wrong with a row's values (None: nothing)."""
+    problems = number_problems(
+        row, counts=("areas", "sorties_complete", "frames", "frames_with_beetles", "popillia_in_view",
+                     "popillia_detected", "popillia_false_alarms_on_empty", "hotspots_true", "hotspots_reported",
+                     "hotspots_found", "hotspots_false", "hotspots_outvoted"),
+        amounts=("band_cm", "along_cm", "beetle_px", "waypoints_reached_pct", "popillia_score_mean", "recall",
+                 "precision", "wall_s"))
+    if problems:
+        return "; ".join(problems)
+    for name, hi in (("waypoints_reached_pct", 100.0), ("recall", 1.0), ("precision", 1.0), ("popillia_score_mean", 1.0)):
+        if float(row[name]) > hi:
+            return f"{name} must be at most {hi:g}, got {row[name]!r}"
+    if int(row["hotspots_found"]) > int(row["hotspots_true"]):
+        return f"hotspots_found {row['hotspots_found']} is more than hotspots_true {row['hotspots_true']}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -196,7 +214,7 @@ def run_camera_study(spec: CameraStudySpec, out: Path, *, scheduler: str | None 
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a folder")
     check_model(spec.mission.detection.model)
-    results = ResultsFile(out / "camera.csv", COLUMNS, row_key, "camera")
+    results = ResultsFile(out / "camera.csv", COLUMNS, row_key, "camera", check_row)
     try:
         chash = spec.config_hash()
         latest = latest_rows(results.rows, row_key)

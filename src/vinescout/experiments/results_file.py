@@ -2,8 +2,11 @@
 work (an episode, a seed of a study), flushed and fsynced as it ends, so that a killed
 sweep loses only what was running and the next run resumes from the file.
 
-A file is refused, naming it and the line, when its header is not the sweep's own or a
-row is malformed; a line cut short by a kill is dropped (and redone).
+A file is refused, naming it and the line, when its header is not the sweep's own, a
+row is malformed or holds values the sweep cannot have written (a hand edit: 999 of 8
+waypoints reached), or a finished unit appears twice (only a failed try, a row with an
+``error``, may be followed by its retry); a line cut short by a kill is dropped (and
+redone).
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ from pathlib import Path
 from vinescout.errors import VinescoutError
 
 Key = Callable[[dict], tuple]
+Check = Callable[[dict], "str | None"]
+"""A row's values checked: what is wrong with them, or None."""
 
 
 class SweepError(VinescoutError):
@@ -35,11 +40,13 @@ def format_value(v) -> str:
     return str(v)
 
 
-def read_rows(path: Path, columns: Sequence[str], key: Key, kind: str) -> tuple[list[dict], int]:
+def read_rows(path: Path, columns: Sequence[str], key: Key, kind: str,
+              check: Check | None = None) -> tuple[list[dict], int]:
     """Rows of a ``kind`` results file and the number of incomplete trailing lines dropped.
 
     Refuses, naming the file and line, anything that is not such a file: another header,
-    a row with the wrong number of fields, or one whose ``key`` cannot be read.
+    a row with the wrong number of fields, one whose ``key`` cannot be read, one whose
+    values ``check`` finds wrong, or a second finished row of the same key.
     """
     if not path.exists():
         return [], 0
@@ -58,13 +65,23 @@ def read_rows(path: Path, columns: Sequence[str], key: Key, kind: str) -> tuple[
         raise SweepError(f"{path}: not a vinescout {kind} results file (header {reader.fieldnames!r} "
                          f"differs from the expected {list(columns)}); choose another --out or move it away")
     rows = []
+    finished: dict[tuple, int] = {}  # key -> line of its row without an error
     for i, r in enumerate(reader, start=2):
         if None in r or any(v is None for v in r.values()):
             raise SweepError(f"{path}:{i}: malformed row (wrong number of fields)")
         try:
-            key(r)
+            k = key(r)
         except (TypeError, ValueError, KeyError):
             raise SweepError(f"{path}:{i}: malformed row (its key fields are not numbers)") from None
+        problem = check(r) if check is not None else None
+        if problem:
+            raise SweepError(f"{path}:{i}: {problem}; this file was not written by this sweep as it stands "
+                             "(fix or delete the line, or choose another --out)")
+        if k in finished:
+            raise SweepError(f"{path}:{i}: repeats the finished row on line {finished[k]} ({k}); a row may only "
+                             "follow a failed try of its own (delete one of the two)")
+        if not r.get("error"):
+            finished[k] = i
         rows.append(r)
     return rows, dropped
 
@@ -72,10 +89,10 @@ def read_rows(path: Path, columns: Sequence[str], key: Key, kind: str) -> tuple[
 class ResultsFile:
     """Append-only CSV with header ``columns``, one flushed and fsynced line per row."""
 
-    def __init__(self, path: Path, columns: Sequence[str], key: Key, kind: str) -> None:
+    def __init__(self, path: Path, columns: Sequence[str], key: Key, kind: str, check: Check | None = None) -> None:
         self.path = path
         self.columns = tuple(columns)
-        rows, dropped = read_rows(path, self.columns, key, kind)
+        rows, dropped = read_rows(path, self.columns, key, kind, check)
         self.dropped = dropped
         if dropped:  # cut the partial line so that appends start on a fresh one
             keep = path.read_bytes()
@@ -110,4 +127,30 @@ def latest_rows(rows: Iterable[dict], key: Key) -> dict[tuple, dict]:
     out: dict[tuple, dict] = {}
     for r in rows:
         out[key(r)] = r
+    return out
+
+
+def number_problems(row: dict, *, counts: Iterable[str] = (), amounts: Iterable[str] = (),
+                    flags: Iterable[str] = ()) -> list[str]:
+    """What is wrong with a row's numbers: ``counts`` must be whole numbers >= 0,
+    ``amounts`` finite numbers >= 0, ``flags`` true or false (an empty cell is wrong)."""
+    out = []
+    for name in counts:
+        try:
+            ok = int(row[name]) >= 0
+        except ValueError:
+            ok = False
+        if not ok:
+            out.append(f"{name} must be a whole number >= 0, got {row[name]!r}")
+    for name in amounts:
+        try:
+            v = float(row[name])
+            ok = math.isfinite(v) and v >= 0
+        except ValueError:
+            ok = False
+        if not ok:
+            out.append(f"{name} must be a finite number >= 0, got {row[name]!r}")
+    for name in flags:
+        if row[name] not in ("true", "false"):
+            out.append(f"{name} must be true or false, got {row[name]!r}")
     return out

@@ -25,6 +25,7 @@ import numpy as np
 
 from vinescout.experiments.results_file import ResultsFile, SweepError, read_rows
 from vinescout.experiments.results_file import latest_rows as _latest_rows
+from vinescout.experiments.results_file import number_problems
 from vinescout.parallel import ExecutorError, executor
 from vinescout.sim.types import EpisodeConfig
 
@@ -135,6 +136,28 @@ def _margin(task: dict) -> float:
 
 def task_key(row: dict) -> tuple:
     return (int(row["env"]), float(row["density_pct"]), str(row["planner"]), int(row["seed"]), str(row["backend"]))
+
+
+def check_row(row: dict) -> str | None:
+    """What is wrong with a finished row's values (None: nothing). A failed episode's row
+    holds its error and no metrics."""
+    if row["error"]:
+        return None
+    problems = number_problems(row, counts=("barrels", "waypoints_total", "waypoints_reached",
+                                            "waypoints_reached_exploring", "replans", "no_plans"),
+                               amounts=("waypoints_reached_pct", "flight_time_s", "distance_m", "known_route_m",
+                                        "wall_s"),
+                               flags=("collided", "blocked"))
+    if problems:
+        return "; ".join(problems)
+    total, reached, early = (int(row[k]) for k in ("waypoints_total", "waypoints_reached",
+                                                   "waypoints_reached_exploring"))
+    if not 0 < total or reached > total or early > reached:
+        return (f"waypoints_reached_exploring <= waypoints_reached <= waypoints_total (> 0) expected, got "
+                f"{early}, {reached}, {total}")
+    if abs(float(row["waypoints_reached_pct"]) - 100.0 * reached / total) > 0.006:
+        return f"waypoints_reached_pct {row['waypoints_reached_pct']} is not 100 * {reached} / {total}"
+    return None
 
 
 @lru_cache(maxsize=8)
@@ -269,7 +292,7 @@ def run_task(task: dict, episode: EpisodeConfig, config_hash: str) -> dict:
 
 def read_results(path: Path) -> tuple[list[dict], int]:
     """Rows of a waypoints results file and the number of incomplete trailing lines dropped."""
-    return read_rows(path, COLUMNS, task_key, "waypoints")
+    return read_rows(path, COLUMNS, task_key, "waypoints", check_row)
 
 
 def latest_rows(rows: Iterable[dict]) -> dict[tuple, dict]:
@@ -304,7 +327,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None, worke
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a folder")
-    results = ResultsFile(out / "waypoints.csv", COLUMNS, task_key, "waypoints")
+    results = ResultsFile(out / "waypoints.csv", COLUMNS, task_key, "waypoints", check_row)
     try:
         chash = spec.config_hash()
         latest = latest_rows(results.rows)
