@@ -200,3 +200,12 @@ def test_help_shows_units_and_exits_quietly_into_a_closed_pipe(capsys):
         probe(["spill"], prog_name="vinescout")
     assert exc.value.code == 1  # click's quiet exit, not exit 2 with "error: [Errno 32] Broken pipe"
     assert capsys.readouterr().err == ""
+
+
+def test_plan_on_a_world_reports_the_share_its_own_barrels_cover(tmp_path):
+    runner.invoke(app, ["plan", "--env", "env1", "--barrels", "2", "--out", str(tmp_path / "a")])
+    res = runner.invoke(app, ["plan", "--world", str(tmp_path / "a" / "world.geojson"), "--out", str(tmp_path / "b"),
+                              "--json"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output)
+    assert (summary["barrels"], summary["barrel_percent"]) == (2, 2.0)  # 2 m^2 of 100 m^2, not the 0 % asked

@@ -117,15 +117,19 @@ def _barrel_percent(value: Optional[float], default: float) -> float:
     return pct
 
 
-def _given_world(env: str, world: Optional[Path]) -> Any:
-    """The ``--world`` field, or None after checking that ``--env`` names a preset."""
+def _given_world(env: Optional[str], world: Optional[Path], default_env: str = "env3") -> tuple[str, Any]:
+    """(the preset's name, None), or (the file's name, the ``--world`` field): one of them,
+    not both (an explicit ``--env`` beside ``--world`` would be ignored)."""
     from vinescout.world.geojson import read_geojson
     from vinescout.world.vineyard import preset
 
     if world is not None:
-        return read_geojson(world)
+        if env is not None:
+            raise VinescoutError("give the field as one of --world FILE.geojson or --env NAME, not both")
+        return str(world), read_geojson(world)
+    env = default_env if env is None else env
     preset(env)
-    return None
+    return env, None
 
 
 def _known(option: str, kind: str, name: str, known: list[str]) -> None:
@@ -143,7 +147,8 @@ def _wrote(paths: list[Path]) -> None:
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
 
 
-_SCENARIO_OPTIONS = {"percent": "--barrels", "preset": "--env"}
+_SCENARIO_OPTIONS = {"percent": "--barrels", "barrel_percent": "--barrels", "preset": "--env", "seed": "--seed",
+                     "passage_margin": "--passage-margin"}
 _PLAN_OPTIONS = {**_SCENARIO_OPTIONS, "aisles_per_pass": "--aisles-per-pass", "waypoint_spacing": "--spacing",
                  "exploring_budget": "--budget"}
 _FLY_OPTIONS = {**_SCENARIO_OPTIONS, "planner": "--planner", "backend": "--backend", "battery_s": "--battery-s",
@@ -173,7 +178,7 @@ def presets() -> None:
 
 @app.command()
 def plan(
-    env: str = typer.Option("env3", help="Built-in vineyard preset (see `vinescout presets`)."),
+    env: Optional[str] = typer.Option(None, help="Built-in vineyard preset (default env3; see `vinescout presets`)."),
     world: Optional[Path] = typer.Option(None, "--world", help="Plan on this GeoJSON field instead of a preset."),
     barrels: Optional[float] = _float(
         None, help="Area covered by random 1 m^2 barrels, in % (default 2 for a preset, 0 for --world)."
@@ -197,10 +202,9 @@ def plan(
 
     with naming_options(_PLAN_OPTIONS):
         coverage = CoverageSpec(aisles_per_pass=aisles_per_pass, waypoint_spacing=spacing, exploring_budget=budget)
-        given = _given_world(env, world)
+        name, given = _given_world(env, world)
         pct = _barrel_percent(barrels, 0.0 if given is not None else 2.0)
-        config = ScenarioConfig(env=env if given is None else str(world), barrel_percent=pct, seed=seed,
-                                coverage=coverage)
+        config = ScenarioConfig(env=name, barrel_percent=pct, seed=seed, coverage=coverage)
         scenario = build_scenario(config, world=given)
     summary = {**scenario.summary(), "warning_count": len(scenario.warnings)}
     p = scenario.plan
@@ -218,7 +222,7 @@ def plan(
         return
     c = summary["coverage"]
     typer.echo(f"{summary['world']}: {summary['size_m'][0]:g} x {summary['size_m'][1]:g} m, {summary['rows']} rows, "
-               f"{summary['barrels']} barrels ({pct:g} % of the area, seed {seed})")
+               f"{summary['barrels']} barrels ({summary['barrel_percent']:g} % of the area, seed {seed})")
     typer.echo(f"coverage: {c['aisles_flown']} aisles (every {c['aisles_per_pass']}), {c['waypoints']} waypoints, "
                f"{c['length_m']:.0f} m, {c['flight_time_s'] / 60:.1f} min at {coverage.speed:g} m/s "
                f"(budget {budget / 60:.1f} min), rows seen {c['rows_seen']}/{c['rows_total']} "
@@ -354,7 +358,7 @@ def sensor_speed(
 
 @app.command()
 def fly(
-    env: str = typer.Option("env3", help="Built-in vineyard preset (see `vinescout presets`)."),
+    env: Optional[str] = typer.Option(None, help="Built-in vineyard preset (default env3; see `vinescout presets`)."),
     world: Optional[Path] = typer.Option(None, "--world", help="Fly this GeoJSON field instead of a preset."),
     barrels: Optional[float] = _float(None, help="Area covered by random barrels, in % (default 5 for a "
                                       "preset, 0 for --world)."),
@@ -382,14 +386,14 @@ def fly(
     _known("--planner", "planner", planner, PLANNERS.names())
     _known("--backend", "backend", backend, BACKENDS.names())
     with naming_options(_FLY_OPTIONS):
-        given = _given_world(env, world)
+        name, given = _given_world(env, world)
         pct = _barrel_percent(barrels, 0.0 if given is not None else 5.0)
         # the exploring share follows the battery; a bad battery is reported once, as itself
         explore = min(300.0, battery_s) if battery_s > 0 else 300.0
         config = EpisodeConfig(battery_s=battery_s, exploring_s=explore, pose_noise_xy=pose_noise,
                                record_maps_every_s=0.2 if gif else None)
-        scenario = build_scenario(ScenarioConfig(env=env if given is None else str(world), barrel_percent=pct,
-                                                 seed=seed, passage_margin=passage_margin), world=given)
+        scenario = build_scenario(ScenarioConfig(env=name, barrel_percent=pct, seed=seed,
+                                                 passage_margin=passage_margin), world=given)
         result = fly_episode(scenario, planner, backend=backend, seed=seed, config=config)
     stale = stale_members(out, gif=gif)
     paths = write_flight(out, scenario, result, provenance(("numpy", "shapely", "numba"), inputs={"world": world}),

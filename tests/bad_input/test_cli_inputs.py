@@ -123,6 +123,20 @@ def _cases() -> list:
         # a problem in a file is named by the file alone, not by the options that could also set the key
         (["mission", "--config", "{tmp}/bogus.toml"], ["error: {tmp}/bogus.toml: [mission]: unknown key(s) bogus"]),
         (["plan", "--env", "env1", "--barrels", "60"], ["--barrels", "placed 27 of 60 barrels", "27 % fit"]),
+        # a negative seed is refused by name, not a numpy traceback
+        (["plan", "--env", "env1", "--seed", "-1"], ["--seed", "seed must be a whole number >= 0, got -1"]),
+        (["fly", "--env", "env1", "--no-gif", "--seed", "-1"], ["--seed", "whole number >= 0"]),
+        (["local", "--env", "env1", "--seed", "-1"], ["--seed", "whole number >= 0"]),
+        (["fly", "--env", "env1", "--no-gif", "--passage-margin", "1e300"], ["--passage-margin", "in [0, 1]"]),
+        # --env beside --world would be ignored
+        (["plan", "--world", "{tmp}/missing.geojson", "--env", "env2"], ["one of --world", "--env", "not both"]),
+        (["fly", "--world", "{tmp}/missing.geojson", "--env", "env2", "--no-gif"], ["not both"]),
+        (["plan", "--env", "blocks"], ["--env", "several vineyard blocks", "vinescout mission", "env1"]),
+        # each list option named for its own problem
+        (["reproduce", "waypoints", "--densities", "0,0"], ["--densities: densities must not repeat"]),
+        (["reproduce", "waypoints", "--planners", "B,B"], ["--planners: planners must not repeat"]),
+        (["reproduce", "waypoints", "--densities", "1e-300"], ["--densities", "at most 6 decimals"]),
+        (["reproduce", "waypoints", "--seeds", "100000000"], ["--seeds", "more than the limit of 100000"]),
     ]
     for args, words in named:
         cases.append(pytest.param(args, 2, words, id=" ".join(a for a in args if "{" not in a)))

@@ -85,12 +85,12 @@ def _write_summary(out: Path, stem: str, md: str, fig, dropped_lines: int, unit:
 
 def _sweep_options(message: str) -> str:
     """``SweepSpec`` joins its problems with "; " and names fields: prefix each by its option."""
-    options = (("envs", "--envs"), ("densities", "--densities"), ("planner", "--planners"), ("seeds", "--seeds"),
+    options = (("envs", "--envs"), ("densities", "--densities"), ("planners", "--planners"), ("seeds", "--seeds"),
                ("backend", "--backend"), ("battery_s", "--battery-s"), ("exploring_s", "--battery-s"),
                ("passage_margin", "--passage-margin"))
     parts = []
     for part in message.split("; "):
-        opt = next((o for field, o in options if field in part and o not in part), None)
+        opt = next((o for field, o in options if part.startswith(field)), None)
         parts.append(f"{opt}: {part}" if opt else part)
     return "; ".join(parts)
 

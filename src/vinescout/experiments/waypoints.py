@@ -97,10 +97,14 @@ class SweepSpec:
         if not self.densities or any(not (isinstance(d, (int, float)) and math.isfinite(d) and 0 <= d < 100)
                                      for d in self.densities):
             problems.append(f"densities must be barrel percentages in [0, 100), got {list(self.densities)}")
+        elif any(float(d) != round(float(d), 6) for d in self.densities):  # the results file's precision
+            problems.append(f"densities must have at most 6 decimals (as the results file keeps them), got "
+                            f"{list(self.densities)}")
         known = planner_names() + list(PSEUDO_PLANNERS)
         bad = [p for p in self.planners if p not in known]
         if not self.planners or bad:
-            problems.append(f"unknown planner(s) {bad or '(none given)'}; known: {', '.join(known)}")
+            problems.append(f"planners must be known names ({', '.join(known)}): "
+                            + (f"unknown planner(s) {bad}" if bad else "none given"))
         pm = self.passage_margin
         if isinstance(pm, bool) or not (isinstance(pm, (int, float)) and math.isfinite(pm) and 0 <= pm <= 1.0):
             problems.append(f"passage_margin must be a number of metres in [0, 1], got {pm!r}")
@@ -110,10 +114,12 @@ class SweepSpec:
             problems.append(f"backend must be kinematic or mujoco, got {self.backend!r}")
         n = len(self.envs) * len(self.densities) * len(self.planners) * max(self.seeds, 0)
         if n > MAX_EPISODES:
-            problems.append(f"{n} episodes asked, more than the limit of {MAX_EPISODES}")
-        if len(set(self.envs)) != len(self.envs) or len(set(self.planners)) != len(self.planners) \
-                or len(set(self.densities)) != len(self.densities):
-            problems.append("envs, densities and planners must not repeat")
+            problems.append(f"seeds x envs x densities x planners = {n} episodes, more than the limit of "
+                            f"{MAX_EPISODES}")
+        for name in ("envs", "densities", "planners"):
+            values = getattr(self, name)
+            if len(set(values)) != len(values):
+                problems.append(f"{name} must not repeat, got {list(values)}")
         if problems:
             raise SweepError("; ".join(problems))
 

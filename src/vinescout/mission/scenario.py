@@ -7,14 +7,16 @@ paper's waypoint experiment. This is the built-in default job of the ``vinescout
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.planning.coverage import CoverageBudgetWarning, CoveragePlan, CoverageSpec, plan_coverage
 from vinescout.world.barrels import PASSAGE_MARGIN, barrel_count, place_barrels
-from vinescout.world.model import World
+from vinescout.world.model import BARREL_AREA, World
 from vinescout.world.vineyard import generate_vineyard
 
 
@@ -29,6 +31,20 @@ class ScenarioConfig:
     passage_margin: float = PASSAGE_MARGIN
     """Room each side of the drone that the path the barrels must leave keeps (m;
     ``world.barrels.PASSAGE_MARGIN``; 0: a gap the body fits is enough)."""
+
+    def __post_init__(self) -> None:
+        def real(v) -> bool:
+            return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+        problems = []
+        if not (isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool) and self.seed >= 0):
+            problems.append(f"seed must be a whole number >= 0, got {self.seed!r}")
+        if not (real(self.barrel_percent) and 0 <= self.barrel_percent < 100):
+            problems.append(f"barrel_percent must be a number in [0, 100), got {self.barrel_percent!r}")
+        if not (real(self.passage_margin) and 0 <= self.passage_margin <= 1.0):
+            problems.append(f"passage_margin must be a number of metres in [0, 1], got {self.passage_margin!r}")
+        if problems:
+            raise VinescoutError("scenario: " + "; ".join(problems))
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -48,7 +64,8 @@ class Scenario:
             "rows": len(self.world.rows),
             "row_spacing_m": self.world.row_spacing,
             "barrels": len(self.world.barrels),
-            "barrel_percent": self.config.barrel_percent,
+            # the share they cover, in 1 m^2 barrels as asked (a given world's own barrels too)
+            "barrel_percent": round(100.0 * len(self.world.barrels) * BARREL_AREA / self.world.area, 3),
             "coverage": self.plan.summary(),
             "warnings": list(self.warnings),
         }

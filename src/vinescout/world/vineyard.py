@@ -91,6 +91,10 @@ def preset(name: str) -> VineyardSpec:
     try:
         return PRESETS[name.lower()]
     except (KeyError, AttributeError):
+        if isinstance(name, str) and name.lower() in BLOCK_PRESETS:  # listed beside them by `vinescout presets`
+            raise WorldError(f"preset {name!r} is a layout of several vineyard blocks (the mission's field, "
+                             f"flown area by area by `vinescout mission`), not one vineyard; choose one of "
+                             f"{sorted(PRESETS)}") from None
         raise WorldError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}") from None
 
 
