@@ -41,6 +41,8 @@ def atomic_write(path: str | os.PathLike, write: Writer) -> Path:
     ``os.replace`` is atomic; it is removed if ``write`` fails.
     """
     path = Path(path)
+    if path.is_dir():  # os.replace would say so naming the staging file
+        raise IsADirectoryError(errno.EISDIR, "is a folder, not a file", str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp_path = staging_file(path.parent, path.name)
     try:

@@ -55,6 +55,8 @@ def cell_costs(classes: np.ndarray, metric: Metric = "W", scheme: CostScheme = M
     classes = np.asarray(classes)
     if classes.ndim != 2:
         raise VinescoutError(f"classes must be a 2-D array, got shape {classes.shape}")
+    if not (np.issubdtype(classes.dtype, np.integer) or classes.dtype == bool):  # 1.5 is no class
+        raise VinescoutError(f"classes must be an integer array of CellClass values, got dtype {classes.dtype}")
     if classes.size and (classes.min() < 0 or classes.max() > CellClass.OBSTACLE):
         raise VinescoutError("classes must hold CellClass values 0..4")
     metric = metric.upper()

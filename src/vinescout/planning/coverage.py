@@ -514,6 +514,8 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
     """
     if not isinstance(spec, CoverageSpec):
         raise CoverageError(f"spec must be a CoverageSpec, got {type(spec).__name__}")
+    if not isinstance(world, World):
+        raise CoverageError(f"world must be a World, got {type(world).__name__}")
     start = _check_start(start_xy)
     blk = _block(world)
     aisles = _aisles(world, blk, spec.turn_margin, spec.boundary_margin)

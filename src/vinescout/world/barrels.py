@@ -143,6 +143,9 @@ def place_barrels(
     """
     if (percent is None) == (count is None):
         raise BarrelPlacementError("give exactly one of percent or count")
+    if not isinstance(rng, np.random.Generator):  # a seed is made into one by the caller, on purpose
+        raise BarrelPlacementError(f"rng must be a numpy Generator (numpy.random.default_rng(seed)), got "
+                                   f"{type(rng).__name__}")
     _check_options(count, radius, height, clearance, max_attempts, drone_radius, passage_margin)
     reach = drone_radius + passage_margin  # the half-width of the passage that must stay open
     n = barrel_count(world, percent) if count is None else int(count)

@@ -142,6 +142,8 @@ def generate_vineyard(spec: VineyardSpec | str = "env3") -> World:
     """
     if isinstance(spec, str):
         spec = preset(spec)
+    if not isinstance(spec, VineyardSpec):
+        raise WorldError(f"generate_vineyard takes a VineyardSpec or a preset name, got {type(spec).__name__}")
     offsets = row_offsets(spec)
     _check_object_count(len(offsets), spec.width, spec)
     cx, cy = spec.width / 2.0, spec.height / 2.0
