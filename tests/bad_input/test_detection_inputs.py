@@ -581,6 +581,17 @@ def _model_junk_bytes(tmp):
     return ["predict", str(_image(tmp / "a.png")), "--out", str(tmp / "p"), "--model", str(tmp / "junk.onnx")]
 
 
+@case(2, "empty.onnx: empty file (0 bytes)")
+def _model_empty_file(tmp):
+    (tmp / "empty.onnx").write_bytes(b"")
+    return ["predict", str(_image(tmp / "a.png")), "--out", str(tmp / "p"), "--model", str(tmp / "empty.onnx")]
+
+
+@case(2, "one.png: image too small: 1x1 pixels")
+def _predict_one_pixel_image(tmp):
+    return ["predict", str(_image(tmp / "one.png", (1, 1))), "--out", str(tmp / "p")]
+
+
 @case(2, "model file not found", "nope.onnx")
 def _model_missing(tmp):
     return ["predict", str(_image(tmp / "a.png")), "--out", str(tmp / "p"), "--model", str(tmp / "nope.onnx")]

@@ -186,15 +186,18 @@ def _array_to_rgb(image: np.ndarray) -> np.ndarray:
 def load_image(image: ImageInput) -> np.ndarray:
     """RGB uint8 (H, W, 3), upright, from a path, PIL image or array; clear errors for bad input."""
     if isinstance(image, (str, os.PathLike)):
+        where = str(image)
         with open_image(image) as im:
-            rgb = _pil_to_rgb(im, str(image))
+            rgb = _pil_to_rgb(im, where)
     elif hasattr(image, "convert") and hasattr(image, "size"):
+        where = "PIL image"
         _check_pixels(Path("<PIL image>"), image.size)  # type: ignore[union-attr]
-        rgb = _pil_to_rgb(image, "PIL image")  # type: ignore[arg-type]
+        rgb = _pil_to_rgb(image, where)  # type: ignore[arg-type]
     else:
+        where = "image array"
         rgb = _array_to_rgb(image)  # type: ignore[arg-type]
     if rgb.shape[0] < 2 or rgb.shape[1] < 2:
-        raise ImageError(f"image too small: {rgb.shape[1]}x{rgb.shape[0]} pixels (at least 2x2)")
+        raise ImageError(f"{where}: image too small: {rgb.shape[1]}x{rgb.shape[0]} pixels (at least 2x2)")
     return rgb
 
 

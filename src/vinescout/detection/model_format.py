@@ -151,6 +151,8 @@ def load_proto(path: Path):
     if not path.is_file():
         raise ModelError(f"model file not found: {path}")
     size = path.stat().st_size
+    if size == 0:  # protobuf reads an empty file as an empty model
+        raise ModelError(f"{path}: empty file (0 bytes), not an ONNX model")
     if size > MAX_MODEL_BYTES:
         raise ModelError(f"{path}: {size:,} bytes, more than the limit of {MAX_MODEL_BYTES:,} bytes for a model file "
                          "(vinescout.detection.model_format.MAX_MODEL_BYTES)")
