@@ -1,11 +1,13 @@
 """The pages in headless Chromium, used as a person would: the page loads from disk
 with no console error, every layer switches on and off and the map changes with it,
 the slider moves the drones and brings up the selected drone's local map, a hotspot
-click shows its detections, and the screenshot is not blank."""
+click shows its detections, the screenshot is not blank, and text from the folder's
+files is shown as text, never run."""
 
 from __future__ import annotations
 
 import io
+import json
 
 import pytest
 
@@ -201,3 +203,57 @@ def test_served_page_works_like_the_file(open_page, pages):
         o = open_page(server.url)
         assert o.errors == []
         assert o.js("window.vinescoutViewer.data.sorties.length") >= 1
+
+
+def _rewrite(path, edit) -> None:
+    doc = json.loads(path.read_text())
+    edit(doc)
+    path.write_text(json.dumps(doc))
+
+
+def test_text_from_the_folder_is_shown_as_text_never_run(tmp_path, open_page, mission_folder):
+    """Tooltips and popups hold strings from the folder's files, and Leaflet inserts a
+    string as HTML: a folder someone hands over must not run script in the page."""
+    folder = copy_folder(mission_folder, tmp_path / "hostile")
+    bad = {k: f"<img class=\"vs-injected\" src=x onerror=\"document.title='PWNED {k}'\">"
+           for k in ("species", "event", "end", "tractor")}
+
+    def lookalike(doc):
+        f = next(f for f in doc["features"] if f["properties"]["kind"] == "lookalike_plant")
+        f["properties"].update(plant=2, species=bad["species"])
+
+    def event(doc):
+        e = next(e for e in doc["sorties"][0]["events"] if e["kind"] == "replan")
+        doc["sorties"][0]["events"] = [{"t": e["t"], "kind": "replan", "x": e["x"], "y": e["y"],
+                                        "route": bad["event"]}]
+
+    def end(doc):
+        doc["sorties"][0]["end"] = bad["end"]
+
+    def tractor(doc):
+        next(f for f in doc["features"] if f["properties"]["kind"] == "route")["properties"]["tractor"] = bad["tractor"]
+
+    _rewrite(folder / "hotspots.geojson", lookalike)
+    _rewrite(folder / "events.json", event)
+    _rewrite(folder / "trajectories.json", end)
+    _rewrite(folder / "tractor_route.geojson", tractor)
+    o = open_page(build_page(folder).path)
+    title = o.page.title()
+    shown = o.js("""() => { const m = window.vinescoutViewer.map, all = [], out = [];
+        m.eachLayer(l => all.push(l));
+        all.forEach(l => {
+          if (l.getTooltip && l.getTooltip()) { l.openTooltip(); out.push(l.getTooltip().getElement().textContent); }
+          if (l.getPopup && l.getPopup()) {
+            l.openPopup();
+            out.push(l.getPopup().getElement().querySelector(".leaflet-popup-content").textContent);
+          }
+        });
+        return out; }""")
+    o.page.wait_for_timeout(300)  # an injected image's onerror would have run by now
+    assert o.page.title() == title and "PWNED" not in title
+    assert o.js("document.querySelectorAll('.vs-injected, [onerror]').length") == 0
+    assert f"look-alike plant 2: {bad['species']}" in shown
+    assert any(t.startswith("replan at t ") and t.endswith(f"): route {bad['event']}") for t in shown)
+    assert any(t.startswith("drone ") and t.endswith(f" sortie 0 ({bad['end']})") for t in shown)
+    assert any(t.startswith(f"tractor {bad['tractor']}: ") for t in shown)
+    assert o.errors == []

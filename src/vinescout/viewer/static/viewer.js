@@ -14,6 +14,9 @@
     if (text !== undefined && text !== null) { e.textContent = String(text); }
     return e;
   }
+  // Leaflet inserts a string tooltip, popup or icon as HTML, and the text comes from the
+  // folder's files (species, event details, end reasons): hand it a node holding text
+  function textEl(text) { return el("span", null, text); }
   function fmt(v, d) { return (v === null || v === undefined) ? "-" : Number(v).toFixed(d); }
 
   // --- the map: no base layer (offline); metres in CRS.Simple or ordinary lat/lon ----------
@@ -70,7 +73,7 @@
   var barrels = L.layerGroup();
   D.field.barrels.forEach(function (b) {
     L.circle([b[0], b[1]], { renderer: canvas, radius: b[2], color: "#333", weight: 1, fillColor: "#7a7a7a",
-      fillOpacity: 0.9 }).bindTooltip("barrel, r " + b[2].toFixed(2) + " m").addTo(barrels);
+      fillOpacity: 0.9 }).bindTooltip(textEl("barrel, r " + b[2].toFixed(2) + " m")).addTo(barrels);
   });
   layers["Barrels"] = barrels;
 
@@ -86,7 +89,7 @@
     var pts = new Array(s.t.length);
     for (var k = 0; k < s.t.length; k++) { pts[k] = [s.lat[k], s.lng[k]]; }
     var line = L.polyline(pts, { renderer: canvas, color: c, weight: 2, opacity: 0.9 });
-    line.bindTooltip("drone " + s.drone + ", area " + s.area + " sortie " + s.sortie + " (" + s.end + ")",
+    line.bindTooltip(textEl("drone " + s.drone + ", area " + s.area + " sortie " + s.sortie + " (" + s.end + ")"),
       { sticky: true });
     line.on("click", function () { selectDrone(s.drone); });
     line.addTo(flown);
@@ -112,7 +115,7 @@
       fillColor: st.fillColor, fillOpacity: 0.9 });
     var text = kind.replace("_", " ") + " at t " + fmt(e[2], 1) + " s (drone " + s.drone + ", area " + s.area +
       " sortie " + s.sortie + ")" + (e[5] ? ": " + e[5] : "");
-    m.bindPopup(text);
+    m.bindPopup(textEl(text));
     m.on("click", function () {
       selectDrone(s.drone);
       setTime(s.start + e[2]);
@@ -163,7 +166,7 @@
         className: "vs-hotspot vs-hotspot-" + h.kind });
       var title = "reported hotspot " + h.id + (h.kind === "found" ? " (found: a true one within reach)" :
         " (false: no true hotspot near)");
-      m.bindTooltip("hotspot " + h.id + ": " + h.detections + " detection(s)");
+      m.bindTooltip(textEl("hotspot " + h.id + ": " + h.detections + " detection(s)"));
       m.on("click", function () {
         hotspotDetails(title, [h.detections + " detection(s), best score " + fmt(h.score, 2) + ", area " + h.area,
           "x " + h.x.toFixed(2) + " m, y " + h.y.toFixed(2) + " m"], [h.id]);
@@ -174,7 +177,7 @@
         color: h.found ? "#2a9d8f" : "#d00000",
         fill: false, dashArray: h.found ? null : "3 3",  // a ring: the reported hotspot inside stays clickable
         className: "vs-hotspot vs-hotspot-true" + (h.found ? " vs-true-found" : " vs-true-missed") });
-      m.bindTooltip("infested plant " + h.plant + (h.found ? " (found)" : " (missed)"));
+      m.bindTooltip(textEl("infested plant " + h.plant + (h.found ? " (found)" : " (missed)")));
       m.on("click", function () {
         hotspotDetails("infested plant " + h.plant + (h.found ? ": found" : ": missed"),
           [h.beetles + " Popillia beetles, area " + h.area,
@@ -186,7 +189,7 @@
       m = L.circleMarker(h.ll, { renderer: hotspotSvg, pane: "hotspotsPane", radius: 5, weight: 1, color: "#6a4c00",
         fillColor: "#ffd60a",
         fillOpacity: 0.9, className: "vs-hotspot vs-lookalike" });
-      m.bindTooltip("look-alike plant " + h.plant + ": " + String(h.species).replace(/_/g, " "));
+      m.bindTooltip(textEl("look-alike plant " + h.plant + ": " + String(h.species).replace(/_/g, " ")));
       m.on("click", function () {
         showDetails([el("h3", null, "look-alike plant " + h.plant),
           el("p", null, h.beetles + " " + String(h.species).replace(/_/g, " ") + " (not a pest the tractor treats)")]);
@@ -215,17 +218,17 @@
   var tractor = L.layerGroup();
   D.tractor.routes.forEach(function (r) {
     L.polyline(r.ll, { renderer: svg, color: "#1d3557", weight: 4, opacity: 0.8, className: "vs-tractor" })
-      .bindTooltip("tractor " + r.tractor + ": " + fmt(r.length_m, 0) + " m, " + fmt(r.time_h, 2) + " h, " +
-        r.stops + " stops", { sticky: true }).addTo(tractor);
+      .bindTooltip(textEl("tractor " + r.tractor + ": " + fmt(r.length_m, 0) + " m, " + fmt(r.time_h, 2) + " h, " +
+        r.stops + " stops"), { sticky: true }).addTo(tractor);
   });
   D.tractor.stops.forEach(function (s) {
-    L.marker(s.ll, { icon: L.divIcon({ className: "vs-stop", html: String(s.order), iconSize: [18, 18],
+    L.marker(s.ll, { icon: L.divIcon({ className: "vs-stop", html: textEl(s.order), iconSize: [18, 18],
       iconAnchor: [-3, 21] }),  // up and right of the hotspot it treats, which stays clickable
       pane: "stopsPane", interactive: false, keyboard: false }).addTo(tractor);
   });
   if (D.tractor.entrance) {
-    L.marker(D.tractor.entrance, { icon: L.divIcon({ className: "vs-entrance", html: "IN", iconSize: [20, 16] }),
-      pane: "stopsPane", interactive: false, keyboard: false }).addTo(tractor);
+    L.marker(D.tractor.entrance, { icon: L.divIcon({ className: "vs-entrance", html: textEl("IN"),
+      iconSize: [20, 16] }), pane: "stopsPane", interactive: false, keyboard: false }).addTo(tractor);
   }
   var arrows = [];
   function placeArrows() {
@@ -242,9 +245,10 @@
           var f = (next - run) / seg;
           var at = L.point(p[k - 1].x + f * (p[k].x - p[k - 1].x), p[k - 1].y + f * (p[k].y - p[k - 1].y));
           var deg = Math.atan2(p[k].y - p[k - 1].y, p[k].x - p[k - 1].x) * 180 / Math.PI;
+          var arrow = el("div", null, "\u27a4");
+          arrow.style.transform = "rotate(" + deg.toFixed(0) + "deg)";
           var a = L.marker(map.layerPointToLatLng(at), { interactive: false, keyboard: false,
-            icon: L.divIcon({ className: "vs-arrow", iconSize: [14, 14],
-              html: '<div style="transform: rotate(' + deg.toFixed(0) + 'deg)">&#10148;</div>' }) });
+            icon: L.divIcon({ className: "vs-arrow", iconSize: [14, 14], html: arrow }) });
           a.addTo(tractor);
           arrows.push(a);
           next += every;
@@ -417,15 +421,15 @@
 
   var playing = null, playBtn = byId("play");
   playBtn.addEventListener("click", function () {
-    if (playing) { cancelAnimationFrame(playing); playing = null; playBtn.innerHTML = "&#9654;"; return; }
+    if (playing) { cancelAnimationFrame(playing); playing = null; playBtn.textContent = "\u25b6"; return; }
     if (state.t >= endTime) { setTime(0); }
     var last = performance.now();
-    playBtn.innerHTML = "&#10074;&#10074;";
+    playBtn.textContent = "\u275a\u275a";
     function step(now) {
       var speed = Number(byId("speed").value) || 10;
       setTime(state.t + (now - last) / 1000 * speed);
       last = now;
-      if (state.t >= endTime) { playing = null; playBtn.innerHTML = "&#9654;"; return; }
+      if (state.t >= endTime) { playing = null; playBtn.textContent = "\u25b6"; return; }
       playing = requestAnimationFrame(step);
     }
     playing = requestAnimationFrame(step);
