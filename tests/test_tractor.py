@@ -225,6 +225,29 @@ def test_bad_parameters_are_refused():
             plan_tractor(g, [(6.0, 3.0)], **kw)
 
 
+def test_tractors_beyond_one_per_hotspot_stay_home_and_a_huge_fleet_is_refused():
+    from vinescout.planning.tractor import MAX_TRACTORS
+
+    g = row_graph(small_field())
+    xy = [(6.0, 3.0), (15.0, 7.0)]
+    plan = plan_tractor(g, xy, tractors=5, time_limit_s=0.2)
+    assert len(plan.routes) == 5 and plan.routes[2:] == ((0,), (0,), (0,))
+    assert sorted(n for r in plan.routes for n in r[1:]) == [1, 2]
+    assert plan.notes == ("3 of 5 tractors stay home: only 2 hotspots to treat",)
+    assert plan_tractor(g, np.zeros((0, 2)), tractors=3).routes == ((0,), (0,), (0,))
+    with pytest.raises(ValueError, match=rf"tractors must be a whole number from 1 to {MAX_TRACTORS} .*got 101"):
+        plan_tractor(g, xy, tractors=MAX_TRACTORS + 1)
+
+
+def test_too_many_hotspots_are_refused_before_the_distance_matrix():
+    from vinescout.planning.tractor import MAX_HOTSPOTS
+
+    g = row_graph(small_field())
+    xy = np.tile([[6.0, 3.0]], (MAX_HOTSPOTS + 1, 1))
+    with pytest.raises(ValueError, match=rf"{MAX_HOTSPOTS + 1} hotspots is more than one tractor plan takes"):
+        plan_tractor(g, xy)
+
+
 def test_ordered_length_with_and_without_turning_in_aisles_by_hand():
     from vinescout.planning.tractor import ordered_length
 

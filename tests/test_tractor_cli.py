@@ -221,3 +221,104 @@ def test_a_hotspot_file_without_a_frame_is_lonlat_as_a_field_file_is(tmp_path):
     metres["properties"]["units"] = "m"
     with pytest.raises(GeoJSONError, match="units 'm' but give no frame"):
         read_hotspots(write(tmp_path / "m.geojson", metres))
+
+
+@pytest.mark.parametrize("kind, needles", [
+    ("Hotspot", ["unknown kind 'Hotspot'", "did you mean 'hotspot'"]),
+    ("true_hotspot", ["unknown kind 'true_hotspot'", '"extra": true']),
+    ("hotspots", ["unknown kind 'hotspots'", "kind 'hotspot'"]),
+    (5, ["unknown kind 5"]),
+    ([1], ["unknown kind [1]"]),
+])
+def test_a_feature_of_a_kind_the_reader_does_not_take_is_refused_by_name(tmp_path, kind, needles):
+    """A misspelled kind must not drop a hotspot silently: file, feature and kind named
+    (a kind that is not a string is refused even on an extra)."""
+    doc = hotspot_doc()
+    doc["features"][2]["properties"].update(kind=kind, extra=not isinstance(kind, str))
+    src = write(tmp_path / "kinds.geojson", doc)
+    res = runner.invoke(app, ["tractor", "--hotspots", src, "--env", "env3", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2, res.output
+    assert res.output.startswith(f"error: {src}: features[2]: ")
+    for needle in needles:
+        assert needle in res.output
+    assert "boundary, row, post, barrel" in res.output  # the kinds it does take
+    assert not (tmp_path / "o").exists()
+
+
+def test_features_that_are_not_hotspots_are_skipped_and_counted(tmp_path):
+    """World geometry and extras (a mission's truth, marked extra) are skipped on purpose,
+    and said: a warning in text, a note in the JSON summary and tractor.json; a null kind
+    (a GIS's empty attribute) is a hotspot like a missing one."""
+    doc = hotspot_doc(HOTSPOTS[:3])
+    doc["features"][1]["properties"]["kind"] = None
+
+    def point(xy, **props):
+        return {"type": "Feature", "geometry": {"type": "Point", "coordinates": list(xy)}, "properties": props}
+
+    doc["features"] += [point((9.0, 9.0), kind="barrel"), point((5.0, 6.0), kind="true_hotspot", extra=True),
+                        point((6.0, 6.0), kind="lookalike_plant", extra=True),
+                        point((7.0, 6.0), kind="lookalike_plant", extra=True)]
+    src = write(tmp_path / "mixed.geojson", doc)
+    out = tmp_path / "o"
+    res = runner.invoke(app, ["tractor", "--hotspots", src, "--env", "env3", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    note = f"{src}: 4 features skipped as not hotspots (1 barrel, 1 true_hotspot, 2 lookalike_plant); 3 hotspots read"
+    assert f"warning: {note}" in res.output and "env3: 3 hotspots" in res.output
+    assert note in json.loads((out / "tractor.json").read_text())["summary"]["notes"]
+    res = runner.invoke(app, ["tractor", "--hotspots", src, "--env", "env3", "--out", str(out), "--json"])
+    assert res.exit_code == 0 and json.loads(res.output)["notes"] == [note]
+
+
+def test_the_route_file_feeds_the_tractor_again(tmp_path):
+    """tractor_route.geojson (route, hotspots in order, the entrance marked extra) is a hotspot file."""
+    src = write(tmp_path / "hs.geojson", hotspot_doc())
+    first = runner.invoke(app, ["tractor", "--hotspots", src, "--env", "env3", "--out", str(tmp_path / "a"), "--json"])
+    route = str(tmp_path / "a" / "tractor_route.geojson")
+    again = runner.invoke(app, ["tractor", "--hotspots", route, "--env", "env3", "--out", str(tmp_path / "b"),
+                                "--json"])
+    assert first.exit_code == again.exit_code == 0, again.output
+    a, b = json.loads(first.output), json.loads(again.output)
+    assert b["visited"] == a["visited"] == 5 and b["tractor_hours"] == pytest.approx(a["tractor_hours"], abs=1e-3)
+    assert b["notes"] == [f"{route}: 2 features skipped as not hotspots (1 route, 1 entrance); 5 hotspots read"]
+
+
+@pytest.mark.parametrize("tractors, needles", [
+    ("100000", ["--tractors", "from 1 to 100", "MAX_TRACTORS", "got 100000"]),
+    ("6", ["--tractors", "6 tractors for the 5 hotspots of", "give at most 5"]),
+])
+def test_more_tractors_than_make_sense_are_refused_before_planning(tmp_path, tractors, needles):
+    src = write(tmp_path / "hs.geojson", hotspot_doc())
+    res = runner.invoke(app, ["tractor", "--hotspots", src, "--env", "env3", "--tractors", tractors,
+                              "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2, res.output
+    for needle in needles:
+        assert needle in res.output
+    assert "--capacity" not in res.output and "--time-limit-s" not in res.output
+    if tractors == "6":
+        assert src in res.output
+
+
+def test_too_many_hotspots_are_refused_naming_the_file(tmp_path):
+    from vinescout.planning.tractor import MAX_HOTSPOTS
+
+    rng = np.random.default_rng(0)
+    src = write(tmp_path / "many.geojson", hotspot_doc([tuple(p) for p in rng.uniform(1, 39, (MAX_HOTSPOTS + 1, 2))]))
+    res = runner.invoke(app, ["tractor", "--hotspots", src, "--env", "env3", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2, res.output
+    assert res.output.startswith(f"error: {src}: {MAX_HOTSPOTS + 1} hotspots is more than one tractor plan takes "
+                                 f"({MAX_HOTSPOTS}")
+    assert "max_nodes" not in res.output and "--" not in res.output.split(src)[0]
+
+
+def test_reproduce_tractor_caps_the_number_of_tours(tmp_path):
+    """runs x counts is checked before the first tour, naming --runs."""
+    from vinescout.experiments.tractor import MAX_RUNS_TOTAL, TractorExperimentSpec
+
+    TractorExperimentSpec(counts=(0, 1), runs=MAX_RUNS_TOTAL // 2)
+    with pytest.raises(ValueError, match="MAX_RUNS_TOTAL"):
+        TractorExperimentSpec(counts=(0, 1), runs=MAX_RUNS_TOTAL // 2 + 1)
+    res = runner.invoke(app, ["reproduce", "tractor", "--no-progress", "--runs", "100000000",
+                              "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2, res.output
+    assert "--runs" in res.output and "1100000000 tours" in res.output and "MAX_RUNS_TOTAL" in res.output
+    assert not (tmp_path / "o").exists()

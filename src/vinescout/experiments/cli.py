@@ -124,7 +124,7 @@ def astar_timing_cmd(
 @app.command("tractor")
 def tractor_cmd(
     counts: str = typer.Option("0,5,10,15,20,25,30,35,40,45,50", "--counts", help="Hotspot counts N."),
-    runs: int = typer.Option(5, "--runs", help="Random draws per N (paper: 5)."),
+    runs: int = typer.Option(5, "--runs", help="Random draws per N (paper: 5); runs x counts at most 100000."),
     seed: int = typer.Option(0, "--seed", help="Run r of count N draws with default_rng((seed, N, r))."),
     env: str = typer.Option("field", "--env", help="Built-in field: field (one 200x200 m block) or blocks (the mission's 5x5 blocks with alleys)."),
     placement: str = typer.Option("vines", "--placement", help="vines (in the canopies) or field (anywhere)."),

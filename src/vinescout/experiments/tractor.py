@@ -23,6 +23,7 @@ import json
 import math
 import os
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Literal
@@ -33,8 +34,8 @@ from matplotlib.figure import Figure
 from vinescout.errors import VinescoutError
 from vinescout.planning.tour import solve_tour, tour_length
 from vinescout.planning.tractor import (
-    SPEED, RowGraph, TractorPlan, UnreachableHotspotError, distance_matrix, drive_time_s, full_pass, ordered_length,
-    plan_tractor, row_graph,
+    SPEED, RowGraph, TractorPlan, UnreachableHotspotError, check_hotspot_count, check_tractors, distance_matrix,
+    drive_time_s, full_pass, ordered_length, plan_tractor, row_graph,
 )
 from vinescout.world.model import World
 
@@ -48,6 +49,11 @@ COLUMNS = ("n_hotspots", "run", "seed", "tractor_hours", "full_coverage_hours", 
            "max_snap_m", "solve_s")
 PLACEMENTS = ("vines", "field")
 REFERENCES = ("tractor_hours", "sweep_hours", "in_order_hours", "in_order_no_turn_hours", "straight_line_hours")
+MAX_COUNT = 2000
+"""Largest hotspot count N of a sweep."""
+MAX_RUNS_TOTAL = 100_000
+"""Most tours one sweep solves (runs x counts; the paper's is 5 x 11, each tour takes up to
+``time_limit_s`` seconds), refused before the first so that a typo cannot run for years."""
 
 
 @dataclass(frozen=True)
@@ -74,10 +80,15 @@ class TractorExperimentSpec:
 
     def __post_init__(self) -> None:
         problems = []
-        if not self.counts or any(not (isinstance(n, int) and 0 <= n <= 2000) for n in self.counts):
-            problems.append(f"counts must be hotspot numbers in [0, 2000], got {self.counts}")
-        if not (isinstance(self.runs, int) and self.runs >= 1):
+        if not self.counts or any(not (isinstance(n, int) and 0 <= n <= MAX_COUNT) for n in self.counts):
+            problems.append(f"counts must be hotspot numbers in [0, {MAX_COUNT}], got {self.counts}")
+        if not (isinstance(self.runs, int) and not isinstance(self.runs, bool) and self.runs >= 1):
             problems.append(f"runs must be an integer >= 1, got {self.runs!r}")
+        elif self.counts and self.runs * len(self.counts) > MAX_RUNS_TOTAL:
+            problems.append(f"runs {self.runs} x {len(self.counts)} counts = {self.runs * len(self.counts)} tours, "
+                            f"more than MAX_RUNS_TOTAL ({MAX_RUNS_TOTAL}; vinescout.experiments.tractor."
+                            f"MAX_RUNS_TOTAL): lower --runs (at most {MAX_RUNS_TOTAL // len(self.counts)} with "
+                            f"{len(self.counts)} counts) or give fewer --counts")
         if not (isinstance(self.seed, int) and self.seed >= 0):
             problems.append(f"seed must be an integer >= 0, got {self.seed!r}")
         for name in ("speed", "time_limit_s", "reference_time_limit_s"):
@@ -307,17 +318,51 @@ def write_tractor_experiment(out: str | os.PathLike, result: TractorExperiment, 
 # --- the `vinescout tractor` command's files -------------------------------------------
 
 
+HOTSPOT_KIND = "hotspot"
+"""The one kind a hotspot file routes (a Point with no ``kind`` is one too, as a GIS draws it)."""
+
+
+def skipped_kinds() -> tuple[str, ...]:
+    """Kinds a hotspot file may hold besides hotspots, skipped and counted: a world file's
+    geometry (so a world file serves as the hotspot file) and the extras every vinescout
+    file may carry (paths, routes, ...). Any feature marked ``"extra": true`` is skipped
+    too: a mission's hotspots.geojson marks so its truth (true_hotspot, lookalike_plant),
+    a tractor route its entrance and unreachable points."""
+    from vinescout.world.geojson import EXTRA_KINDS, WORLD_KINDS
+
+    return tuple(k for k in WORLD_KINDS if k != HOTSPOT_KIND) + EXTRA_KINDS
+
+
+class SkippedFeaturesWarning(UserWarning):
+    """A hotspot file held features that are not hotspots (counted by kind)."""
+
+
 @dataclass(frozen=True, eq=False)
 class HotspotFile:
     """Hotspots read from a GeoJSON file: positions (N, 2), each one's feature index,
-    count and label, and how many other features were ignored."""
+    count and label, and the other features skipped: (kind, count) pairs in file order
+    of first appearance (kind None: an extra without a kind)."""
 
     source: str
     xy: np.ndarray
     features: tuple[int, ...]
     counts: tuple[int, ...]
     labels: tuple[str, ...]
-    ignored: int = 0
+    skipped: tuple[tuple[str | None, int], ...] = ()
+
+    @property
+    def ignored(self) -> int:
+        """How many features were skipped as not hotspots."""
+        return sum(n for _, n in self.skipped)
+
+    def skipped_note(self) -> str | None:
+        """One line saying which features were skipped, or None when none were."""
+        if not self.skipped:
+            return None
+        kinds = ", ".join(f"{n} {'(no kind)' if k is None else k}" for k, n in self.skipped)
+        n = self.ignored
+        return (f"{self.source}: {n} feature{'' if n == 1 else 's'} skipped as not hotspots ({kinds}); "
+                f"{len(self.xy)} hotspot{'' if len(self.xy) == 1 else 's'} read")
 
 
 def read_hotspots(path: str | os.PathLike, frame: Any = None) -> HotspotFile:
@@ -328,10 +373,13 @@ def read_hotspots(path: str | os.PathLike, frame: Any = None) -> HotspotFile:
     coordinates are metres, x east, y north), or ``"wgs84"`` (as ``vinescout mission``
     writes for a field with a geographic origin) or absent (RFC 7946 lon/lat, as a GIS
     exports it, read as field files are); lon/lat points are projected with the
-    file's ``properties.origin`` or else ``frame`` (the field's ``GeoFrame``). Every feature that
-    is a Point with no ``kind`` or kind ``"hotspot"`` is a hotspot (optional ``count`` >= 1,
-    ``label``); features of other kinds (a world file's rows, posts, boundary) are ignored.
-    Errors are ``GeoJSONError`` naming the file, the feature index and the field.
+    file's ``properties.origin`` or else ``frame`` (the field's ``GeoFrame``). Every feature
+    with kind ``"hotspot"``, or with no ``kind`` (absent or null, as a GIS writes it), is a
+    hotspot and must be a Point (optional ``count`` >= 1, ``label``). Features of the kinds
+    ``skipped_kinds()`` and features marked ``"extra": true`` are skipped and counted
+    (``HotspotFile.skipped``); any other kind is an error naming it, so that a typo such as
+    ``"Hotspot"`` cannot drop hotspots silently. Errors are ``GeoJSONError`` naming the
+    file, the feature index and the field.
     """
     from vinescout.io import read_json
     from vinescout.world import geojson
@@ -369,7 +417,9 @@ def read_hotspots(path: str | os.PathLike, frame: Any = None) -> HotspotFile:
     feats = obj.get("features")
     if not isinstance(feats, list):
         raise GeoJSONError(f"{src}: 'features' must be a list, got {type(feats).__name__}")
-    xy, idx, counts, labels, ignored = [], [], [], [], 0
+    others = skipped_kinds()
+    xy, idx, counts, labels = [], [], [], []
+    skipped: dict[str | None, int] = {}
     for i, f in enumerate(feats):
         where = f"{src}: features[{i}]"
         if not isinstance(f, dict) or f.get("type") != "Feature":
@@ -377,10 +427,20 @@ def read_hotspots(path: str | os.PathLike, frame: Any = None) -> HotspotFile:
         props = f.get("properties") or {}
         if not isinstance(props, dict):
             raise GeoJSONError(f"{where}: 'properties' must be an object or null")
-        kind = props.get("kind", "hotspot")
-        if kind != "hotspot":
-            ignored += 1
-            continue
+        kind = props.get("kind")
+        extra = props.get("extra") is True
+        if kind is None and not extra:
+            kind = HOTSPOT_KIND  # a bare Point, as a GIS exports a layer of hotspots
+        if kind != HOTSPOT_KIND:
+            if (isinstance(kind, str) and (kind in others or extra)) or (kind is None and extra):
+                skipped[kind] = skipped.get(kind, 0) + 1
+                continue
+            hint = ""
+            if isinstance(kind, str) and kind.strip().lower() in (HOTSPOT_KIND, *others):
+                hint = f" (did you mean {kind.strip().lower()!r}?)"
+            raise GeoJSONError(f"{where}: unknown kind {kind!r}{hint}: a hotspot file takes kind {HOTSPOT_KIND!r} "
+                               f"(or no kind) for a hotspot, and skips the kinds {', '.join(others)} and any "
+                               "feature marked \"extra\": true")
         geom = f.get("geometry")
         if not isinstance(geom, dict) or geom.get("type") != "Point":
             got = geom.get("type") if isinstance(geom, dict) else geom
@@ -403,7 +463,7 @@ def read_hotspots(path: str | os.PathLike, frame: Any = None) -> HotspotFile:
     if geo is not None and len(pts):
         x, y = geo.to_local(pts[:, 0], pts[:, 1])
         pts = np.column_stack([x, y])
-    return HotspotFile(src, pts, tuple(idx), tuple(counts), tuple(labels), ignored)
+    return HotspotFile(src, pts, tuple(idx), tuple(counts), tuple(labels), tuple(skipped.items()))
 
 
 def _finite_number(v: Any) -> bool:
@@ -412,9 +472,26 @@ def _finite_number(v: Any) -> bool:
 
 def plan_hotspot_file(world: World, hotspots: HotspotFile, **kwargs: Any) -> TractorPlan:
     """``plan_tractor`` on the file's hotspots; a hotspot outside the field or out of reach
-    is reported by file and feature index."""
+    is reported by file and feature index, too many hotspots or more ``tractors`` than
+    hotspots (beyond the first tractor) by the file. The features skipped as not hotspots
+    are said in a ``SkippedFeaturesWarning`` and in the plan's notes."""
+    import dataclasses
+
     from vinescout.world.geojson import GeoJSONError
 
+    n = len(hotspots.xy)
+    try:
+        check_hotspot_count(n)
+    except VinescoutError as e:
+        raise GeoJSONError(f"{hotspots.source}: {e}") from None
+    tractors = check_tractors(kwargs.get("tractors", 1))
+    if tractors > max(n, 1):
+        raise VinescoutError(f"{tractors} tractors for the {n} hotspot{'' if n == 1 else 's'} of "
+                             f"{hotspots.source}: each tractor that works treats at least one, so the other "
+                             f"{tractors - max(n, 1)} would stay home; give at most {max(n, 1)}")
+    note = hotspots.skipped_note()
+    if note is not None:
+        warnings.warn(note, SkippedFeaturesWarning, stacklevel=2)
     graph = row_graph(world)
     xmin, ymin, xmax, ymax = world.bounds
     for k, (x, y) in enumerate(hotspots.xy):
@@ -422,11 +499,12 @@ def plan_hotspot_file(world: World, hotspots: HotspotFile, **kwargs: Any) -> Tra
             raise GeoJSONError(f"{hotspots.source}: features[{hotspots.features[k]}] (kind 'hotspot'): point "
                                f"({x:g}, {y:g}) lies outside the field {world.name!r} (bounds {world.bounds})")
     try:
-        return plan_tractor(graph, hotspots.xy, **kwargs)
+        plan = plan_tractor(graph, hotspots.xy, **kwargs)
     except UnreachableHotspotError as e:
         feats = [hotspots.features[k] for k in e.indices]
         raise GeoJSONError(f"{hotspots.source}: features{feats} (kind 'hotspot'): out of the tractor's reach: "
                            f"{e}") from None
+    return plan if note is None else dataclasses.replace(plan, notes=(note, *plan.notes))
 
 
 def route_geojson(plan: TractorPlan, hotspots: HotspotFile) -> dict:

@@ -295,8 +295,9 @@ def _ortools_routes(
     params.time_limit.FromMilliseconds(max(1, int(round(time_limit_s * 1000))))
     solution = routing.SolveWithParameters(params)
     if solution is None:
+        tank = "" if capacity is None else f", capacity {capacity:g}"  # named only when one was given
         raise RuntimeError(f"OR-Tools found no solution within {time_limit_s:g} s "
-                           f"({n} nodes, {vehicles} vehicles, capacity {capacity}); raise the time limit")
+                           f"({n} nodes, {vehicles} vehicles{tank}); raise the time limit")
     routes = []
     for v in range(vehicles):
         index = routing.Start(v)

@@ -29,6 +29,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from vinescout.errors import VinescoutError
+from vinescout.planning.tour import MAX_NODES
 from vinescout.world.model import World
 from vinescout.world.vineyard import room_in_box
 
@@ -41,6 +42,12 @@ ENTRANCE = "sw"
 generated presets, the west end of the southern outer aisle, on the west headland)."""
 MIN_HEADLAND = 1.0
 """Narrowest free strip (m) beyond the row ends in which the tractor can change aisle."""
+MAX_TRACTORS = 100
+"""Most tractors one plan takes: OR-Tools allocates per vehicle, so a mistyped fleet
+(10 000) would take gigabytes before failing; the paper has one."""
+MAX_HOTSPOTS = MAX_NODES - 1
+"""Most hotspots one plan takes: with the entrance, ``vinescout.planning.tour.MAX_NODES``
+nodes (the distance matrix is n^2 and OR-Tools slows down quadratically)."""
 
 
 class UnreachableHotspotError(VinescoutError):
@@ -902,6 +909,22 @@ class TractorPlan:
         }
 
 
+def check_tractors(tractors: int) -> int:
+    """``tractors`` if it is a whole number from 1 to ``MAX_TRACTORS``, else a VinescoutError naming it."""
+    if not (isinstance(tractors, int) and not isinstance(tractors, bool) and 1 <= tractors <= MAX_TRACTORS):
+        raise VinescoutError(f"tractors must be a whole number from 1 to {MAX_TRACTORS} "
+                             f"(vinescout.planning.tractor.MAX_TRACTORS), got {tractors!r}")
+    return tractors
+
+
+def check_hotspot_count(n: int) -> None:
+    """Refuse more hotspots than one plan takes (``MAX_HOTSPOTS``), before any allocation."""
+    if n > MAX_HOTSPOTS:
+        raise VinescoutError(f"{n} hotspots is more than one tractor plan takes ({MAX_HOTSPOTS}, plus the start: "
+                             f"vinescout.planning.tour.MAX_NODES = {MAX_NODES} nodes); split the field or treat the "
+                             "hotspots in batches")
+
+
 def plan_tractor(
     graph: RowGraph,
     hotspots_xy,
@@ -920,7 +943,8 @@ def plan_tractor(
     hotspot, and the full pass it replaces.
 
     ``capacity`` is the number of hotspots one tank treats (refills at the entrance);
-    ``tractors`` > 1 splits the work, minimising the time until all are home. Hotspots
+    ``tractors`` > 1 (at most ``MAX_TRACTORS``) splits the work, minimising the time until
+    all are home; beyond one per hotspot the rest stay home (said in ``notes``). Hotspots
     outside the field are an error; ones farther than ``tolerance`` from the graph are an
     ``UnreachableHotspotError``, or with ``unreachable="skip"`` left out with an
     ``UnreachableHotspotWarning`` that counts them. No hotspots: the tractor stays home.
@@ -931,11 +955,11 @@ def plan_tractor(
     drive_time_s(0.0, 0, speed, treatment_s)
     if unreachable not in ("error", "skip"):
         raise VinescoutError(f"unreachable must be 'error' or 'skip', got {unreachable!r}")
-    if not (isinstance(tractors, int) and not isinstance(tractors, bool) and tractors >= 1):
-        raise VinescoutError(f"tractors must be an integer >= 1, got {tractors!r}")
+    check_tractors(tractors)
     if capacity is not None and not (isinstance(capacity, int) and not isinstance(capacity, bool) and capacity >= 1):
         raise VinescoutError(f"capacity must be a whole number of hotspots >= 1 per tank, got {capacity!r}")
     xy = as_points(hotspots_xy)
+    check_hotspot_count(len(xy))  # before the n^2 distance matrix
     ent = entrance_point(graph, entrance, tolerance)
     notes: list[str] = []
     if unreachable == "skip":
@@ -954,13 +978,21 @@ def plan_tractor(
         keep, far = np.arange(len(xy)), np.zeros(0, dtype=np.int64)
     pts = GraphPoints.concat([ent, hs])
     fp = full_pass(graph, entrance)
-    if len(hs) == 0:
-        routes: tuple[tuple[int, ...], ...] = tuple((0,) for _ in range(tractors))
-        lengths = tuple(0.0 for _ in range(tractors))
+    # a tractor that drives treats at least one hotspot, so beyond one per hotspot the rest
+    # stay home: OR-Tools gets only the ones that can work (the same optimum, less memory)
+    working = min(tractors, len(hs))
+    if 0 < working < tractors:
+        notes.append(f"{tractors - working} of {tractors} tractors stay home: only {len(hs)} "
+                     f"hotspot{'' if len(hs) == 1 else 's'} to treat")
+    if working == 0:
+        routes: tuple[tuple[int, ...], ...] = ()
+        lengths: tuple[float, ...] = ()
     else:
-        sol = solve_fleet(point_distances(graph, pts), 0, vehicles=tractors,
+        sol = solve_fleet(point_distances(graph, pts), 0, vehicles=working,
                           capacity=None if capacity is None else float(capacity), time_limit_s=time_limit_s)
         routes, lengths = sol.routes, sol.lengths
+    routes = tuple(routes) + tuple((0,) for _ in range(tractors - working))
+    lengths = tuple(lengths) + tuple(0.0 for _ in range(tractors - working))
     times = tuple(drive_time_s(L, sum(1 for n in r[1:] if n != 0), speed, treatment_s)
                   for L, r in zip(lengths, routes))
     paths = tuple(route_polyline(graph, pts, list(r)) if len(r) > 1 else pts.snapped[[0]] for r in routes)
