@@ -58,6 +58,10 @@ def test_bad_input_is_refused():
         split_sorties([100.0], [], 300.0)
     with pytest.raises(ValueError, match="drones"):
         assign_sorties([], 0)
+    from vinescout.mission.fleet import MAX_DRONES
+
+    with pytest.raises(ValueError, match=f"drones must be a whole number from 1 to {MAX_DRONES}"):
+        assign_sorties(split_sorties([100.0], [5.0], 300.0), MAX_DRONES + 1)  # refused, not a list per drone
     with pytest.raises(ValueError, match="finite"):
         split_sorties([float("nan")], [1.0], 300.0)
 

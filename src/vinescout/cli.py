@@ -423,7 +423,8 @@ def tractor(
     env: Optional[str] = typer.Option(None, "--env", help="Or a built-in preset (see `vinescout presets`)."),
     speed: float = _float(0.2, "--speed", help="Tractor speed in m/s (paper: 0.2)."),
     treatment_s: float = _float(0.0, "--treatment-s", help="Treatment time per hotspot in s."),
-    tractors: int = typer.Option(1, "--tractors", help="Number of tractors sharing the work."),
+    tractors: int = typer.Option(1, "--tractors", help="Number of tractors sharing the work (1 to 100, at most one per "
+                                 "hotspot)."),
     capacity: Optional[int] = typer.Option(None, "--capacity", help="Hotspots one tank treats (refills at the "
                                            "entrance)."),
     entrance: str = typer.Option("sw", "--entrance", help="Field corner of the entrance: sw, se, nw or ne."),
@@ -485,7 +486,7 @@ def mission(
                                          "metres, or a WGS84 field as QGIS writes it; rows are planted along its "
                                          "longest side when it has none). Default: the built-in 200x200 m "
                                          "vineyard of 5x5 blocks."),
-    drones: Optional[int] = typer.Option(None, "--drones", help="Drones in the fleet (default: one per area); "
+    drones: Optional[int] = typer.Option(None, "--drones", help="Drones in the fleet (default: one per area; at most 5000); "
                                          "areas are assigned to minimise the longest flight."),
     hotspots: Optional[int] = typer.Option(None, "--hotspots", help="Infested vine plants to draw (default 20)."),
     model: Optional[str] = typer.Option(None, "--model", help="Detector: an ONNX file from `vinescout detect "
@@ -527,7 +528,12 @@ def mission(
         raise VinescoutError(f"--workers must be >= 1, got {workers}")
     # a problem in the file is named by the file, section and key: no option to blame
     cfg = load_config(config) if config is not None else MissionConfig()
-    with naming_options(_MISSION_OPTIONS):
+    # a value's problem is named by where it came from: the option typed, else the file
+    typed = {"drones": drones, "hotspots": hotspots, "seed": seed, "planner": planner, "backend": backend,
+             "barrel_percent": barrels, "percent": barrels, "model": model}
+    sources = {field: opt if typed[field] is not None else str(config) for field, opt in _MISSION_OPTIONS.items()
+               if typed[field] is not None or config is not None}
+    with naming_options(sources):
         changes: dict[str, Any] = {}
         for key, value in (("drones", drones), ("seed", seed), ("planner", planner), ("backend", backend),
                            ("barrel_percent", barrels)):

@@ -122,6 +122,9 @@ def _cases() -> list:
         (["view", "{tmp}/deep"], ["episode.json", "nested too deeply"]),
         # a problem in a file is named by the file alone, not by the options that could also set the key
         (["mission", "--config", "{tmp}/bogus.toml"], ["error: {tmp}/bogus.toml: [mission]: unknown key(s) bogus"]),
+        # a value from the file is blamed on the file, not on the option that could also set it
+        (["mission", "--config", "{tmp}/model.toml"], ["error: {tmp}/model.toml: model file not found: nope.onnx"]),
+        (["mission", "--model", "nope.onnx"], ["error: --model: model file not found: nope.onnx"]),
         (["plan", "--env", "env1", "--barrels", "60"], ["--barrels", "placed 27 of 60 barrels", "27 % fit"]),
         # a negative seed is refused by name, not a numpy traceback
         (["plan", "--env", "env1", "--seed", "-1"], ["--seed", "seed must be a whole number >= 0, got -1"]),
@@ -137,6 +140,17 @@ def _cases() -> list:
         (["reproduce", "waypoints", "--planners", "B,B"], ["--planners: planners must not repeat"]),
         (["reproduce", "waypoints", "--densities", "1e-300"], ["--densities", "at most 6 decimals"]),
         (["reproduce", "waypoints", "--seeds", "100000000"], ["--seeds", "more than the limit of 100000"]),
+        # sizes refused before allocating, naming the option or the file
+        (["reproduce", "tractor", "--runs", "100000000"], ["--runs", "MAX_RUNS_TOTAL"]),
+        (["tractor", "--hotspots", "{hs}", "--env", "env1", "--tractors", "100000"], ["--tractors", "from 1 to 100"]),
+        (["tractor", "--hotspots", "{hs}", "--env", "env1", "--tractors", "2"],
+         ["--tractors", "2 tractors for the 1 hotspot of {tmp}/hs.geojson"]),
+        (["tractor", "--hotspots", "{tmp}/kind.geojson", "--env", "env1"],
+         ["{tmp}/kind.geojson: features[0]: unknown kind 'Hotspot'"]),
+        (["mission", "--drones", "100000000"], ["--drones", "from 1 to 5000", "MAX_DRONES"]),
+        (["mission", "--hotspots", "100000000"], ["--hotspots", "100000020 plants", "MAX_PLANTS"]),
+        (["mission", "--config", "{tmp}/tspeed.toml"], ["error: {tmp}/tspeed.toml: [tractor]: ", "speed"]),
+        (["mission", "--config", "{tmp}/mindet0.toml"], ["{tmp}/mindet0.toml", "min_detections", ">= 1"]),
     ]
     for args, words in named:
         cases.append(pytest.param(args, 2, words, id=" ".join(a for a in args if "{" not in a)))
@@ -165,6 +179,12 @@ def places(tmp_path) -> dict[str, str]:
     (tmp_path / "deep").mkdir()
     (tmp_path / "deep" / "episode.json").write_text(deep)
     (tmp_path / "bogus.toml").write_text("[mission]\nbogus = 1\n")
+    (tmp_path / "model.toml").write_text('[detection]\nmodel = "nope.onnx"\n')
+    (tmp_path / "tspeed.toml").write_text("[tractor]\nspeed = 0\n")
+    (tmp_path / "mindet0.toml").write_text("[mission]\nmin_detections = 0\n")
+    kind = json.loads(json.dumps(HOTSPOTS))
+    kind["features"][0]["properties"]["kind"] = "Hotspot"
+    (tmp_path / "kind.geojson").write_text(json.dumps(kind))
     yield {"tmp": str(tmp_path), "file": str(tmp_path / "a_file.txt"), "hs": str(tmp_path / "hs.geojson"),
            "ro": str(ro), "prev": str(prev)}
     ro.chmod(0o755)

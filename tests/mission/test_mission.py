@@ -169,9 +169,30 @@ def test_a_mostly_unexplored_field_is_a_warning_not_hours_saved():
 def test_settings_are_checked():
     for kwargs, match in (({"drones": 0}, "drones"), ({"seed": -1}, "seed"), ({"barrel_percent": 80}, "barrel"),
                           ({"merge_radius_m": float("nan")}, "merge_radius_m"), ({"rig": ()}, "rig"),
-                          ({"species_vote": 2.0}, "species_vote")):
+                          ({"species_vote": 2.0}, "species_vote"),
+                          ({"drones": 10**8}, r"drones must be a whole number from 1 to 5000 \(vinescout.mission.fleet"
+                                              r".MAX_DRONES"),
+                          ({"min_detections": 0}, "min_detections must be a whole number >= 1, got 0")):
         with pytest.raises(MissionError, match=match):
             MissionConfig(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"speed": 0}, "speed must be a positive number of m/s, got 0"),
+    ({"speed": float("nan")}, "speed"),
+    ({"treatment_s": -1}, "treatment_s"),
+    ({"tractors": 0}, "tractors must be a whole number from 1 to 100"),
+    ({"tractors": 10**5}, "MAX_TRACTORS"),
+    ({"capacity": 0}, "capacity"),
+    ({"entrance": "middle"}, "entrance must be one of sw, se, nw, ne"),
+    ({"time_limit_s": 0}, "time_limit_s"),
+])
+def test_tractor_settings_are_checked_when_made(kwargs, match):
+    """Before any flight, not after the last one."""
+    from vinescout.mission.run import TractorSettings
+
+    with pytest.raises(MissionError, match=f"tractor: .*{match}"):
+        TractorSettings(**kwargs)
 
 
 def test_tractor_distances_are_on_the_row_graph(small_mission):

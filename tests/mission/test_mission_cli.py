@@ -172,3 +172,22 @@ def test_the_built_in_field_gets_two_percent_barrels_and_a_file_keeps_its_own(tm
     assert cfg.barrel_percent == 0.0
     cfg, _, _ = prepare_mission(MissionConfig(barrel_percent=5.0), str(src))
     assert cfg.barrel_percent == 5.0
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[tractor]\nspeed = 0\n", ["[tractor]: ", "speed must be a positive number of m/s, got 0"]),
+    ("[tractor]\ntractors = 100000\n", ["[tractor]: ", "tractors must be a whole number from 1 to 100"]),
+    ('[tractor]\nentrance = "middle"\n', ["[tractor]: ", "entrance must be one of sw, se, nw, ne"]),
+    ("[mission]\nmin_detections = 0\n", ["min_detections must be a whole number >= 1, got 0"]),
+])
+def test_a_bad_setting_in_the_file_is_refused_when_it_is_read(tmp_path, text, words):
+    """Every section is checked as the file is read, naming it, so nothing flies first."""
+    from vinescout.mission.config import ConfigFileError, load_config
+
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    with pytest.raises(ConfigFileError) as e:
+        load_config(cfg)
+    assert str(e.value).startswith(f"{cfg}: ")
+    for w in words:
+        assert w in str(e.value)

@@ -73,6 +73,9 @@ def test_a_hotspot_far_from_every_vine_is_refused(env3):
     ({"beetles_min": 5, "beetles_max": 3}, "beetles_max"),
     ({"spread_m": float("nan")}, "spread_m must be a finite number"),
     ({"hotspots": 10**6}, "MAX_PLANTS"),
+    ({"hotspots": 10**8}, r"hotspots 100000000 \+ lookalike_plants 20 = 100000020 plants is more than MAX_PLANTS "
+                          r"\(100000; vinescout.mission.pests.MAX_PLANTS\): at most 99980 hotspots with 20 look-alike"),
+    ({"hotspots": 10**4, "beetles_max": 300}, r"\(hotspots 10000 \+ lookalike_plants 20\) x beetles_max 300"),
 ])
 def test_bad_settings_are_refused(kwargs, match):
     with pytest.raises(PestSpecError, match=match):

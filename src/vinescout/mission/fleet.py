@@ -20,6 +20,10 @@ from vinescout.errors import VinescoutError
 
 MAX_SORTIES = 5000
 """Sorties one assignment accepts (a 200x200 m field has 25-50)."""
+MAX_DRONES = MAX_SORTIES
+"""Most drones one assignment (and one mission) accepts: a drone flies at least one sortie
+or stays idle, so beyond ``MAX_SORTIES`` drones some could only stay idle, and the
+schedule holds a list per drone (a mistyped 10^8 would exhaust memory)."""
 
 
 @dataclass(frozen=True)
@@ -82,8 +86,9 @@ def split_sorties(flight_s: Sequence[float], transit_s: Sequence[float], battery
 def assign_sorties(sorties: Sequence[Sortie], drones: int, *, swap_s: float = 60.0,
                    time_limit_s: float = 5.0, seed: int = 0) -> FleetPlan:
     """Sorties to drones minimising the makespan (CP-SAT, integer centiseconds)."""
-    if not (isinstance(drones, int) and drones >= 1):
-        raise VinescoutError(f"drones must be an integer >= 1, got {drones!r}")
+    if not (isinstance(drones, int) and not isinstance(drones, bool) and 1 <= drones <= MAX_DRONES):
+        raise VinescoutError(f"drones must be a whole number from 1 to {MAX_DRONES} (vinescout.mission.fleet."
+                             f"MAX_DRONES: more drones than sorties stay idle), got {drones!r}")
     if not (math.isfinite(swap_s) and swap_s >= 0):
         raise VinescoutError(f"swap_s must be a finite duration >= 0 s, got {swap_s}")
     n = len(sorties)

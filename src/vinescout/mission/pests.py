@@ -75,11 +75,15 @@ class PestSpec:
                 problems.append(f"beetles_max ({self.beetles_max}) must be >= beetles_min ({self.beetles_min})")
             if self.max_height_m < self.min_height_m:
                 problems.append(f"max_height_m ({self.max_height_m}) must be >= min_height_m ({self.min_height_m})")
-            if self.hotspots + self.lookalike_plants > MAX_PLANTS:
-                problems.append(f"{self.hotspots + self.lookalike_plants} plants is more than MAX_PLANTS "
-                                f"({MAX_PLANTS}; vinescout.mission.pests.MAX_PLANTS)")
-            elif (self.hotspots + self.lookalike_plants) * self.beetles_max > MAX_BEETLES:
-                problems.append(f"up to {(self.hotspots + self.lookalike_plants) * self.beetles_max} beetles is more "
+            plants = self.hotspots + self.lookalike_plants
+            if plants > MAX_PLANTS:
+                problems.append(f"hotspots {self.hotspots} + lookalike_plants {self.lookalike_plants} = {plants} "
+                                f"plants is more than MAX_PLANTS ({MAX_PLANTS}; vinescout.mission.pests.MAX_PLANTS): "
+                                f"at most {max(MAX_PLANTS - self.lookalike_plants, 0)} hotspots with "
+                                f"{self.lookalike_plants} look-alike plants")
+            elif plants * self.beetles_max > MAX_BEETLES:
+                problems.append(f"up to {plants * self.beetles_max} beetles ((hotspots {self.hotspots} + "
+                                f"lookalike_plants {self.lookalike_plants}) x beetles_max {self.beetles_max}) is more "
                                 f"than MAX_BEETLES ({MAX_BEETLES}; vinescout.mission.pests.MAX_BEETLES)")
         if problems:
             raise PestSpecError("pests: " + "; ".join(problems))

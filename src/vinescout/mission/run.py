@@ -33,7 +33,7 @@ from vinescout.detection.classes import PEST_CLASSES
 from vinescout.errors import VinescoutError
 from vinescout.mission.areas import Area, area_of_points, split_areas
 from vinescout.mission.explore import DetectionSettings, SortieResult, SortieTask, fly_sortie
-from vinescout.mission.fleet import FleetPlan, Sortie, assign_sorties
+from vinescout.mission.fleet import MAX_DRONES, FleetPlan, Sortie, assign_sorties
 from vinescout.mission.hotspots import HotspotMap, lookalike_votes, merge_detections, score_hotspots
 from vinescout.mission.pests import Infestation, PestSpec, infestation_from_world
 from vinescout.planning.coverage import CoverageSpec
@@ -51,12 +51,39 @@ class MissionError(VinescoutError):
 
 @dataclass(frozen=True)
 class TractorSettings:
+    """The tractor stage's settings (``planning.tractor.plan_tractor``), checked here so
+    that a bad value is refused before the flights, not after them."""
+
     speed: float = 0.2
     treatment_s: float = 0.0
     tractors: int = 1
     capacity: int | None = None
     entrance: str = "sw"
     time_limit_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        from vinescout.planning.tractor import CORNERS, MAX_TRACTORS
+
+        problems = []
+        for name in ("speed", "time_limit_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                unit = "m/s" if name == "speed" else "seconds"
+                problems.append(f"{name} must be a positive number of {unit}, got {v!r}")
+        v = self.treatment_s
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            problems.append(f"treatment_s must be a number of seconds >= 0, got {v!r}")
+        v = self.tractors
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_TRACTORS:
+            problems.append(f"tractors must be a whole number from 1 to {MAX_TRACTORS} "
+                            f"(vinescout.planning.tractor.MAX_TRACTORS), got {v!r}")
+        v = self.capacity
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+            problems.append(f"capacity must be a whole number of hotspots >= 1 per tank, got {v!r}")
+        if self.entrance not in CORNERS:
+            problems.append(f"entrance must be one of {', '.join(CORNERS)}, got {self.entrance!r}")
+        if problems:
+            raise MissionError("tractor: " + "; ".join(problems))
 
 
 @dataclass(frozen=True)
@@ -96,8 +123,9 @@ class MissionConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             problems.append(f"seed must be a whole number >= 0, got {self.seed!r}")
         if self.drones is not None and (isinstance(self.drones, bool) or not isinstance(self.drones, int)
-                                        or self.drones < 1):
-            problems.append(f"drones must be a whole number >= 1, got {self.drones!r}")
+                                        or not 1 <= self.drones <= MAX_DRONES):
+            problems.append(f"drones must be a whole number from 1 to {MAX_DRONES} (vinescout.mission.fleet."
+                            f"MAX_DRONES; beyond one drone per area, drones stay idle), got {self.drones!r}")
         for name in ("barrel_percent", "merge_radius_m", "match_radius_m", "swap_s"):
             v = getattr(self, name)
             if name == "barrel_percent" and v is None:
@@ -112,10 +140,10 @@ class MissionConfig:
         for name in ("merge_radius_m", "match_radius_m"):
             if not problems and getattr(self, name) <= 0:
                 problems.append(f"{name} must be > 0 m")
-        for name in ("min_detections", "reflights"):
+        for name, least in (("min_detections", 1), ("reflights", 0)):  # a hotspot is made of detections
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                problems.append(f"{name} must be a whole number >= 0, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, int) or v < least:
+                problems.append(f"{name} must be a whole number >= {least}, got {v!r}")
         if not self.rig:
             problems.append("rig must hold at least one camera")
         if problems:
@@ -230,7 +258,7 @@ def hotspot_map(config: MissionConfig, detections: list[dict]) -> tuple[HotspotM
         d["hotspot"] = int(m)
     other = np.array([(d["x"], d["y"]) for d in placed if d["label"] not in PEST_CLASSES], dtype=float).reshape(-1, 2)
     votes = lookalike_votes(hmap, xy, other, radius=config.merge_radius_m)
-    keep = (hmap.detections >= max(config.min_detections, 1)) \
+    keep = (hmap.detections >= config.min_detections) \
         & (hmap.detections >= config.species_vote * (hmap.detections + votes) - 1e-9)
     return hmap, keep, votes
 
@@ -238,7 +266,7 @@ def hotspot_map(config: MissionConfig, detections: list[dict]) -> tuple[HotspotM
 def hotspot_counts(config: MissionConfig, hmap: HotspotMap, keep: np.ndarray, votes: np.ndarray) -> dict:
     """What became of the merged hotspots that are not reported: too few Popillia
     detections, or outvoted by look-alikes (each hotspot counted once, the first reason)."""
-    thin = hmap.detections < max(config.min_detections, 1)
+    thin = hmap.detections < config.min_detections
     return {"hotspots_below_min_detections": int(thin.sum()), "hotspots_outvoted": int((~thin & ~keep).sum()),
             "lookalike_detections_at_hotspots": int(votes.sum())}
 
