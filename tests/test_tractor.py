@@ -220,7 +220,10 @@ def test_unreachable_hotspot_is_an_error_or_a_counted_warning():
 def test_bad_parameters_are_refused():
     g = row_graph(small_field())
     for kw, needle in [({"speed": 0}, "speed"), ({"treatment_s": -1}, "treatment_s"), ({"tractors": 0}, "tractors"),
-                       ({"capacity": 0}, "capacity"), ({"unreachable": "drop"}, "unreachable")]:
+                       ({"capacity": 0}, "capacity"), ({"unreachable": "drop"}, "unreachable"),
+                       # a slip of units, not a tractor: the hours would mean nothing
+                       ({"speed": 1e-300}, "speed must be .* from 0.01 to 30"), ({"speed": 50.0}, "from 0.01 to 30"),
+                       ({"treatment_s": 1e300}, "treatment_s must be .* from 0 to 86400")]:
         with pytest.raises(ValueError, match=needle):
             plan_tractor(g, [(6.0, 3.0)], **kw)
 

@@ -566,8 +566,11 @@ def mission(
     typer.echo(f"areas {r['areas']}, drones {r['drones']}, sorties {r['sorties']}: waypoints reached "
                f"{r['waypoints_reached_pct']:.1f} %, collisions {r['collisions']}, unexplored waypoints "
                f"{r['unexplored_waypoints']}")
-    typer.echo(f"hotspots: {r['hotspots_true']} true, {r['hotspots_found']} found (recall {r['recall']:.2f}), "
-               f"{r['hotspots_false']} false of {r['hotspots_reported']} reported (precision {r['precision']:.2f})")
+    # with nothing to find (or nothing reported) the ratio is a convention, not a measurement
+    recall = f"recall {r['recall']:.2f}" if r["hotspots_true"] else "recall n/a: none to find"
+    precision = f"precision {r['precision']:.2f}" if r["hotspots_reported"] else "precision n/a: none reported"
+    typer.echo(f"hotspots: {r['hotspots_true']} true, {r['hotspots_found']} found ({recall}), "
+               f"{r['hotspots_false']} false of {r['hotspots_reported']} reported ({precision})")
     if r.get("false_hotspots_expected_all_frames") is not None:
         typer.echo(f"  had every frame been run through the detector: about {r['false_hotspots_expected_all_frames']:.0f} "
                    f"false hotspots from the empty frames (95 % CI "

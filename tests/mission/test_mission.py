@@ -180,6 +180,8 @@ def test_settings_are_checked():
 @pytest.mark.parametrize("kwargs, match", [
     ({"speed": 0}, "speed must be a positive number of m/s, got 0"),
     ({"speed": float("nan")}, "speed"),
+    ({"speed": 1e-300}, "from 0.01 to 30"),
+    ({"treatment_s": 1e300}, "from 0 to 86400"),
     ({"treatment_s": -1}, "treatment_s"),
     ({"tractors": 0}, "tractors must be a whole number from 1 to 100"),
     ({"tractors": 10**5}, "MAX_TRACTORS"),

@@ -191,3 +191,9 @@ def test_a_bad_setting_in_the_file_is_refused_when_it_is_read(tmp_path, text, wo
     assert str(e.value).startswith(f"{cfg}: ")
     for w in words:
         assert w in str(e.value)
+
+
+def test_with_nothing_to_find_the_summary_says_so_instead_of_a_perfect_recall(field_file, tmp_path):
+    res = _run("--world", field_file, "--hotspots", 0, "--out", tmp_path / "z")
+    assert res.exit_code == 0, res.output
+    assert "0 true, 0 found (recall n/a: none to find)" in res.output

@@ -62,26 +62,21 @@ class TractorSettings:
     time_limit_s: float = 2.0
 
     def __post_init__(self) -> None:
-        from vinescout.planning.tractor import CORNERS, MAX_TRACTORS
+        from vinescout.planning import tractor as t
 
         problems = []
-        for name in ("speed", "time_limit_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                unit = "m/s" if name == "speed" else "seconds"
-                problems.append(f"{name} must be a positive number of {unit}, got {v!r}")
-        v = self.treatment_s
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            problems.append(f"treatment_s must be a number of seconds >= 0, got {v!r}")
-        v = self.tractors
-        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_TRACTORS:
-            problems.append(f"tractors must be a whole number from 1 to {MAX_TRACTORS} "
-                            f"(vinescout.planning.tractor.MAX_TRACTORS), got {v!r}")
-        v = self.capacity
-        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
-            problems.append(f"capacity must be a whole number of hotspots >= 1 per tank, got {v!r}")
-        if self.entrance not in CORNERS:
-            problems.append(f"entrance must be one of {', '.join(CORNERS)}, got {self.entrance!r}")
+        v = self.time_limit_s
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            problems.append(f"time_limit_s must be a positive number of seconds, got {v!r}")
+        # the planner's own checks, all of them at once
+        for check, value in ((t.check_speed, self.speed), (t.check_treatment_s, self.treatment_s),
+                             (t.check_tractors, self.tractors), (t.check_capacity, self.capacity)):
+            try:
+                check(value)
+            except VinescoutError as exc:
+                problems.append(str(exc))
+        if self.entrance not in t.CORNERS:
+            problems.append(f"entrance must be one of {', '.join(t.CORNERS)}, got {self.entrance!r}")
         if problems:
             raise MissionError("tractor: " + "; ".join(problems))
 

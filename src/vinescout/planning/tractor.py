@@ -704,7 +704,7 @@ class FullPass:
     aisle_order: tuple[int, ...]
 
     def time_s(self, speed: float = SPEED) -> float:
-        return self.length / _check_speed(speed)
+        return self.length / check_speed(speed)
 
 
 def full_pass(graph: RowGraph, entrance: str | tuple[float, float] = ENTRANCE,
@@ -820,17 +820,43 @@ def _node_points(graph: RowGraph, nodes: list[int]) -> GraphPoints:
 # --- tractor plans ---------------------------------------------------------------------
 
 
-def _check_speed(speed: float) -> float:
+SPEED_RANGE = (0.01, 30.0)
+"""Tractor speeds taken (m/s): a crawl of 36 m/h to a road speed of 108 km/h; outside it a
+number is a slip of units (km/h, mm/s) and the hours it gives mean nothing."""
+MAX_TREATMENT_S = 86_400.0
+"""Longest treatment per hotspot taken (a day)."""
+
+
+def check_speed(speed: float) -> float:
+    """``speed`` as a float if it is a tractor speed in ``SPEED_RANGE`` m/s, else a VinescoutError."""
     if not (isinstance(speed, (int, float)) and math.isfinite(speed) and speed > 0):
         raise VinescoutError(f"speed must be a positive number of m/s, got {speed!r}")
+    lo, hi = SPEED_RANGE
+    if not lo <= speed <= hi:
+        raise VinescoutError(f"speed must be a positive number of m/s from {lo:g} to {hi:g} "
+                             f"(vinescout.planning.tractor.SPEED_RANGE), got {speed!r}")
     return float(speed)
+
+
+def check_treatment_s(treatment_s: float) -> float:
+    """``treatment_s`` if it is a treatment time from 0 to ``MAX_TREATMENT_S``, else a VinescoutError."""
+    if isinstance(treatment_s, bool) or not (isinstance(treatment_s, (int, float)) and math.isfinite(treatment_s)
+                                             and 0 <= treatment_s <= MAX_TREATMENT_S):
+        raise VinescoutError(f"treatment_s must be a number of seconds from 0 to {MAX_TREATMENT_S:g} "
+                             f"(a day), got {treatment_s!r}")
+    return float(treatment_s)
+
+
+def check_capacity(capacity: int | None) -> int | None:
+    """``capacity`` if it is None (no refills) or a whole number of hotspots >= 1, else a VinescoutError."""
+    if capacity is not None and not (isinstance(capacity, int) and not isinstance(capacity, bool) and capacity >= 1):
+        raise VinescoutError(f"capacity must be a whole number of hotspots >= 1 per tank, got {capacity!r}")
+    return capacity
 
 
 def drive_time_s(length_m: float, visits: int = 0, speed: float = SPEED, treatment_s: float = 0.0) -> float:
     """Seconds to drive ``length_m`` at ``speed`` and treat ``visits`` hotspots."""
-    if not (math.isfinite(treatment_s) and treatment_s >= 0):
-        raise VinescoutError(f"treatment_s must be a number of seconds >= 0, got {treatment_s!r}")
-    return length_m / _check_speed(speed) + visits * treatment_s
+    return length_m / check_speed(speed) + visits * check_treatment_s(treatment_s)
 
 
 @dataclass(frozen=True, eq=False)
@@ -951,13 +977,12 @@ def plan_tractor(
     """
     from vinescout.planning.tour import solve_fleet
 
-    _check_speed(speed)
-    drive_time_s(0.0, 0, speed, treatment_s)
+    check_speed(speed)
+    check_treatment_s(treatment_s)
     if unreachable not in ("error", "skip"):
         raise VinescoutError(f"unreachable must be 'error' or 'skip', got {unreachable!r}")
     check_tractors(tractors)
-    if capacity is not None and not (isinstance(capacity, int) and not isinstance(capacity, bool) and capacity >= 1):
-        raise VinescoutError(f"capacity must be a whole number of hotspots >= 1 per tank, got {capacity!r}")
+    check_capacity(capacity)
     xy = as_points(hotspots_xy)
     check_hotspot_count(len(xy))  # before the n^2 distance matrix
     ent = entrance_point(graph, entrance, tolerance)
