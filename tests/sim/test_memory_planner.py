@@ -243,11 +243,13 @@ def test_wmo_hands_over_the_reached_first_then_the_shortest_order_left():
     p = OrderingMemoryPlanner()
     p.reset(_mission(aisle_world(length=40.0), plan), np.random.default_rng(0))
     p.cursor = 5  # past the fifth, reached on the way
+    p.skip_to = 6  # a skip in the old order means nothing in the new one
     reached = np.zeros(8, dtype=bool)
     reached[[0, 1, 4]] = True
     obs = Observation(10.0, Pose(3.5, 1.4, 1.0, 0.0), None, 5, reached, plan.path, 0.0, False)
     res = p._global_replan(obs, None)
     assert res.kind == "global_replan" and res.info["reordered"] == 5
+    assert (p.skip_to, p.global_tries) == (0, 1)  # a reorder is one of the base station's tries
     assert p.order.tolist() == [0, 1, 4, 3, 5, 7, 6, 2]
     assert p.cursor == 3 and p.reorders == 1
     np.testing.assert_array_equal(p.mission.waypoints, plan.waypoints[p.order])
@@ -423,3 +425,51 @@ def test_a_held_drone_asks_the_base_station_no_more_often_than_allowed():
                     config=EpisodeConfig(battery_s=40.0))
     kinds = [e.info.get("route") for e in r.events if e.kind == "replan"]
     assert "recovery_turn" in kinds and "global_replan" not in kinds
+
+
+def _zigzag_plan():
+    from vinescout.planning.coverage import CoveragePlan, CoverageSpec
+
+    xs = np.array([1.0, 3.0, 35.0, 5.0, 33.0, 7.0, 31.0, 9.0])
+    legs = [np.linspace(a, b, int(round(abs(b - a) / 0.1)) + 1)[1:] for a, b in zip(xs, xs[1:])]
+    px = np.concatenate([xs[:1], *legs])
+    path = np.column_stack([px, np.full(len(px), 1.4), np.ones(len(px)), np.zeros(len(px))])
+    index = np.r_[0, np.cumsum([len(leg) for leg in legs])]
+    return CoveragePlan(path[index].copy(), path, index, (), 0, 0, 0, CoverageSpec())
+
+
+def test_wmo_orders_a_waypoint_beside_a_measured_obstacle_by_its_real_distance():
+    """A barrel measured next to the waypoint at x = 5: grown by a cell for the drone's
+    width it covers the waypoint's own cell, which must stay open, or the waypoint reads as
+    unreachable and is put last (after the 30 m trip east)."""
+    from vinescout.sim.planners.memory_order import OrderingMemoryPlanner
+
+    plan = _zigzag_plan()
+    p = OrderingMemoryPlanner()
+    p.reset(_mission(aisle_world(length=40.0), plan), np.random.default_rng(0))
+    _measured_obstacle(p, (5.0, 1.5))  # one cell north of the waypoint's
+    p.cursor = 2
+    reached = np.zeros(8, dtype=bool)
+    reached[[0, 1]] = True
+    obs = Observation(10.0, Pose(3.5, 1.4, 1.0, 0.0), None, 2, reached, plan.path, 0.0, False)
+    assert p._global_replan(obs, None).kind == "global_replan"
+    assert p.order.tolist()[2:4] == [3, 5]  # x = 5 first, then 7
+    # the way there is the base station's route: the next frame's stuck check keeps it
+    assert p.progress_wp == p.cursor == 2
+    assert not p._stuck(p._in_order(dataclasses.replace(obs, t=10.1))) and p.base_route is not None
+
+
+def test_wmo_skips_in_its_own_order_and_gives_up_only_at_its_last_waypoint():
+    from vinescout.sim.planners.memory_order import OrderingMemoryPlanner
+
+    plan = _zigzag_plan()
+    world = aisle_world(length=40.0)
+    p = OrderingMemoryPlanner()
+    p.reset(_mission(world, plan), np.random.default_rng(0))
+    frame = ToFSensor(ToFSpec(), None).scan(world, Pose(3.5, 1.4, 1.0, 0.0))
+    obs = p._in_order(Observation(0.0, frame.pose, frame, 6, np.zeros(8, bool), plan.path, 0.0, False))
+    lm = p.local_map(obs)
+    six = dataclasses.replace(obs, next_waypoint=6)
+    assert p._skip(six, lm, 6).kind == "skip_waypoint" and p.cursor == 7  # on to the last one
+    last = dataclasses.replace(obs, next_waypoint=7)
+    assert p._skip(last, lm, 7).status.value == "give_up"
