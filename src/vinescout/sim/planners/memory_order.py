@@ -47,7 +47,11 @@ from vinescout.sim.types import WAYPOINTS_AHEAD
 ORDERING_DEFAULTS = {"hold_to_base_s": 0.5, "base_scheme": BASE_STATION_COSTS}
 """WM's options WMO sets (see ``sim.planners.memory``); a keyword given to WMO wins."""
 UNREACHABLE_M = 1e6
-"""Stand-in length (m) for a pair no known path joins: visited last, not refused."""
+"""Stand-in length (m) for a pair no known path joins, so that the tour is still solved.
+The path through the order then has no leg to such a waypoint either, and the reorder
+falls back to WM's own replan (``_path_through`` returns None): a waypoint walled in by
+measured obstacles blocks every reorder until it is skipped. In Env 3 at 10 %, seeds 0-4,
+that never happened (every reorder not taken was refused by ``reorder_gain_m``)."""
 
 
 def _length(d: np.ndarray, seq) -> float:
