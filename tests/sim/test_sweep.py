@@ -135,6 +135,8 @@ def _edited(text: str, line: int, **cells) -> str:
     ({"waypoints_reached": "999", "waypoints_reached_pct": "12487.5"}, "<= waypoints_total"),
     ({"waypoints_reached_pct": "nan"}, "waypoints_reached_pct must be a finite number >= 0, got 'nan'"),
     ({"waypoints_reached_pct": "50.0"}, "waypoints_reached_pct 50.0 is not 100 \\* 8 / 8"),
+    ({"waypoints_reached_pct": "99.9"}, "waypoints_reached_pct 99.9 is not 100 \\* 8 / 8"),
+    ({"waypoints_reached_exploring": "9"}, "got 9, 8, 8"),
     ({"flight_time_s": "-5"}, "flight_time_s must be a finite number >= 0"),
     ({"collided": "yes"}, "collided must be true or false"),
     ({"waypoints_total": "0", "waypoints_reached": "0", "waypoints_reached_exploring": "0"}, "total \\(> 0\\)"),
@@ -145,6 +147,18 @@ def test_a_results_row_the_sweep_cannot_have_written_is_refused_by_line(tmp_path
     (tmp_path / "waypoints.csv").write_text(_edited(finished_csv, 3, **cells))
     with pytest.raises(SweepError, match=f"waypoints.csv:3: .*{words}"):
         run_sweep(_small(densities=(0.0,)), tmp_path, workers=1, progress=False)
+
+
+def test_summarize_counts_collisions_and_blockages_apart_and_leaves_failures_out():
+    def row(seed, pct, collided="false", blocked="false", error=""):
+        return {"env": "3", "density_pct": "10.0", "planner": "W", "seed": str(seed), "waypoints_reached_pct":
+                "" if error else str(pct), "collided": collided, "blocked": blocked, "error": error}
+
+    rows = [row(0, 20.0, collided="true"), row(1, 40.0, collided="true", blocked="true"), row(2, 90.0, blocked="true"),
+            row(3, 60.0, blocked="true"), row(4, 0, error="RuntimeError: boom")]
+    cell = summarize(rows)[(3, 10.0, "W")]
+    assert (cell.n, cell.errors, cell.collisions, cell.blocked) == (4, 1, 2, 3)
+    assert (cell.mean, cell.lo, cell.hi) == (52.5, 20.0, 90.0)
 
 
 def test_a_finished_episode_twice_is_refused_but_a_retry_after_a_failure_is_not(tmp_path, finished_csv):
