@@ -164,6 +164,21 @@ def test_treatment_time_is_added_per_hotspot():
     assert treated.makespan_s == pytest.approx(base.makespan_s + 120.0)
 
 
+def test_refills_cost_no_treatment_and_the_fleet_is_done_when_its_last_tractor_is():
+    """A refill stop (a 0 inside a route) is a drive home, not a hotspot treated; the
+    makespan is the longest tractor's time, not the sum; a drawn route repeats no vertex."""
+    g = row_graph(small_field())
+    xy = [(6.0, 3.0), (15.0, 7.0), (10.0, 5.0)]
+    one = plan_tractor(g, xy, capacity=1, treatment_s=60.0)
+    (route,) = one.routes
+    assert route.count(0) == 3  # out, two refills, (home is implicit)
+    assert one.times_s[0] == pytest.approx(one.lengths_m[0] / SPEED + 3 * 60.0)
+    two = plan_tractor(g, xy, tractors=2)
+    assert all(t > 0 for t in two.times_s) and two.makespan_s == pytest.approx(max(two.times_s))
+    for path in (*one.paths, *two.paths):
+        assert (np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9).all()
+
+
 def test_fleet_plan_respects_the_tank():
     g = row_graph(generate_vineyard("env3"))
     rng = np.random.default_rng(2)
