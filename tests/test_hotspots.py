@@ -114,3 +114,12 @@ def test_a_hotspot_outvoted_by_lookalikes_is_not_reported():
     for bad in (-0.1, 1.5, float("nan"), "half", True):
         with pytest.raises(Exception, match="species_vote must be a share from 0 to 1"):
             MissionConfig(species_vote=bad)
+
+
+def test_a_cluster_of_zero_scores_sits_at_its_plain_centroid():
+    """Weights of 0 (a detector that reports no confidence) must not put the hotspot at
+    the origin: such a cluster falls back to the unweighted centroid."""
+    m = merge_detections(np.array([[10.0, 4.0], [10.5, 4.0], [30.0, 8.0]]), np.array([0.0, 0.0, 0.8]))
+    order = np.argsort(m.xy[:, 0])
+    np.testing.assert_allclose(m.xy[order], [[10.25, 4.0], [30.0, 8.0]])
+    assert m.detections[order].tolist() == [2, 1] and m.score[order].tolist() == [0.0, 0.8]
