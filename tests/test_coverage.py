@@ -298,3 +298,133 @@ def test_reorder_plan_routes_the_same_waypoints_in_the_order_given():
     for bad in (np.arange(n - 1), np.r_[0, np.arange(n - 1)], np.arange(1, n + 1)):
         with pytest.raises(CoverageError, match="permutation"):
             reorder_plan(world, plan, bad, known_barrels=False)
+
+
+def test_flight_time_and_budget_use_the_speed():
+    """Flight time is length / speed, and the budget is judged on it: every aisle of env3
+    (about 560 m) is over the 300 s budget at 1 m/s and within it at 2 m/s, with no warning."""
+    world = generate_vineyard("env3")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plan = plan_coverage(world, CoverageSpec(aisles_per_pass=1, speed=2.0))
+    assert plan.length > plan.spec.exploring_budget
+    assert plan.flight_time == pytest.approx(plan.length / 2.0)
+    assert plan.within_budget and plan.summary()["within_budget"]
+
+
+def test_path_altitude_and_yaw_follow_the_spec():
+    """Every path point flies at ``spec.altitude``, and its yaw is ``lookahead_yaw`` of the
+    dense path with ``spec.yaw_lookahead`` (a 1-point look-ahead turns at the headland
+    corners, the default 5-point one before them)."""
+    from vinescout.geometry import lookahead_yaw
+
+    world = generate_vineyard("env1")
+    plan = plan_coverage(world, CoverageSpec(altitude=2.5, yaw_lookahead=1))
+    assert np.all(plan.path[:, 2] == 2.5) and np.all(plan.waypoints[:, 2] == 2.5)
+    np.testing.assert_array_equal(plan.path[:, 3], lookahead_yaw(plan.path[:, :2], 1))
+    default = plan_coverage(world)
+    np.testing.assert_array_equal(default.path[:, :2], plan.path[:, :2])
+    assert not np.array_equal(default.path[:, 3], plan.path[:, 3])
+
+
+@pytest.mark.parametrize("corner", range(4))
+def test_the_flight_starts_at_whichever_of_the_four_outer_aisle_ends_is_nearest(corner):
+    """The start picks the nearest of the first midline's two ends and the last one's two
+    ends, each of the four in turn: a take-off beside any of them starts there."""
+    world = generate_vineyard("env1")
+    aisles = vineyard_aisles(world)
+    ends = [aisles[0].start, aisles[0].end, aisles[-1].start, aisles[-1].end]
+    start = np.add(ends[corner], (0.0, -0.2 if corner < 2 else 0.2))
+    plan = plan_coverage(world, start_xy=tuple(start))
+    np.testing.assert_allclose(plan.waypoints[0, :2], ends[corner])
+
+
+def test_reorder_plan_with_known_barrels_routes_around_them():
+    """Reordering a plan made with the barrels known keeps them known: the plan's own order
+    gives back its path (around the barrel on the first aisle), not one through it."""
+    from vinescout.planning.coverage import reorder_plan
+    from vinescout.world import BARREL_RADIUS, Circle
+
+    world = generate_vineyard("env1").with_barrels((Circle(5.0, 3.6, BARREL_RADIUS, 1.2),))
+    plan = plan_coverage(world, known_barrels=True)
+    barrel = shapely.Point(5.0, 3.6).buffer(BARREL_RADIUS)
+    blind = plan_coverage(world).path
+    assert shapely.contains_xy(barrel, blind[:, 0], blind[:, 1]).any()
+    assert not shapely.contains_xy(barrel, plan.path[:, 0], plan.path[:, 1]).any()
+    same = reorder_plan(world, plan, np.arange(len(plan.waypoints)), known_barrels=True)
+    np.testing.assert_array_equal(same.path, plan.path)
+
+
+def test_rows_near_the_end_of_a_piece_count_as_beside_it_and_seen():
+    """A hole cuts the one aisle at x in [3.7, 4.9]. A row that starts or ends within
+    ``ROW_VIEW_REACH`` (1 m) of a piece is beside it (row 2 starts at 4.5, 0.8 m past the
+    first piece; row 1 ends at 4.0, 0.9 m before the second), and the camera's reach
+    bridges the cut, so row 0, which runs past the hole, is seen whole."""
+    rows = (VineRow((0.0, 1.0), (10.0, 1.0), 0.2), VineRow((0.0, 3.8), (4.0, 3.8), 0.2),
+            VineRow((4.5, 3.8), (10.0, 3.8), 0.2))
+    field = Polygon([(-3, -1), (13, -1), (13, 6), (-3, 6)], [[(4.0, 2.0), (4.6, 2.0), (4.6, 2.8), (4.0, 2.8)]])
+    world = World((-3.0, -1.0, 13.0, 6.0), rows=rows, boundary=field, name="cut")
+    aisles = vineyard_aisles(world)
+    assert [(a.start[0], a.end[0]) for a in aisles] == [(-1.0, 3.7), (pytest.approx(4.9), 11.0)]
+    assert [a.rows for a in aisles] == [(0, 1, 2), (0, 1, 2)]
+    plan = plan_coverage(world)
+    assert plan.rows_seen_once == 3 and plan.unseen_rows == () and plan.notes == ()
+
+
+def test_rows_seen_from_both_sides_count_only_when_both_sides_see_them_whole():
+    """Rows crossing a hole are seen in part from each side: they count for neither
+    ``rows_seen_once`` nor ``rows_seen_twice`` (one row of the field is seen whole from both
+    sides); rows not seen at all are not called seen in part."""
+    field = Polygon(SQUARE, [[(14, 14), (26, 14), (26, 24), (14, 24)]])
+    rows = tuple(VineRow((2.0, y), (38.0, y), 0.6) for y in np.arange(2.0, 39.0, 2.8))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CoverageBudgetWarning)
+        plan = plan_coverage(World((0, 0, 40, 40), rows=rows, boundary=field, name="through"))
+    assert plan.rows_seen_twice == 1
+    p = plan_coverage(generate_vineyard("env3"), CoverageSpec(aisles_per_pass=1000))
+    assert p.unseen_rows and not any("part of their length" in n for n in p.notes)
+
+
+def test_one_pair_of_rows_with_no_aisle_is_refused_and_spec_limits_are_inclusive():
+    """Two rows 0.1 m apart between their canopies are refused (a single tight pair is
+    enough); a waypoint spacing of exactly one cell (0.1 m) is allowed; more waypoints
+    than ``MAX_WAYPOINTS`` are refused before anything is routed."""
+    from vinescout.planning import coverage
+
+    rows = tuple(VineRow((0.0, y), (10.0, y), 2.7) for y in (1.0, 3.8))
+    with pytest.raises(CoverageError, match=r"leave 0\.10 m between their canopies.*1 of 1 row pairs"):
+        plan_coverage(World((-2.0, -1.0, 12.0, 6.0), rows=rows))
+    assert CoverageSpec(waypoint_spacing=0.1).waypoint_spacing == 0.1
+    world = generate_vineyard("env1")
+    n = len(plan_coverage(world).waypoints)
+    old = coverage.MAX_WAYPOINTS
+    try:
+        coverage.MAX_WAYPOINTS = n - 1
+        with pytest.raises(CoverageError, match="MAX_WAYPOINTS"):
+            plan_coverage(world)
+    finally:
+        coverage.MAX_WAYPOINTS = old
+
+
+def test_cell_costs_price_the_safety_ring_and_waypoint_cells_stay_free():
+    """The coverage grid's costs: occupied cells inf, the ``safety_cells`` Chebyshev ring
+    around them at ``safety_cost``, 0 elsewhere; and a waypoint's own cell is never closed
+    for being within the drone's half-width of a row (only the row's cells are)."""
+    from vinescout.grid import safety_ring
+    from vinescout.planning.coverage import _costs, flight_occupancy
+
+    occ = np.zeros((9, 9), dtype=bool)
+    occ[4, 4] = True
+    c = _costs(occ, CoverageSpec(safety_cells=2, safety_cost=5.0))
+    ring = safety_ring(occ, 2)
+    assert np.isinf(c[4, 4]) and np.all(c[ring] == 5.0) and np.all(c[~ring & ~occ] == 0.0)
+    world = World((0.0, 0.0, 2.0, 2.0), rows=(VineRow((0.2, 1.0), (1.8, 1.0), 0.2),))
+    grid = world_grid(world)
+    bare = flight_occupancy(world, grid, np.zeros((0, 2)), known_barrels=False)
+    wp = grid.to_metric(np.argwhere(bare & ~rasterize(world, grid, include_barrels=False))[:1])
+    assert len(wp) == 1  # a cell closed only for the body's half-width
+    kept = flight_occupancy(world, grid, wp, known_barrels=False)
+    r, col = grid.to_cell(wp)[0]
+    want = bare.copy()
+    want[r, col] = False
+    np.testing.assert_array_equal(kept, want)

@@ -105,3 +105,49 @@ def test_polyline_window_keeps_a_segment_longer_than_the_window():
     got = polyline_window(dense, 1.2, 3.0)
     assert got[0, 0] == 1.0 and got[-1, 0] == 4.5
     assert len(polyline_window(dense, 20.0, 3.0)) == 1  # past the end: the last vertex
+
+
+def test_lookahead_yaw_is_exact_up_to_the_last_point():
+    """Every point's yaw looks at the point ``steps`` ahead, or at the last point once fewer
+    than ``steps`` remain, so the points just before the end of an L-shaped path already
+    point along its last leg (north); the last point keeps the yaw of the one before."""
+    xy = np.array([[i * 0.1, 0.0] for i in range(5)] + [[0.4, 0.1 * k] for k in range(1, 6)])
+    n = len(xy)
+    want = [math.atan2(*(xy[min(i + 5, n - 1)] - xy[i])[::-1]) for i in range(n - 1)]
+    want.append(want[-1])
+    np.testing.assert_allclose(lookahead_yaw(xy, 5), want, atol=1e-12)
+    assert lookahead_yaw(xy, 5)[-2:].tolist() == [math.pi / 2, math.pi / 2]
+
+
+def test_repeated_points_take_the_heading_of_the_next_move():
+    """A point whose look-ahead vector is zero (repeated points, as a route that waits in
+    place has) takes the yaw of the point after it, back to the very first point: a
+    drone starting on repeated points must face its first real move, not yaw 0 (east)."""
+    north = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 1.0], [0.0, 2.0]])
+    np.testing.assert_allclose(lookahead_yaw(north, 1), [math.pi / 2] * 5)
+    bend = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    np.testing.assert_allclose(lookahead_yaw(bend, 1), [0.0, math.pi / 2, math.pi / 2, math.pi / 2])
+
+
+def test_arc_lengths_of_4dof_waypoints_use_only_x_and_y():
+    """Coverage paths and missions are (x, y, z, yaw) rows; their length along the route is
+    the planar one: altitude and yaw changes add nothing."""
+    from vinescout.geometry import arc_lengths
+
+    wp = np.array([[0.0, 0.0, 1.0, 0.0], [3.0, 0.0, 2.0, 1.5], [3.0, 4.0, 0.5, -3.0]])
+    np.testing.assert_array_equal(arc_lengths(wp), [0.0, 3.0, 7.0])
+    np.testing.assert_array_equal(arc_lengths(wp), arc_lengths(wp[:, :2]))
+
+
+def test_polyline_window_at_vertices_and_before_the_start():
+    """Exact edges of the window on a path with a vertex every 0.5 m: a window starting on
+    a vertex starts there (the segment behind it, already flown, is not checked for
+    obstacles); one ending on a vertex keeps the vertex after it ("the one just after");
+    a window starting before the path's first vertex starts at that vertex."""
+    from vinescout.geometry import polyline_window
+
+    dense = np.column_stack([np.arange(0.0, 10.01, 0.5), np.zeros(21)])
+    got = polyline_window(dense, 1.0, 3.0)
+    np.testing.assert_array_equal(got[:, 0], np.arange(1.0, 4.51, 0.5))
+    got = polyline_window(dense, -2.0, 3.0)
+    np.testing.assert_array_equal(got[:, 0], [0.0, 0.5, 1.0, 1.5])

@@ -92,3 +92,63 @@ def test_no_route_returns_none():
     classes[:, 5] = CellClass.OBSTACLE
     m = Map(classes, BODY, Pose(0.0, 0.0, 1.0, 0.0))
     assert replan(m, (3.0, 0.0)) is None
+
+
+def test_destination_is_always_a_cell_of_the_map():
+    """Targets all round the drone, near and far, on the map's far edges and just behind it
+    project to a cell inside the map. A target behind the drone is clipped onto the rear
+    edge, x = 0, where a rounding error without the inward margin gives col -1, a cell
+    numpy silently reads as col 39; a target exactly on the far edge (x = 4 m or y = 2 m)
+    is outside the half-open map and must be clipped, not turned into col or row 40."""
+    classes = np.full((40, 40), CellClass.FREE, np.uint8)
+    m = Map(classes, BODY, Pose(0.0, 0.0, 1.0, 0.0))
+    ang = np.linspace(-math.pi, math.pi, 721)
+    targets = [R * np.array([math.cos(a), math.sin(a)]) for R in (3.0, 6.0, 12.0) for a in ang]
+    targets += [np.array(p) for p in ((4.0, 0.05), (2.05, 2.0), (4.0, 2.0), (4.0, -2.0),
+                                      (-2.7805714834329827, 1.5381528623252407),
+                                      (-5.387155820125051, -8.959573978711807))]
+    for t in targets:
+        r, c = project_destination(m, t)
+        assert 0 <= r < 40 and 0 <= c < 40, (t, (r, c))
+    assert project_destination(m, (4.0, 0.05)) == (20, 39)
+    assert project_destination(m, (2.05, 2.0)) == (39, 20)
+    assert project_destination(m, (-2.7805714834329827, 1.5381528623252407)) == (20, 0)
+
+
+def test_global_path_cells_on_a_non_square_map():
+    """On a map with more columns than rows the path's cells are exactly the supercover of
+    the body-frame path on that grid: rows and columns are not interchangeable (on the
+    square 40x40 map a swap of the two would go unseen)."""
+    from vinescout.geometry import world_to_body
+    from vinescout.grid import polyline_cells
+    from vinescout.planning.local import global_path_cells
+
+    grid = GridSpec((0.0, -1.5), (30, 60))
+    m = Map(np.full((30, 60), CellClass.FREE, np.uint8), grid, Pose(2.0, 1.0, 1.0, 0.3))
+    path = body_to_world(m.pose, np.array([[0.0, 0.0], [5.5, 0.2], [3.0, 1.4], [1.0, -2.0]]))
+    got = global_path_cells(m, path)
+    np.testing.assert_array_equal(got, polyline_cells(grid, world_to_body(m.pose, path)))
+    assert got[:, 1].max() == 55 and got[:, 0].max() == 28  # past col 29 of a 30x30 map
+    classes = m.classes.copy()
+    classes[:, 50] = CellClass.SAFETY  # only the wide map's far columns are on the path there
+    assert path_blocked(Map(classes, grid, m.pose), path, include_safety=True)
+
+
+def test_replan_waypoints_use_the_altitude_and_yaw_lookahead_asked_for():
+    """The detour's waypoints fly at the altitude given, their yaw is ``lookahead_yaw`` of
+    their own xy with the look-ahead given (a 1-step look-ahead turns at the bend, the
+    default 5-step one earlier), and the metric is reported in upper case whatever case it
+    was asked in."""
+    from vinescout.geometry import lookahead_yaw
+
+    m = fixture_map(min(FIXTURES))
+    target = body_to_world(m.pose, np.array([3.95, 0.05]))
+    p1 = replan(m, target, metric="w", altitude=2.5, yaw_lookahead=1)
+    assert p1.metric == "W"
+    assert np.all(p1.waypoints[:, 2] == 2.5)
+    xy = p1.waypoints[:, :2]
+    np.testing.assert_allclose(p1.waypoints[:, 3], lookahead_yaw(xy, 1, current_yaw=m.pose.yaw))
+    p5 = replan(m, target, metric="W")
+    np.testing.assert_array_equal(p5.cells, p1.cells)
+    assert not np.allclose(p5.waypoints[:, 3], p1.waypoints[:, 3])
+    assert replan(m, target, metric="s").metric == "S"

@@ -260,3 +260,105 @@ def test_waypoints_and_nonfinite_path_points():
     m = build_local_map(np.full(8, np.inf), POSE, wp)
     cells = set(map(tuple, np.argwhere(m.classes == CellClass.GLOBAL_PATH)))
     assert cells == {(20, c) for c in range(21)}  # the segments touching the NaN are dropped
+
+
+def test_spec_cell_count_is_rounded_and_bad_specs_are_refused():
+    """A 2.3 m map of 0.1 m cells has 23 cells a side although 2.3 / 0.1 is 22.999...: the
+    count is rounded, not truncated (a truncated count shrinks the map by a row and a
+    column and moves the drone's cell). A negative safety margin, size, cell or band is
+    refused."""
+    spec = LocalMapSpec(size=2.3, cell=0.1)
+    assert spec.n == 23 and spec.grid.shape == (23, 23) and spec.source_cell == (11, 0)
+    assert build_local_map(np.full(8, np.inf), POSE, spec=spec).classes.shape == (23, 23)
+    for bad in ({"safety_cells": -1}, {"size": 0.0}, {"cell": -0.1}, {"band_scale": -0.5}):
+        with pytest.raises(ValueError, match="LocalMapSpec"):
+            LocalMapSpec(**bad)
+
+
+def test_cell_wedge_distance_intervals_exact_for_a_sensor_ahead_of_the_body_origin():
+    """With the ToF mounted ``mount_x`` ahead of the body origin, distances are measured
+    from the sensor, not from the origin: each cell centre's cached distance is its
+    distance to (mount_x, 0), and the per-zone [dmin, dmax] bound a dense sampling of the
+    cell's part inside the wedge, including the cells of column 0 that the sensor sits
+    in or beside (0 for the two whose shared edge holds it)."""
+    tof = ToFSpec(mount_x=0.05)
+    spec = LocalMapSpec()
+    g = _geometry(spec, tof)
+    x, y = centres(spec)
+    np.testing.assert_allclose(g["dist"], np.hypot(x - 0.05, y).ravel(), atol=1e-12)
+    half = math.radians(tof.zone_width_deg) / 2
+    s = np.arange(41) / 40 * 0.1
+    ox, oy = np.meshgrid(s, s)
+    rng = np.random.default_rng(1)
+    cells = np.r_[np.arange(0, 1600, 40), rng.choice(1600, 60, replace=False)]  # column 0, then any
+    for idx in cells:
+        r, c = divmod(int(idx), 40)
+        px = c * 0.1 - 0.05 + ox.ravel()
+        py = r * 0.1 - 2.0 + oy.ravel()
+        a = np.arctan2(py, px)
+        d = np.hypot(px, py)
+        for j, az in enumerate(tof.zone_azimuths()):
+            inside = (np.abs(a - az) <= half) & (px >= 0)
+            if inside.any() and np.ptp(a[inside]) > 0.02:
+                assert g["dmin"][j, idx] <= d[inside].min() + 1e-9
+                assert d[inside].max() - 1e-9 <= g["dmax"][j, idx] <= d[inside].max() + 0.01
+                if idx not in (19 * 40, 20 * 40):  # the samples miss the apex in the sensor's cells
+                    assert g["dmin"][j, idx] >= d[inside].min() - 0.01
+    # the sensor lies on the edge between cells (19, 0) and (20, 0): every wedge starts in both
+    np.testing.assert_array_equal(g["dmin"][:, [19 * 40, 20 * 40]], 0.0)
+
+
+def test_free_space_of_a_no_target_zone_is_the_horizontal_max_range():
+    """A zone that saw nothing is free up to the maximum range back-projected to the
+    horizontal, max_range * cos(elevation): for the top row (19.7 deg up) that is 3.77 m,
+    and the cells of the view between 3.77 m and 4 m stay unknown."""
+    tof = ToFSpec()
+    spec = LocalMapSpec(row=0)
+    reach = tof.max_range * math.cos(tof.zone_elevations()[0])
+    m = build_local_map(np.full(8, np.inf), POSE, spec=spec, tof=tof)
+    x, y = centres(spec)
+    d = np.hypot(x, y)
+    in_view = _geometry(spec, tof)["zone"].reshape(40, 40) >= 0
+    np.testing.assert_array_equal(m.classes == CellClass.FREE, in_view & (d < reach))
+    assert np.any(in_view & (d >= reach) & (d < tof.max_range))
+
+
+def test_from_frame_uses_the_specs_row_and_sensor():
+    """``local_map_from_frame`` back-projects the row ``spec.row`` with the ``tof`` given:
+    a barrel 2.5 m ahead, 1.2 m tall, is in row 3 (2.8 deg up) but under row 2 (8.4 deg
+    up), and a 3 m sensor's empty zones are free to 3 m, not to the default 4 m."""
+    from vinescout.sensing.localmap import local_map_from_frame
+
+    world = World(BOUNDS, barrels=(Circle(2.5, 0.0, BARREL_RADIUS, 1.2),))
+    tof = ToFSpec(max_range=3.0)
+    frame = ToFSensor(tof).scan(RayScene.from_world(world), POSE)
+    for row in (2, 3):
+        spec = LocalMapSpec(row=row)
+        m = local_map_from_frame(frame, spec=spec, tof=tof)
+        np.testing.assert_array_equal(m.classes, build_local_map(ToFSensor.row(frame, row), POSE, spec=spec,
+                                                                 tof=tof).classes)
+        assert np.any(m.classes == CellClass.OBSTACLE) == (row == 3)
+    x, y = centres()
+    m2 = local_map_from_frame(frame, spec=LocalMapSpec(row=2), tof=tof)
+    assert np.all(np.hypot(x, y)[m2.classes == CellClass.FREE] < 3.0)
+
+
+def test_float32_map_keeps_the_specs_band_scale():
+    """The float32 reference build scales the obstacle band by ``band_scale`` as the
+    float64 one does: for these ranges the two maps agree cell for cell at band scales
+    0, 1 and 2, and the three maps differ."""
+    r = np.array([1.2, 1.5, 2.0, 2.5, np.inf, 0.9, np.nan, 3.0])
+    maps = []
+    for band in (0.0, 1.0, 2.0):
+        spec = LocalMapSpec(band_scale=band)
+        m32 = build_local_map(r, POSE, spec=spec, float32=True)
+        np.testing.assert_array_equal(m32.classes, build_local_map(r, POSE, spec=spec).classes)
+        maps.append(m32.classes)
+    assert not np.array_equal(maps[0], maps[1]) and not np.array_equal(maps[1], maps[2])
+
+
+def test_a_path_without_y_is_refused():
+    """A global path must hold (x, y) points: a single column is refused with the argument
+    named, not read past its end by the compiled raster."""
+    with pytest.raises(ValueError, match="global_path_xy"):
+        build_local_map(np.full(8, np.inf), POSE, np.zeros((3, 1)))

@@ -75,7 +75,8 @@ def arc_lengths(xy: np.ndarray) -> np.ndarray:
 
 def polyline_window(path: np.ndarray, start: float, length: float, along: np.ndarray | None = None) -> np.ndarray:
     """The vertices of ``path`` (N, k) whose arc length lies in [start, start + length],
-    plus the vertex just before and the one just after (so the first segment reaches back
+    plus the vertex just before ``start`` (none when ``start`` falls on a vertex: the
+    segment behind it is flown) and the one just after (so the first segment reaches back
     to ``start`` and the last one on to ``start + length``: a route whose next segment is
     longer than the window is still a segment, not a point).
 
