@@ -209,3 +209,15 @@ def test_plan_on_a_world_reports_the_share_its_own_barrels_cover(tmp_path):
     assert res.exit_code == 0, res.output
     summary = json.loads(res.output)
     assert (summary["barrels"], summary["barrel_percent"]) == (2, 2.0)  # 2 m^2 of 100 m^2, not the 0 % asked
+
+
+def test_a_field_without_rows_is_named_by_its_file_with_the_command_that_takes_it(tmp_path):
+    from vinescout.world.geojson import write_geojson
+    from vinescout.world.model import World
+
+    src = tmp_path / "outline.geojson"
+    write_geojson(World((0.0, 0.0, 30.0, 20.0), name="outline"), src)
+    for cmd in (["plan"], ["fly", "--no-gif"]):
+        res = runner.invoke(app, [*cmd, "--world", str(src), "--out", str(tmp_path / "o")])
+        assert res.exit_code == 2
+        assert f"error: {src}: world 'outline' has no vine rows" in res.output and "vinescout mission" in res.output

@@ -132,6 +132,20 @@ def _given_world(env: Optional[str], world: Optional[Path], default_env: str = "
     return env, None
 
 
+@contextlib.contextmanager
+def _from_file(world: Optional[Path]) -> Iterator[None]:
+    """A field that cannot be planned is named by the file the user gave, not only by the
+    world's name inside it."""
+    from vinescout.planning.coverage import CoverageError
+
+    try:
+        yield
+    except CoverageError as exc:
+        if world is None or str(world) in str(exc):
+            raise
+        raise CoverageError(f"{world}: {exc}") from exc
+
+
 def _known(option: str, kind: str, name: str, known: list[str]) -> None:
     """Refuse an unknown registered name before any work (a flight takes seconds)."""
     if name not in known:
@@ -205,7 +219,8 @@ def plan(
         name, given = _given_world(env, world)
         pct = _barrel_percent(barrels, 0.0 if given is not None else 2.0)
         config = ScenarioConfig(env=name, barrel_percent=pct, seed=seed, coverage=coverage)
-        scenario = build_scenario(config, world=given)
+        with _from_file(world):
+            scenario = build_scenario(config, world=given)
     summary = {**scenario.summary(), "warning_count": len(scenario.warnings)}
     p = scenario.plan
     path = path_feature(p.path[:, :2].round(4), kind="path", name="coverage", z=p.path[:, 2], yaw=p.path[:, 3].round(4))
@@ -392,8 +407,9 @@ def fly(
         explore = min(300.0, battery_s) if battery_s > 0 else 300.0
         config = EpisodeConfig(battery_s=battery_s, exploring_s=explore, pose_noise_xy=pose_noise,
                                record_maps_every_s=0.2 if gif else None)
-        scenario = build_scenario(ScenarioConfig(env=name, barrel_percent=pct, seed=seed,
-                                                 passage_margin=passage_margin), world=given)
+        with _from_file(world):
+            scenario = build_scenario(ScenarioConfig(env=name, barrel_percent=pct, seed=seed,
+                                                     passage_margin=passage_margin), world=given)
         result = fly_episode(scenario, planner, backend=backend, seed=seed, config=config)
     stale = stale_members(out, gif=gif)
     paths = write_flight(out, scenario, result, provenance(("numpy", "shapely", "numba"), inputs={"world": world}),

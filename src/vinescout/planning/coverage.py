@@ -216,7 +216,8 @@ class _Block:
 
 def _block(world: World) -> _Block:
     if not world.rows:
-        raise CoverageError(f"world {world.name!r} has no vine rows: nothing to cover")
+        raise CoverageError(f"world {world.name!r} has no vine rows: nothing to cover (a field outline alone is "
+                            "what `vinescout mission` takes: it plants rows along the field's longest side)")
     starts = np.array([r.start for r in world.rows], dtype=float)
     ends = np.array([r.end for r in world.rows], dtype=float)
     d = ends - starts
