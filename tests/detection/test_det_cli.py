@@ -65,6 +65,10 @@ def test_synth_box_sizes_and_counts_follow_the_options(tmp_path):
                               "--min-box-area", "0.05", "--max-box-area", "0.01"])
     assert bad.exit_code == 2 and "min_area_frac" in bad.output and "Traceback" not in bad.output
     assert not (tmp_path / "bad" / "annotations.json").exists()
+    # boxes bigger than the share beetles may cover together would all be left out: no beetle at all
+    big = runner.invoke(app, ["detect", "synth", "--n", "2", "--out", str(tmp_path / "big"),
+                              "--min-box-area", "0.9", "--max-box-area", "1.0"])
+    assert big.exit_code == 2 and "min_area_frac must be at most 0.6" in big.output
 
 
 def test_predict_draws_and_names_the_model(tmp_path, onnx_dir, synth_dir):

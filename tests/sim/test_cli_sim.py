@@ -60,6 +60,7 @@ def test_fly_records_the_world_file_by_content_hash(tmp_path):
 def test_reproduce_astar_timing(tmp_path):
     r = CliRunner().invoke(app, ["reproduce", "astar-timing", "--repeats", "3", "--out", str(tmp_path), "--json"])
     assert r.exit_code == 0, r.output
+    assert [x["fixture"] for x in json.loads(r.stdout)] == ["A", "B", "C", "D", "E"]  # stdout: the JSON alone
     rows = json.loads((tmp_path / "astar_timing.json").read_text())["rows"]
     assert [x["fixture"] for x in rows] == ["A", "B", "C", "D", "E"]
     for x in rows:

@@ -34,6 +34,9 @@ from vinescout.detection.classes import CLASSES, INPUT_WH
 from vinescout.detection.errors import OptionError
 
 _CANVAS = 240  # beetles are drawn on a square canvas this size, then scaled (anti-aliasing)
+AREA_BUDGET = 0.6
+"""Most of an image the boxes of its beetles may cover together (a box that would pass it
+is drawn again, up to ten times, then left out)."""
 _BODY = {"cetonia_aurata": (0.30, 0.62), "popillia_japonica": (0.27, 0.52), "phyllopertha_horticola": (0.25, 0.50)}
 """Body width and length (head front to abdomen tip) as fractions of the canvas side."""
 
@@ -76,6 +79,9 @@ class SynthConfig:
                 raise OptionError(f"{name} must be a number from 0 to 1, got {v!r}")
         if not 0 < self.min_area_frac <= self.max_area_frac:
             raise OptionError(f"need 0 < min_area_frac <= max_area_frac, got {self.min_area_frac} and {self.max_area_frac}")
+        if self.min_area_frac > AREA_BUDGET:  # every box drawn would be skipped: images without a beetle
+            raise OptionError(f"min_area_frac must be at most {AREA_BUDGET} (the share of an image the beetles of "
+                              f"one image may cover), got {self.min_area_frac}")
         if isinstance(self.max_objects, bool) or not isinstance(self.max_objects, int) or self.max_objects < 1:
             raise OptionError(f"max_objects must be a whole number >= 1, got {self.max_objects!r}")
         if self.photo_dir is not None:
@@ -251,7 +257,7 @@ def make_image(rng: np.random.Generator, cfg: SynthConfig = SynthConfig()) -> tu
     weights = 0.5 ** (counts - 1.0)
     empty = cfg.photo_empty_prob if on_photo else cfg.empty_prob
     n = 0 if rng.random() < empty else int(rng.choice(counts, p=weights / weights.sum()))
-    budget = 0.6
+    budget = AREA_BUDGET
     lo, hi = math.log(cfg.min_area_frac), math.log(cfg.max_area_frac)
     for _ in range(n):
         for _attempt in range(10):

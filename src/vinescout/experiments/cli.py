@@ -118,7 +118,7 @@ def astar_timing_cmd(
     record = {"repeats": repeats, "rows": rows, "provenance": provenance(("numpy", "numba"))}
     paths = write_output_set(out, {"astar_timing.json": json_writer(record), "astar_timing.md": text_writer(md)})
     typer.echo(json_text(rows).rstrip("\n") if as_json else md)
-    typer.echo("wrote " + ", ".join(str(p) for p in paths))
+    typer.echo("wrote " + ", ".join(str(p) for p in paths), err=as_json)  # stdout holds the JSON alone
 
 
 @app.command("tractor")
