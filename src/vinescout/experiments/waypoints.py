@@ -90,6 +90,7 @@ class SweepSpec:
 
     def __post_init__(self) -> None:
         from vinescout.sim.planners.base import planner_names
+        from vinescout.world.barrels import passage_margin_problem
 
         problems = []
         if not self.envs or any(e not in (1, 2, 3) for e in self.envs):
@@ -105,9 +106,7 @@ class SweepSpec:
         if not self.planners or bad:
             problems.append(f"planners must be known names ({', '.join(known)}): "
                             + (f"unknown planner(s) {bad}" if bad else "none given"))
-        pm = self.passage_margin
-        if isinstance(pm, bool) or not (isinstance(pm, (int, float)) and math.isfinite(pm) and 0 <= pm <= 1.0):
-            problems.append(f"passage_margin must be a number of metres in [0, 1], got {pm!r}")
+        problems += filter(None, [passage_margin_problem(self.passage_margin)])
         if not (isinstance(self.seeds, int) and self.seeds >= 1):
             problems.append(f"seeds must be a count >= 1, got {self.seeds!r}")
         if self.backend not in ("kinematic", "mujoco"):

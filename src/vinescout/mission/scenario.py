@@ -15,7 +15,7 @@ import numpy as np
 
 from vinescout.errors import VinescoutError
 from vinescout.planning.coverage import CoverageBudgetWarning, CoveragePlan, CoverageSpec, plan_coverage
-from vinescout.world.barrels import PASSAGE_MARGIN, barrel_count, place_barrels
+from vinescout.world.barrels import PASSAGE_MARGIN, barrel_count, passage_margin_problem, place_barrels
 from vinescout.world.model import BARREL_AREA, World
 from vinescout.world.vineyard import generate_vineyard
 
@@ -41,8 +41,7 @@ class ScenarioConfig:
             problems.append(f"seed must be a whole number >= 0, got {self.seed!r}")
         if not (real(self.barrel_percent) and 0 <= self.barrel_percent < 100):
             problems.append(f"barrel_percent must be a number in [0, 100), got {self.barrel_percent!r}")
-        if not (real(self.passage_margin) and 0 <= self.passage_margin <= 1.0):
-            problems.append(f"passage_margin must be a number of metres in [0, 1], got {self.passage_margin!r}")
+        problems += filter(None, [passage_margin_problem(self.passage_margin)])
         if problems:
             raise VinescoutError("scenario: " + "; ".join(problems))
 

@@ -39,6 +39,17 @@ rings. In Env 3 at 10 %, 20 layouts each (``vinescout reproduce waypoints --envs
 51 % of the waypoints on body-only layouts (one collision, one flight given up) and 67 %
 with this margin (none); the oracle 97 % and 99 %. ``passage_margin=0`` gives the
 body-only layouts."""
+MAX_PASSAGE_MARGIN = 1.0
+"""Largest passage margin a layout takes (m): 2 m passages, wider than most aisles."""
+
+
+def passage_margin_problem(margin) -> str | None:
+    """What is wrong with a ``passage_margin`` option, or None (one rule for every caller)."""
+    if isinstance(margin, bool) or not (isinstance(margin, (int, float)) and math.isfinite(margin)
+                                        and 0 <= margin <= MAX_PASSAGE_MARGIN):
+        return f"passage_margin must be a number of metres in [0, {MAX_PASSAGE_MARGIN:g}], got {margin!r}"
+    return None
+
 
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
