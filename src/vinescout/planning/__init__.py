@@ -1,5 +1,5 @@
-"""Routing: the A* kernel, cost schemes, local replanning, the coverage planner and the
-tractor's tours on the vineyard's row graph.
+"""Routing: the A* kernel, cost schemes, local replanning, string pulling of its paths, the
+coverage planner and the tractor's tours on the vineyard's row graph.
 
 ``astar`` is imported here (numba compiles its kernel on the first call only, not at
 import). The tour solvers import OR-Tools inside the functions, so importing this package
@@ -11,6 +11,7 @@ from vinescout.planning.costs import METRIC_W, CostScheme, Metric, cell_costs
 from vinescout.planning.coverage import CoveragePlan, CoverageSpec, plan_coverage, reorder_plan
 from vinescout.planning.local import LocalPlan, path_blocked, replan
 from vinescout.planning.orienteering import grid_distances, most_visits
+from vinescout.planning.smoothing import obstacle_clearance, shortcut_path
 from vinescout.planning.tour import FleetSolution, held_karp, solve_fleet, solve_tour, tour_length
 from vinescout.planning.tractor import (
     FullPass, GraphPoints, RowGraph, TractorPlan, UnreachableHotspotError, UnreachableHotspotWarning,
@@ -23,6 +24,7 @@ __all__ = [
     "CoveragePlan", "CoverageSpec", "plan_coverage", "reorder_plan",
     "LocalPlan", "path_blocked", "replan",
     "grid_distances", "most_visits",
+    "obstacle_clearance", "shortcut_path",
     "FleetSolution", "held_karp", "solve_fleet", "solve_tour", "tour_length",
     "FullPass", "GraphPoints", "RowGraph", "TractorPlan", "UnreachableHotspotError", "UnreachableHotspotWarning",
     "distance_matrix", "full_pass", "plan_tractor", "point_distances", "project_points", "row_graph",

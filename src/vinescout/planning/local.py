@@ -21,6 +21,7 @@ from vinescout.geometry import Pose, body_to_world, lookahead_yaw, world_to_body
 from vinescout.grid import CellClass, GridSpec, _kernels, local_source_cell
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import METRIC_W, CostScheme, Metric, cell_costs
+from vinescout.planning.smoothing import obstacle_clearance, shortcut_path
 
 
 class LocalMapLike(Protocol):
@@ -176,6 +177,7 @@ def replan(
     yaw_lookahead: int = 5,
     *,
     float32: bool = False,
+    smooth: bool = False,
 ) -> LocalPlan | None:
     """Plan from the drone to the projected target with A* on the local map.
 
@@ -186,7 +188,14 @@ def replan(
     ``float32=True``: destination and search in float32 (``_project_destination32``,
     ``astar(..., float32=True)``), the reference for the C planner in ``onboard/``; the
     waypoints are the same float64 function of the cells.
+
+    ``smooth=True``: the waypoints follow ``planning.smoothing.shortcut_path`` of the
+    cells (straight where the line of sight keeps the cost class and the clearance), not
+    the 45 deg steps of the grid; ``cells`` stays A*'s own path. Not with ``float32``,
+    whose waypoints are the C planner's reference.
     """
+    if smooth and float32:
+        raise VinescoutError("replan: smooth=True has no float32 reference (the onboard planner does not smooth)")
     costs = cell_costs(local_map.classes, metric, scheme)
     src = local_source_cell(local_map.grid)
     if not np.isfinite(costs[src]):
@@ -200,6 +209,9 @@ def replan(
         return None
     body = local_map.grid.to_metric(result.path)
     body[0] = (0.0, 0.0)  # start at the drone, not at its cell centre
+    if smooth:
+        body = shortcut_path(body, local_map.grid, costs,
+                             obstacle_clearance(np.asarray(local_map.classes) == CellClass.OBSTACLE))
     xy = body_to_world(local_map.pose, body)
     yaw = lookahead_yaw(xy, yaw_lookahead, current_yaw=local_map.pose.yaw)
     waypoints = np.column_stack([xy, np.full(len(xy), altitude), yaw])

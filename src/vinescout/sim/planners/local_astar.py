@@ -5,7 +5,8 @@ memory, as in the paper) with the global path ahead marked. If an obstacle cell 
 the route being flown, A* (metric W or S) plans from the drone to the next waypoint
 projected into the map, and the drone flies that detour; when the detour ends, it
 rejoins the global path at its closest point between the last and the next waypoint.
-"No route" holds the drone in place and retries at the next frame.
+"No route" holds the drone in place and retries at the next frame. The paper's W and S fly
+A*'s cells as they are; ``smooth=True`` (WM, WMO) flies them string-pulled.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import dataclasses
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.geometry import polyline_window
 from vinescout.planning.costs import METRIC_W, CostScheme
 from vinescout.planning.local import path_blocked, replan
@@ -29,7 +31,10 @@ class LocalAStarPlanner:
     stuck_timeout_s: float | None = 20.0
 
     def __init__(self, scheme: CostScheme = METRIC_W, map_spec: LocalMapSpec = LocalMapSpec(),
-                 window_m: float = 12.0) -> None:
+                 window_m: float = 12.0, *, smooth: bool = False) -> None:
+        if not isinstance(smooth, bool):
+            raise VinescoutError(f"planner {self.name!r}: smooth must be true or false, got {smooth!r}")
+        self.smooth = smooth  # fly string-pulled detours (planning.smoothing), not the grid's steps
         self.scheme = scheme
         self.map_spec = map_spec
         self.window_m = window_m
@@ -71,7 +76,8 @@ class LocalAStarPlanner:
 
     def _plan_to(self, obs: Observation, lm: LocalMap, target: np.ndarray, **info) -> PlanResult:
         """A* from the drone to ``target`` (world xy) projected into the local map."""
-        p = replan(lm, target, metric=self.metric, scheme=self.scheme, altitude=self.mission.altitude)
+        p = replan(lm, target, metric=self.metric, scheme=self.scheme, altitude=self.mission.altitude,
+                   smooth=self.smooth)
         if p is None:
             self.mode = "hold"
             return PlanResult(PlanStatus.NO_PLAN, kind="no_route", local_map=lm)

@@ -30,7 +30,9 @@ numbers are made with them off; WMO turns them on): ``hold_to_base_s``, a drone 
 local A* leaves without a route for that long asks the base station at once instead of
 waiting out the stuck rule and its random recoveries (the global map holds everything
 the local one does, and more); ``base_scheme``, the base station's cell costs
-(``BASE_STATION_COSTS``: distance first; by default the local map's, W).
+(``BASE_STATION_COSTS``: distance first; by default the local map's, W). A third,
+``smooth`` (off in W, S and WM, on in WMO), flies every detour and base-station route
+string-pulled (``planning.smoothing``) instead of in the grid's 45 deg steps.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from vinescout.geometry import arc_lengths, body_to_world, lookahead_yaw, world_
 from vinescout.grid import CellClass, GridSpec, polyline_mask, safety_ring
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import CostScheme, cell_costs
+from vinescout.planning.smoothing import obstacle_clearance, shortcut_path
 from vinescout.sensing.localmap import LocalMap, build_local_map, local_map_from_frame
 from vinescout.sensing.tof import RayScene, ToFSensor
 from vinescout.sim.planners.base import (MissionInfo, Observation, PlanResult, PlanStatus, check_options,
@@ -350,7 +353,8 @@ class MemoryPlanner(LocalAStarPlanner):
         # if that closes every way, as measured
         for grow in (1, 0):
             obstacle = self._base_station_obstacles(grow)
-            res = astar(self._global_costs(obstacle, (src, dst)), src, dst)
+            costs = self._global_costs(obstacle, (src, dst))
+            res = astar(costs, src, dst)
             if res.path is not None:
                 break
         if res.path is None:
@@ -359,6 +363,7 @@ class MemoryPlanner(LocalAStarPlanner):
         xy = mem.grid.to_metric(res.path)
         xy[0] = obs.pose.xy
         xy[-1] = wps[min(obs.next_waypoint, len(wps) - 1), :2]
+        xy = self._smoothed(xy, costs, obstacle)
         route = np.column_stack([xy, np.full(len(xy), self.mission.altitude), lookahead_yaw(xy, 5, obs.pose.yaw)])
         self.mode = "detour"
         self.base_route = route
@@ -367,6 +372,13 @@ class MemoryPlanner(LocalAStarPlanner):
         return PlanResult(PlanStatus.NEW, route, kind="global_replan", local_map=lm,
                           info={"cost": round(float(res.cost), 3), "expanded": int(res.expanded),
                                 "cells": int(len(res.path))})
+
+    def _smoothed(self, xy: np.ndarray, costs: np.ndarray, obstacle: np.ndarray) -> np.ndarray:
+        """A world-grid route string-pulled on the costs it was planned on (``smooth``);
+        as it is otherwise."""
+        if not self.smooth or len(xy) < 3:
+            return xy
+        return shortcut_path(xy, self.memory.grid, costs, obstacle_clearance(obstacle))
 
     def _global_costs(self, obstacle: np.ndarray, ends: tuple) -> np.ndarray:
         """W costs of the world grid for ``obstacle``; the ``ends`` (the drone's and the

@@ -1,0 +1,152 @@
+"""String pulling of A* paths: straight where allowed, never a dearer class or a closer pass."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vinescout.errors import VinescoutError
+from vinescout.geometry import Pose
+from vinescout.grid import CellClass, GridSpec, polyline_cells
+from vinescout.planning.astar import astar
+from vinescout.planning.costs import cell_costs
+from vinescout.planning.local import replan
+from vinescout.planning.smoothing import obstacle_clearance, resample_polyline, shortcut_path
+from vinescout.sensing.localmap import LocalMap, LocalMapSpec
+
+
+def _grid(n=40, cell=0.1):
+    return GridSpec(origin=(0.0, 0.0), cell=cell, shape=(n, n))
+
+
+def _path_xy(grid, costs, a, b):
+    res = astar(costs, a, b)
+    assert res.path is not None
+    return grid.to_metric(res.path)
+
+
+def _length(xy):
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
+
+
+def _cells_of(grid, xy):
+    return polyline_cells(grid, xy)
+
+
+def test_staircase_in_open_space_becomes_the_straight_line():
+    g = _grid()
+    costs = np.full(g.shape, 25.0)  # metric W in free space: A* takes 45 deg steps
+    xy = _path_xy(g, costs, (2, 2), (12, 32))
+    assert len(xy) > 3
+    out = shortcut_path(xy, g, costs, obstacle_clearance(np.isinf(costs)))
+    np.testing.assert_array_equal(out[0], xy[0])
+    np.testing.assert_array_equal(out[-1], xy[-1])
+    assert _length(out) == pytest.approx(math.hypot(*(xy[-1] - xy[0])), abs=1e-9)
+    assert _length(out) < _length(xy) - 0.2
+    steps = np.hypot(*np.diff(out, axis=0).T)
+    assert steps.max() <= g.cell + 1e-9  # resampled at the cell size
+
+
+def test_never_closer_to_an_obstacle_than_the_path():
+    g = _grid()
+    obstacle = np.zeros(g.shape, dtype=bool)
+    obstacle[10:30, 18:22] = True  # a wall across the middle
+    costs = np.where(obstacle, np.inf, 1.0)
+    clearance = obstacle_clearance(obstacle)
+    # round the wall's lower end, 5 cells off it, and back up on the other side
+    xy = resample_polyline(np.array([[1.25, 2.0], [1.25, 0.45], [2.65, 0.45], [2.65, 2.0]]), 0.1)
+    before = clearance[tuple(_cells_of(g, xy).T)].min()
+    out = shortcut_path(xy, g, costs, clearance)
+    cells = _cells_of(g, out)
+    assert not obstacle[cells[:, 0], cells[:, 1]].any()
+    assert clearance[cells[:, 0], cells[:, 1]].min() >= before  # a chord under the wall's end would pass nearer
+
+
+def test_a_corner_around_a_barrel_is_not_cut():
+    g = _grid()
+    obstacle = np.zeros(g.shape, dtype=bool)
+    obstacle[18:22, 18:22] = True  # a barrel in the middle
+    costs = np.where(obstacle, np.inf, 1.0)
+    clearance = obstacle_clearance(obstacle)
+    # a detour that keeps 5 cells off the barrel's corner
+    xy = resample_polyline(np.array([[1.0, 0.5], [2.7, 0.5], [2.7, 3.0]]), 0.1)
+    before = clearance[tuple(_cells_of(g, xy).T)].min()
+    assert before >= 5
+    out = shortcut_path(xy, g, costs, clearance)
+    after = clearance[tuple(_cells_of(g, out).T)].min()
+    assert after >= before  # without the clearance rule the chord passes ~2 cells from the barrel
+    assert _length(out) < _length(xy)
+
+
+def test_the_shortcut_keeps_out_of_a_dearer_class():
+    g = _grid()
+    cls = np.full(g.shape, CellClass.FREE, dtype=np.uint8)
+    cls[12:28, 15:25] = CellClass.UNKNOWN  # unseen space A* goes round
+    costs = cell_costs(cls, "W")
+    a, b = (20, 2), (20, 37)
+    xy = _path_xy(g, costs, a, b)
+    assert (costs[tuple(_cells_of(g, xy).T)] <= 25.0).all()
+    out = shortcut_path(xy, g, costs, obstacle_clearance(cls == CellClass.OBSTACLE))
+    assert costs[tuple(_cells_of(g, out).T)].max() <= 25.0
+    assert _length(out) <= _length(xy) + 1e-9
+
+
+def test_short_paths_and_bad_shapes():
+    g = _grid()
+    costs = np.zeros(g.shape)
+    clearance = obstacle_clearance(np.zeros(g.shape, dtype=bool))
+    assert np.isinf(clearance).all()
+    two = np.array([[0.5, 0.5], [1.0, 1.0]])
+    np.testing.assert_array_equal(shortcut_path(two, g, costs, clearance), two)
+    with pytest.raises(VinescoutError, match="grid's shape"):
+        shortcut_path(np.zeros((4, 2)), g, costs[:-1], clearance)
+    with pytest.raises(VinescoutError, match=r"\(N, 2\)"):
+        shortcut_path(np.zeros((4, 3)), g, costs, clearance)
+    with pytest.raises(VinescoutError, match="step"):
+        shortcut_path(np.zeros((4, 2)), g, costs, clearance, step=0.0)
+
+
+def test_points_off_the_grid_are_kept():
+    g = _grid()
+    costs = np.zeros(g.shape)
+    xy = np.array([[-1.0, 0.5], [0.5, 0.5], [1.0, 1.0], [1.5, 0.5], [9.0, 0.5]])
+    out = shortcut_path(xy, g, costs, obstacle_clearance(np.zeros(g.shape, dtype=bool)))
+    for p in xy[[0, -1]]:
+        assert np.min(np.hypot(*(out - p).T)) == 0.0
+
+
+def _barrel_map():
+    spec = LocalMapSpec()
+    n = spec.n
+    grid = spec.grid
+    cls = np.full((n, n), CellClass.FREE, dtype=np.uint8)
+    cls[n // 2, :] = CellClass.GLOBAL_PATH  # the path straight ahead (body +x)
+    cls[n // 2 - 3:n // 2 + 4, 12:19] = CellClass.SAFETY
+    cls[n // 2 - 1:n // 2 + 2, 14:17] = CellClass.OBSTACLE
+    return LocalMap(cls, grid, Pose(0.0, 0.0, 1.0, 0.0), spec)
+
+
+def test_replan_smooth_flies_fewer_bends_through_the_same_classes():
+    lm = _barrel_map()
+    target = (3.5, 0.0)
+    grid_plan = replan(lm, target, "W")
+    smooth = replan(lm, target, "W", smooth=True)
+    np.testing.assert_array_equal(smooth.cells, grid_plan.cells)  # A*'s own path is kept
+    np.testing.assert_array_equal(smooth.waypoints[[0, -1], :2], grid_plan.waypoints[[0, -1], :2])
+
+    def bends(wp):
+        d = np.diff(wp[:, :2], axis=0)
+        h = np.arctan2(d[:, 1], d[:, 0])
+        return int((np.abs(np.diff(np.unwrap(h))) > 1e-6).sum())
+
+    assert bends(smooth.waypoints) < bends(grid_plan.waypoints)
+    costs = cell_costs(lm.classes, "W")
+    worst = costs[grid_plan.cells[:, 0], grid_plan.cells[:, 1]].max()
+    cells = polyline_cells(lm.grid, smooth.waypoints[:, :2])  # world = body at this pose
+    assert costs[cells[:, 0], cells[:, 1]].max() <= worst
+    assert np.isfinite(smooth.waypoints[:, 3]).all()
+
+
+def test_replan_smooth_has_no_float32_reference():
+    with pytest.raises(VinescoutError, match="float32"):
+        replan(_barrel_map(), (3.5, 0.0), "W", smooth=True, float32=True)
