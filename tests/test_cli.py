@@ -120,7 +120,7 @@ def test_fixtures_gallery_reports_w_expanding_more_than_s(tmp_path):
 
 
 def test_plan_says_and_counts_rows_left_unseen(tmp_path):
-    res = runner.invoke(app, ["plan", "--barrels", "0", "--aisles-per-pass", "1000000", "--out", str(tmp_path)])
+    res = runner.invoke(app, ["plan", "--barrels", "0", "--aisles-per-pass", "13", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
     assert "warning: 10 of 14 rows are not seen from any flown aisle" in res.stderr
     saved = json.loads((tmp_path / "summary.json").read_text())

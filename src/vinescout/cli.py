@@ -213,6 +213,7 @@ def plan(
     from vinescout.provenance import provenance
     from vinescout.viz.world import plot_world
     from vinescout.world.geojson import path_feature, world_to_geojson
+    from vinescout.world.vineyard import generate_vineyard
 
     with naming_options(_PLAN_OPTIONS):
         coverage = CoverageSpec(aisles_per_pass=aisles_per_pass, waypoint_spacing=spacing, exploring_budget=budget)
@@ -220,6 +221,7 @@ def plan(
         pct = _barrel_percent(barrels, 0.0 if given is not None else 2.0)
         config = ScenarioConfig(env=name, barrel_percent=pct, seed=seed, coverage=coverage)
         with _from_file(world):
+            n_aisles = _check_aisles_per_pass(given if given is not None else generate_vineyard(name), coverage)
             scenario = build_scenario(config, world=given)
     summary = {**scenario.summary(), "warning_count": len(scenario.warnings)}
     p = scenario.plan
@@ -238,12 +240,30 @@ def plan(
     c = summary["coverage"]
     typer.echo(f"{summary['world']}: {summary['size_m'][0]:g} x {summary['size_m'][1]:g} m, {summary['rows']} rows, "
                f"{summary['barrels']} barrels ({summary['barrel_percent']:g} % of the area, seed {seed})")
-    typer.echo(f"coverage: {c['aisles_flown']} aisles (every {c['aisles_per_pass']}), {c['waypoints']} waypoints, "
+    # the planner adds the last aisle when rows beside it would stay unseen: say so, "every k" alone would not
+    last_added = any(a.index == n_aisles - 1 for a in p.aisles) and (n_aisles - 1) % aisles_per_pass != 0
+    typer.echo(f"coverage: {c['aisles_flown']} aisles (every {c['aisles_per_pass']}"
+               f"{', and the last' if last_added else ''}), {c['waypoints']} waypoints, "
                f"{c['length_m']:.0f} m, {c['flight_time_s'] / 60:.1f} min at {coverage.speed:g} m/s "
                f"(budget {budget / 60:.1f} min), rows seen {c['rows_seen']}/{c['rows_total']} "
                f"({c['rows_seen_both_sides']} from both sides)")
     _warn(summary["warnings"])
     _wrote(paths)
+
+
+def _check_aisles_per_pass(world: Any, coverage: Any) -> int:
+    """The field's number of aisles; an ``--aisles-per-pass`` above it is refused, naming
+    it, since such a k cannot be flown as typed (the plan would fly the first aisle and
+    the last, whatever k)."""
+    from vinescout.planning.coverage import vineyard_aisles
+
+    aisles = vineyard_aisles(world, turn_margin=coverage.turn_margin, boundary_margin=coverage.boundary_margin)
+    n = 1 + max(a.index for a in aisles)
+    if coverage.aisles_per_pass > n:
+        raise VinescoutError(f"--aisles-per-pass {coverage.aisles_per_pass} is more than the {n} aisle"
+                             f"{'s' if n != 1 else ''} of {world.name!r} (between its {len(world.rows)} rows): "
+                             f"give 1 to {n}")
+    return n
 
 
 @app.command()
@@ -521,7 +541,8 @@ def mission(
                                           "docs/mission.md)."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: local "
                                             "processes)."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: one per CPU)."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: one per CPU; "
+                                          "not with --scheduler)."),
     out: Path = _out("out/mission"),
     as_json: bool = typer.Option(False, "--json", help="Print the report's numbers as JSON."),
 ) -> None:
@@ -608,13 +629,17 @@ def view(
     folder: Path = typer.Argument(..., help="The --out folder of `vinescout mission` or of `vinescout fly`."),
     kind: Optional[str] = typer.Option(None, "--kind", help="mission or flight, for a folder that holds both."),
     serve: bool = typer.Option(False, "--serve", help="Then serve the page on 127.0.0.1 until Ctrl-C."),
-    port: int = typer.Option(8000, "--port", help="Port of --serve (0: any free port)."),
+    port: Optional[int] = typer.Option(None, "--port", help="Port of --serve (default 8000; 0: any free port)."),
 ) -> None:
     """Write FOLDER/index.html: one page, working offline from disk, with the field, each
     drone's planned and flown path, replans, collisions, hotspots and their detections,
     the tractor route, a replay slider with the local maps, and the report's numbers."""
     from vinescout.viewer import build_page, serve_page
 
+    if port is not None and not serve:  # a port of no server: refused rather than ignored
+        raise VinescoutError(f"--port needs --serve (got --port {port} without it; add --serve to serve the page, "
+                             "or leave --port out to only write it)")
+    port = 8000 if port is None else port
     if not 0 <= port <= 65535:
         raise VinescoutError(f"--port must be in 0..65535, got {port}")
     page = build_page(folder, kind=kind)

@@ -20,23 +20,34 @@ class ExecutorError(VinescoutError):
 
 Submit = Callable[..., Any]
 
+SCHEDULER_TIMEOUT_S = 10.0
+"""How long ``executor`` tries to reach a Dask scheduler before it gives up."""
+
 
 def executor(scheduler: str | None, workers: int | None) -> tuple[Submit, Callable[[Iterable], Iterator], Callable[[], None]]:
     """``(submit(fn, *args) -> future, as_completed(futures), close())``.
 
-    ``scheduler``: a Dask scheduler address; otherwise ``workers`` local processes
+    ``scheduler``: a Dask scheduler address, reached here (or refused, naming it) so that
+    a caller can contact it before writing anything; otherwise ``workers`` local processes
     (default: one per CPU; spawned, so workers share no state with the caller). One
     worker runs each task in this process at submit time: exact tracebacks, no start-up.
+    An empty address, or ``workers`` beside a scheduler, is refused rather than ignored.
     """
+    if scheduler is not None and not scheduler.strip():  # not silently read as "local processes"
+        raise ExecutorError("--scheduler: empty address; give a Dask scheduler address such as "
+                            "tcp://host:8786, or leave the option out for local processes")
+    if scheduler and workers is not None:  # the cluster's own workers run the tasks: --workers would be ignored
+        raise ExecutorError(f"--workers {workers} sets local processes, but --scheduler {scheduler!r} runs the tasks "
+                            "on the cluster's workers: give one of the two")
     if scheduler:
         try:
             from distributed import Client, as_completed
         except ImportError:
             raise ExecutorError("--scheduler needs Dask distributed (pip install 'vinescout[sim]')") from None
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S:g}s")
         except (OSError, TimeoutError, ValueError) as exc:
-            raise ExecutorError(f"cannot reach the Dask scheduler at {scheduler!r} ({exc})") from None
+            raise ExecutorError(f"--scheduler: cannot reach the Dask scheduler at {scheduler!r} ({exc})") from None
 
         def submit(fn, *args):
             return client.submit(fn, *args, pure=False)

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vinescout.experiments.results_file import ResultsFile, SweepError, latest_rows, number_problems
+from vinescout.experiments.results_file import ResultsFile, SweepError, latest_rows, number_problems, read_rows
 from vinescout.mission.run import MissionConfig
 from vinescout.sensing.camera import CANOPY_DISTANCE_M, POPILLIA_LENGTH_M, CameraError, CameraSpec
 
@@ -205,7 +205,10 @@ def run_camera_study(spec: CameraStudySpec, out: Path, *, scheduler: str | None 
     """Run every seed of ``spec`` not yet complete in ``out/camera.csv`` (same config hash).
 
     ``inputs``: the files the spec was read from by role (``{"config": "m.toml"}``),
-    recorded with their content hashes in ``camera.json`` beside the detector's file."""
+    recorded with their content hashes in ``camera.json`` beside the detector's file.
+
+    The results file is checked (read only) and the executor reached before anything is
+    written: a foreign file or an unreachable ``scheduler`` leaves ``out`` as it was."""
     from vinescout import __version__
     from vinescout.mission.run import check_model
     from vinescout.parallel import ExecutorError, executor
@@ -214,28 +217,37 @@ def run_camera_study(spec: CameraStudySpec, out: Path, *, scheduler: str | None 
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a folder")
     check_model(spec.mission.detection.model)
-    results = ResultsFile(out / "camera.csv", COLUMNS, row_key, "camera", check_row)
+    path = out / "camera.csv"
+    chash = spec.config_hash()
+    latest = latest_rows(read_rows(path, COLUMNS, row_key, "camera", check_row)[0], row_key)
+    foreign = {r["config_hash"] for r in latest.values() if r["config_hash"] != chash}
+    if foreign:
+        raise SweepError(f"{path} holds a study of another mission configuration (hash "
+                         f"{sorted(foreign)} != {chash}); use another --out")
+    keys = [(h, f) for h, f, _ in spec.rigs()]
+    todo = [s for s in range(spec.seeds) if any((s, h, f) not in latest for h, f in keys)]
+    pool = None
+    if todo:
+        try:
+            pool = executor(scheduler, workers)
+        except ExecutorError as exc:
+            raise SweepError(str(exc)) from None
     try:
-        chash = spec.config_hash()
-        latest = latest_rows(results.rows, row_key)
-        foreign = {r["config_hash"] for r in latest.values() if r["config_hash"] != chash}
-        if foreign:
-            raise SweepError(f"{results.path} holds a study of another mission configuration (hash "
-                             f"{sorted(foreign)} != {chash}); use another --out")
-        keys = [(h, f) for h, f, _ in spec.rigs()]
-        todo = [s for s in range(spec.seeds) if any((s, h, f) not in latest for h, f in keys)]
+        results = ResultsFile(path, COLUMNS, row_key, "camera", check_row)
+    except BaseException:
+        if pool is not None:
+            pool[2]()
+        raise
+    try:
         _write_config(out, spec, chash, inputs)
-        if todo:
-            try:
-                submit, as_completed, close = executor(scheduler, workers)
-            except ExecutorError as exc:
-                raise SweepError(str(exc)) from None
+        if pool is not None:
+            submit, as_completed, close = pool
             bar = None
-            if progress:
-                from tqdm import tqdm
-
-                bar = tqdm(total=0, unit="sortie", desc="camera study", smoothing=0.05)
             try:
+                if progress:
+                    from tqdm import tqdm
+
+                    bar = tqdm(total=0, unit="sortie", desc="camera study", smoothing=0.05)
                 for s in todo:
                     rows = _seed_rows(spec, s, submit, as_completed, chash, __version__, bar)
                     for r in rows:

@@ -40,7 +40,8 @@ def waypoints(
                                          help="Room each side of the drone in the passage every layout keeps, in m "
                                               "(0: a gap the body fits)."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: local processes)."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: CPU count)."),
+    workers: Optional[int] = typer.Option(None, "--workers",
+                                          help="Local worker processes (default: CPU count; not with --scheduler)."),
     out: Path = _out("Output folder (its waypoints.csv is appended to and resumed; other files are left alone)."),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
@@ -57,8 +58,10 @@ def waypoints(
     if workers is not None and workers < 1:
         raise SweepError(f"--workers must be >= 1, got {workers}")
     try:
-        spec = SweepSpec(envs=parse_list(envs, int, "--envs"), densities=parse_list(densities, float, "--densities"),
-                         planners=parse_list(planners, str, "--planners"), seeds=seeds, backend=backend,
+        spec = SweepSpec(envs=parse_list(envs, int, "--envs", "environment numbers (1, 2, 3)"),
+                         densities=parse_list(densities, float, "--densities"),
+                         planners=parse_list(planners, str, "--planners", "planner names"), seeds=seeds,
+                         backend=backend,
                          episode=EpisodeConfig(battery_s=battery_s, exploring_s=min(300.0, battery_s)),
                          passage_margin=passage_margin)
     except ValueError as exc:  # name the options the user typed, not the fields
@@ -142,9 +145,10 @@ def tractor_cmd(
     import itertools
 
     from vinescout.experiments.tractor import TractorExperimentSpec, run_tractor_experiment, write_tractor_experiment
+    from vinescout.experiments.waypoints import parse_list
     from vinescout.provenance import provenance
 
-    ns = _counts(counts)
+    ns = parse_list(counts, int, "--counts", "whole numbers")
     spec = TractorExperimentSpec(env=env, counts=ns, runs=runs, seed=seed, speed=speed, treatment_s=treatment_s,
                                  time_limit_s=time_limit_s, placement=placement)  # type: ignore[arg-type]
     report = None
@@ -159,16 +163,6 @@ def tractor_cmd(
     paths = write_tractor_experiment(out, result, provenance(("numpy", "scipy", "ortools")))
     typer.echo((out / "tractor.md").read_text(encoding="utf-8"))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
-
-
-def _counts(text: str) -> tuple[int, ...]:
-    items = [t.strip() for t in text.split(",") if t.strip()]
-    if not items:
-        raise VinescoutError("--counts: empty list")
-    try:
-        return tuple(int(t) for t in items)
-    except ValueError:
-        raise VinescoutError(f"--counts: expected comma-separated whole numbers, got {text!r}") from None
 
 
 @app.command("onboard-timing")
@@ -214,7 +208,8 @@ def camera_cmd(
     config: Optional[Path] = typer.Option(None, "--config", help="Mission TOML file (as for vinescout mission): "
                                           "the field, pests, detector and the rig whose lenses are varied."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: local processes)."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: CPU count)."),
+    workers: Optional[int] = typer.Option(None, "--workers",
+                                          help="Local worker processes (default: CPU count; not with --scheduler)."),
     out: Path = _out("Output folder (its camera.csv is appended to and resumed; other files are left alone)."),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:

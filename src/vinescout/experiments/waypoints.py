@@ -328,32 +328,37 @@ class SweepReport:
 
 def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None, workers: int | None = None,
               progress: bool = True, on_row: Callable[[dict], None] | None = None) -> SweepReport:
-    """Run every episode of ``spec`` not yet in ``out/waypoints.csv`` (same config hash)."""
+    """Run every episode of ``spec`` not yet in ``out/waypoints.csv`` (same config hash).
+
+    The results file is checked (read only) and the executor reached before anything is
+    written: a foreign file or an unreachable ``scheduler`` leaves ``out`` as it was.
+    """
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a folder")
-    results = ResultsFile(out / "waypoints.csv", COLUMNS, task_key, "waypoints", check_row)
+    path = out / "waypoints.csv"
+    chash = spec.config_hash()
+    tasks = spec.tasks()
+    todo = _todo(read_results(path)[0], tasks, chash, path)
+    pool = _executor(scheduler, workers) if todo else None
     try:
-        chash = spec.config_hash()
+        results = ResultsFile(path, COLUMNS, task_key, "waypoints", check_row)
+    except BaseException:
+        if pool is not None:
+            pool[2]()
+        raise
+    try:
         latest = latest_rows(results.rows)
-        foreign = {r["config_hash"] for r in latest.values() if r["config_hash"] != chash}
-        if foreign:
-            raise SweepError(f"{results.path} holds episodes of another episode configuration (the episode "
-                             f"settings or the layouts' --passage-margin; hash {sorted(foreign)} != {chash}); "
-                             "use another --out")
-        tasks = spec.tasks()
-        done = {k for k, r in latest.items() if not r["error"]}
-        todo = [t for t in tasks if task_key(t) not in done]
         _write_config(out, spec, chash)
         failed = 0
-        if todo:
-            submit, as_completed, close = _executor(scheduler, workers)
+        if pool is not None:
+            submit, as_completed, close = pool
             bar = None
-            if progress:
-                from tqdm import tqdm
-
-                bar = tqdm(total=len(todo), unit="episode", desc="waypoints", smoothing=0.05)
             try:
+                if progress:
+                    from tqdm import tqdm
+
+                    bar = tqdm(total=len(todo), unit="episode", desc="waypoints", smoothing=0.05)
                 futures = [submit(run_task, t, spec.episode, chash) for t in todo]
                 for fut in as_completed(futures):
                     try:
@@ -379,6 +384,18 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None, worke
         return SweepReport(len(tasks), len(tasks) - len(todo), len(todo), failed, results.dropped, rows)
     finally:
         results.close()
+
+
+def _todo(rows: Sequence[dict], tasks: Sequence[dict], chash: str, path: Path) -> list[dict]:
+    """The tasks without a finished row in ``rows``; rows of another configuration are refused."""
+    latest = latest_rows(rows)
+    foreign = {r["config_hash"] for r in latest.values() if r["config_hash"] != chash}
+    if foreign:
+        raise SweepError(f"{path} holds episodes of another episode configuration (the episode "
+                         f"settings or the layouts' --passage-margin; hash {sorted(foreign)} != {chash}); "
+                         "use another --out")
+    done = {k for k, r in latest.items() if not r["error"]}
+    return [t for t in tasks if task_key(t) not in done]
 
 
 def _write_config(out: Path, spec: SweepSpec, chash: str) -> None:
@@ -529,15 +546,26 @@ def write_summary(out: Path, rows: Sequence[dict], spec: SweepSpec) -> list[Path
             save_figure(table_figure(rows, spec), out / "waypoints.png")]
 
 
-def parse_list(text: str, kind: type, option: str) -> tuple:
-    """``"1,2,3"`` -> (1, 2, 3), with an error naming the option."""
-    items = [t.strip() for t in str(text).split(",") if t.strip()]
-    if not items:
-        raise SweepError(f"{option}: empty list")
+def parse_list(text: str, kind: type, option: str, what: str | None = None) -> tuple:
+    """``"1,2,3"`` -> (1, 2, 3), with an error naming the option and the text typed.
+
+    The one parser of the commands' comma lists. An empty item (``"14,,"``, ``"1, ,2"``) is
+    refused, not skipped: a slip of the keyboard must not shrink a sweep unseen. ``what``
+    names the values in the messages (default: ``"<kind> values"``).
+    """
+    what = what or f"{kind.__name__} values"
+    text = str(text)
+    if not text.strip():
+        raise SweepError(f"{option}: empty list; expected comma-separated {what}")
+    items = [t.strip() for t in text.split(",")]
+    empty = [str(i) for i, t in enumerate(items, start=1) if not t]
+    if empty:
+        raise SweepError(f"{option}: empty item{'s' if len(empty) > 1 else ''} (position {', '.join(empty)} of "
+                         f"{len(items)}) in {text!r}: expected comma-separated {what}, none of them empty")
     try:
         vals = tuple(kind(t) for t in items)
     except ValueError:
-        raise SweepError(f"{option}: expected comma-separated {kind.__name__} values, got {text!r}") from None
+        raise SweepError(f"{option}: expected comma-separated {what}, got {text!r}") from None
     if kind is float and not all(math.isfinite(v) for v in vals):
         raise SweepError(f"{option}: values must be finite, got {text!r}")
     return vals
