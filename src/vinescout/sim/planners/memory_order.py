@@ -16,12 +16,10 @@ be closed, and a reorder through it was what lost time in the trials), plans the
 coverage path through the waypoints in that order, and the drone flies the first leg as
 WM flies a base-station route; otherwise it replans as WM does.
 
-It also turns on three of WM's options (``ORDERING_DEFAULTS``): the base station is asked
-after 0.5 s without a local route and plans on distance-first costs, and every route, the
-local detours and the base station's alike, is flown string-pulled (``smooth``:
-``planning.smoothing``), straight where the line of sight keeps the route's cell classes
-and its distance to obstacles, not in the grid's 45 deg steps that the tracker slows down
-for at every bend (Env 3 at 10 %, seeds 0-4: 80 % of the waypoints without it). And when
+It also turns on WM's two time-saving options (``ORDERING_DEFAULTS``): the base station
+is asked after 0.5 s without a local route, and plans on distance-first costs. Its
+routes are string-pulled, as WM's (``smooth``; the legs of a reordered path each on its
+own). And when
 its order is done with waypoints passed by (a leg reached one past them), it goes back
 for those as an order of their own (``sweeps`` times at most) instead of hovering out the
 battery. On Env 3 at 10 %, seeds 0-9, the two options took WMO from 73 % to 78 %. Over
@@ -48,9 +46,8 @@ from vinescout.sim.planners.base import (KEEP, MissionInfo, Observation, PlanRes
 from vinescout.sim.planners.memory import BASE_STATION_COSTS, MemoryPlanner
 from vinescout.sim.types import WAYPOINTS_AHEAD
 
-ORDERING_DEFAULTS = {"hold_to_base_s": 0.5, "base_scheme": BASE_STATION_COSTS, "smooth": True}
-"""WM's options WMO sets (see ``sim.planners.memory`` and ``smooth`` in ``sim.planners.local_astar``);
-a keyword given to WMO wins."""
+ORDERING_DEFAULTS = {"hold_to_base_s": 0.5, "base_scheme": BASE_STATION_COSTS}
+"""WM's options WMO sets (see ``sim.planners.memory``); a keyword given to WMO wins."""
 UNREACHABLE_M = 1e6
 """Stand-in length (m) for a pair no known path joins, so that the tour is still solved.
 The path through the order then has no leg to such a waypoint either, and the reorder
