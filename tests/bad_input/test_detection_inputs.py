@@ -152,6 +152,18 @@ def _coco_not_json(tmp):
     return _eval(tmp / "annotations.json")
 
 
+ONE_LINE = ('{"images": [{"id": 1, "file_name": "images/0.png", "width": 64, "height": 48}], '
+            '"annotations": [{"id": 1, "image_id": 1 "category_id": 1, "bbox": [5, 5, 20, 15]}], "categories": []}')
+ONE_LINE_COLUMN = ONE_LINE.index('"category_id"') + 1  # where the comma is missing
+
+
+@case(2, f"annotations.json:1:{ONE_LINE_COLUMN}: not valid JSON", f"column {ONE_LINE_COLUMN}",
+      f"character {ONE_LINE_COLUMN} of {len(ONE_LINE)}", '"image_id": 1 >>>"category_id"')
+def _coco_one_long_line_not_json(tmp):
+    (tmp / "annotations.json").write_text(ONE_LINE)  # as many tools write COCO: no line breaks
+    return _eval(tmp / "annotations.json")
+
+
 @case(2, "annotations.json", "a COCO file is a JSON object", "got a JSON list")
 def _coco_top_level_list(tmp):
     (tmp / "annotations.json").write_text("[1, 2, 3]")

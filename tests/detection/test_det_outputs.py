@@ -266,25 +266,22 @@ def _stop_at_the_first_step(monkeypatch) -> None:
     monkeypatch.setattr(train, "lr_at", stop)
 
 
-def test_a_fresh_run_leaves_no_file_of_an_earlier_one(tmp_path, monkeypatch, synth_dir):
-    """Interrupted in its first epoch, a fresh run into an earlier run's folder leaves its
-    own config.json and nothing of the earlier run that could pass for its own."""
+def test_a_fresh_run_stopped_in_its_first_epoch_leaves_an_earlier_run_as_it_was(tmp_path, monkeypatch, synth_dir):
+    """Interrupted in its first epoch, a fresh run into an earlier run's folder has written
+    nothing: the earlier run's files are all there, unchanged (its first checkpoint is
+    what replaces them, as one set)."""
     from vinescout.detection.train import train
 
     out = tmp_path / "run"
     out.mkdir()
     for name in ("model.pt", "result.json", "last.pt", "log.csv", "config.json"):
-        (out / name).write_text("from an earlier run")
+        (out / name).write_text(f"{name} from an earlier run")
     (out / "notes.txt").write_text("mine")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
     _stop_at_the_first_step(monkeypatch)
     with pytest.raises(KeyboardInterrupt):
         train(_cfg(synth_dir, out), progress=False)
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "notes.txt"]
-    inputs = json.loads((out / "config.json").read_text())["provenance"]["inputs"]
-    data = inputs["data"]
-    assert data["path"] == str(synth_dir) and data["images"]["files"] == 6
-    assert data["annotations"] == {"files": 1, "bytes": (synth_dir / "annotations.json").stat().st_size,
-                                   "sha256": data["annotations"]["sha256"]} and len(data["annotations"]["sha256"]) == 64
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
 def test_a_fresh_run_keeps_the_model_it_starts_from(tmp_path, monkeypatch, synth_dir, random_model):
@@ -295,13 +292,13 @@ def test_a_fresh_run_keeps_the_model_it_starts_from(tmp_path, monkeypatch, synth
     out = tmp_path / "run"
     out.mkdir()
     torch.save({"model": random_model.state_dict()}, out / "model.pt")
+    digest = file_sha256(out / "model.pt")
     (out / "last.pt").write_text("from an earlier run")
     _stop_at_the_first_step(monkeypatch)
     with pytest.raises(KeyboardInterrupt):
         train(_cfg(synth_dir, out, init=str(out / "model.pt")), progress=False)
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "model.pt"]
-    inputs = json.loads((out / "config.json").read_text())["provenance"]["inputs"]
-    assert inputs["init"]["sha256"] == file_sha256(out / "model.pt")
+    assert sorted(p.name for p in out.iterdir()) == ["last.pt", "model.pt"]
+    assert file_sha256(out / "model.pt") == digest
 
 
 def test_train_checks_its_names_before_the_work(tmp_path, monkeypatch, synth_dir):

@@ -3,7 +3,7 @@ import csv
 import pytest
 import torch
 
-from vinescout.detection.train import TrainConfig, lr_at, recipe, train
+from vinescout.detection.train import TrainingError, TrainConfig, lr_at, recipe, train
 
 
 def _cfg(data, out, epochs):
@@ -241,7 +241,7 @@ def test_anchor_scales_are_trained_recorded_and_resumed(synth_dir, tmp_path):
     for name in ("model.pt", "last.pt"):
         assert anchor_scales(load_trained(tmp_path / "run" / name)[0]) == small
     again = _cfg(synth_dir, tmp_path / "run", 2)  # anchor scales left at the standard ones
-    with pytest.raises(ModelError, match=r"last.pt: trained with anchor scales \[0.05, .*asks for \[0.2, "):
+    with pytest.raises(TrainingError, match=r"last\.pt: .*anchor_scales: checkpoint \[0\.05, .*asked \[0\.2, "):
         train(again, resume=True, progress=False)
     again.anchor_scales = list(small)
     train(again, resume=True, progress=False)

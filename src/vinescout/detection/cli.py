@@ -43,10 +43,16 @@ def _one_line(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
+def _ours(category: type[Warning]) -> bool:
+    """A warning vinescout itself gives (skipped annotations, a batch larger than the data, ...)."""
+    return issubclass(category, UserWarning) and category.__module__.startswith("vinescout.")
+
+
 @contextlib.contextmanager
 def _echo_dataset_warnings() -> Iterator[None]:
-    """Skipped-annotation warnings as ``warning: ...`` lines on stderr, when they happen (before
-    the results they qualify); other warnings as usual."""
+    """vinescout's own warnings (skipped annotations, training settings that do not do what
+    they say, an unverifiable export) as ``warning: ...`` lines on stderr, when they happen
+    (before the results they qualify); other warnings as usual."""
     from vinescout.detection.errors import DatasetWarning
 
     with warnings.catch_warnings():  # restores the filters and ``showwarning`` afterwards
@@ -54,7 +60,7 @@ def _echo_dataset_warnings() -> Iterator[None]:
         previous = warnings.showwarning
 
         def show(message, category, filename, lineno, file=None, line=None) -> None:
-            if issubclass(category, DatasetWarning):
+            if _ours(category):
                 typer.echo(f"warning: {message}", err=True)
             else:
                 previous(message, category, filename, lineno, file, line)
@@ -338,7 +344,8 @@ def export(
 ) -> None:
     """Export backbone + head to ONNX (float32), then float16 and static int8.
 
-    The ONNX files, a copy of the model and export.json are written as one set: all or none."""
+    The ONNX files, a copy of the model and export.json are written as one set: all or none.
+    export.json records each file's sha256 (``sha256``), which `detect report` checks."""
     import shutil
     import tempfile
 
@@ -350,7 +357,7 @@ def export(
     from vinescout.detection.outputs import check_targets, move_writer, write_set
     from vinescout.detection.train import load_trained
     from vinescout.io import json_writer
-    from vinescout.provenance import DETECTION_PACKAGES, run_record
+    from vinescout.provenance import DETECTION_PACKAGES, file_sha256, run_record
 
     names = [*export_names(int8_all=int8_all), "model.pt", "export.json"]
     check_targets(out, names)
@@ -370,11 +377,15 @@ def export(
         staged = write_exports(m, tmp, images, classes, wh, per_channel=per_channel,
                                decompose_hardswish=decompose_hardswish, pad_depthwise=pad_depthwise,
                                float_stem_blocks=float_stem_blocks, int8_all=int8_all)
+        model_copy = Path(tmp) / "model.pt"
+        shutil.copyfile(model, model_copy)  # hashed as copied, so the record is of the bytes written
         files = {k: out / f.name for k, f in staged.items()}
         sizes = {k: f.stat().st_size for k, f in staged.items()}
         meta["files"] = {k: {"path": str(files[k]), "bytes": sizes[k]} for k in files}
-        write_set(out, {**{f.name: move_writer(f) for f in staged.values()},
-                        "model.pt": lambda p: shutil.copyfile(model, p), "export.json": json_writer(meta)},
+        # what `detect report` checks the folder against: a file of another export is refused
+        meta["sha256"] = {f.name: file_sha256(f) for f in [*staged.values(), model_copy]}
+        write_set(out, {**{f.name: move_writer(f) for f in [*staged.values(), model_copy]},
+                        "export.json": json_writer(meta)},
                   optional=export_names(int8_all=True))  # a run without --int8-all drops an earlier one's
     for k, v in files.items():
         typer.echo(f"{k}: {v} ({sizes[k] / 1e6:.2f} MB)")
@@ -465,11 +476,13 @@ def report(
 ) -> None:
     """Deployment table (paper Table 6 layout): weights, peak layer memory, latency, mAP.
 
-    Latency: best of 3 interleaved rounds of RUNS frames per model, after all evaluations."""
+    Latency: best of 3 interleaved rounds of RUNS frames per model, after all evaluations.
+    The folder's files must be the ones its export.json records (size and sha256), so
+    that the table describes one export."""
     from vinescout.detection.classes import CLASSES
     from vinescout.detection.datasets import provenance_input
     from vinescout.detection.outputs import check_targets, write_set
-    from vinescout.detection.report import DEPLOY_PRECISIONS, deployment_rows, table6
+    from vinescout.detection.report import DEPLOY_PRECISIONS, check_export_record, deployment_rows, table6
     from vinescout.detection.runtime import Detector
     from vinescout.io import json_writer, text_writer
     from vinescout.provenance import DETECTION_PACKAGES, run_record
@@ -477,11 +490,12 @@ def report(
     names = ("deploy.json", "table6.txt")
     if out is not None:
         check_targets(out, names)
+    check_export_record(model_dir)  # one export's files, not a mix: before any work
     classes = Detector(model_dir / "detector_fp32.onnx", threads=1).classes if \
         (model_dir / "detector_fp32.onnx").is_file() else CLASSES
     samples, ds = _samples(data, "all", 0, classes, skip_invalid=skip_invalid)
     _require_ground_truth(samples, data, "all")
-    rows = deployment_rows(model_dir, samples, threads=threads, runs=runs)
+    rows = deployment_rows(model_dir, samples, threads=threads, runs=runs, check_record=False)
     text = table6(rows)
     if out is not None:
         models = {f"model_{p}": model_dir / f"detector_{p}.onnx" for p in DEPLOY_PRECISIONS}

@@ -249,12 +249,23 @@ def _top_level_lines(text: str) -> dict[str, list[int]]:
 # ---------------------------------------------------------------- COCO
 
 
+def _excerpt(text: str, pos: int, width: int = 24) -> str:
+    """The text around ``pos`` as one quoted line, the place marked with ``>>>``: a COCO
+    file written as one long line has every error on line 1, so the line alone does not
+    find it."""
+    before = text[max(0, pos - width):pos]
+    after = text[pos:pos + width]
+    return repr(("..." if pos > width else "") + before + ">>>" + after + ("..." if pos + width < len(text) else ""))
+
+
 def _load_json(ann_file: Path) -> tuple[dict, str]:
     text = _read_text(ann_file, "the annotation file")
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise DatasetError(f"{ann_file}:{exc.lineno}: not valid JSON ({exc.msg})") from None
+        raise DatasetError(f"{ann_file}:{exc.lineno}:{exc.colno}: not valid JSON ({exc.msg} at line {exc.lineno}, "
+                           f"column {exc.colno}, character {exc.pos + 1} of {len(text)}; near "
+                           f"{_excerpt(text, exc.pos)})") from None
     except RecursionError:
         raise DatasetError(f"{ann_file}: JSON nested too deeply to be a COCO file") from None
     except ValueError as exc:  # e.g. an integer of more than 4300 digits

@@ -111,17 +111,92 @@ DEPLOY_PRECISIONS = ("fp32", "fp16", "int8", "int8_all")
 """The files of ``detect export`` the deployment table compares (int8_all optional)."""
 
 
+class ExportRecordWarning(UserWarning):
+    """An export folder whose export.json records the files' sizes but not their sha256
+    (written before the digests were kept): only the sizes could be checked."""
+
+
+def check_export_record(model_dir: str | Path) -> None:
+    """Refuse an export folder whose files are not the ones its export.json says it wrote.
+
+    ``detect export`` writes its files and export.json as one set; a folder whose
+    ``detector_*.onnx`` come from several exports (a file copied in from another, one
+    left missing, an int8-all model beside a record of an export without it) would give
+    a table that no single export has. Each recorded file must be present with its
+    recorded size and sha256, and no ``detector_<precision>.onnx`` may be present that
+    the record does not list. A folder without export.json (:func:`vinescout.detection.export.export_all`
+    writes none) has nothing to check against; an export.json without digests has only
+    its sizes checked (:class:`ExportRecordWarning`)."""
+    import warnings
+
+    from vinescout.detection.errors import ModelError
+    from vinescout.io import read_json
+    from vinescout.provenance import file_sha256
+
+    model_dir = Path(model_dir)
+    record = model_dir / "export.json"
+    if not record.is_file():
+        return
+    meta = read_json(record, error=ModelError)
+    files = meta.get("files") if isinstance(meta, dict) else None
+    if not isinstance(files, dict) or not files:
+        raise ModelError(f"{record}: 'files' must map each precision to the file written "
+                         "({'path': ..., 'bytes': ...}), as `vinescout detect export` writes it")
+    sizes: dict[str, int] = {}
+    for key, entry in files.items():
+        if not (isinstance(entry, dict) and isinstance(entry.get("path"), str)
+                and isinstance(entry.get("bytes"), int) and not isinstance(entry.get("bytes"), bool)):
+            raise ModelError(f"{record}: files.{key} must be {{'path': <text>, 'bytes': <whole number>}}, "
+                             f"got {entry!r}")
+        sizes[Path(entry["path"]).name] = entry["bytes"]
+    digests = meta.get("sha256")
+    if digests is not None and not (isinstance(digests, dict)
+                                    and all(isinstance(v, str) for v in digests.values())):
+        raise ModelError(f"{record}: 'sha256' must map file names to hex digests, got {digests!r}")
+    for p in DEPLOY_PRECISIONS:
+        name = f"detector_{p}.onnx"
+        if (model_dir / name).is_file() and name not in sizes:
+            raise ModelError(f"{model_dir / name}: not a file of the export {record} records (it lists "
+                             f"{', '.join(sorted(sizes))}): the folder mixes exports; export again into an "
+                             "empty folder, or remove the file")
+    for name, size in sizes.items():
+        f = model_dir / name
+        if not f.is_file():
+            raise ModelError(f"{f}: missing, but {record} records it as written by the export; export again")
+        got = f.stat().st_size
+        if got != size:
+            raise ModelError(f"{f}: {got} bytes, but {record} records {size}: the file is not the one that export "
+                             "wrote (the folder mixes exports); export again into an empty folder")
+    if digests is None:
+        warnings.warn(ExportRecordWarning(
+            f"{record} records no sha256 of its files (an export from an earlier version): only their sizes were "
+            "checked; export again to have their content checked"), stacklevel=2)
+        return
+    for name, want in digests.items():
+        f = model_dir / name
+        if name not in sizes and not f.is_file():
+            continue  # a recorded extra (the model.pt copy) that was removed: the report does not read it
+        got = file_sha256(f)
+        if got != want:
+            raise ModelError(f"{f}: sha256 {got[:16]}..., but {record} records {want[:16]}...: the file is not the "
+                             "one that export wrote (the folder mixes exports); export again into an empty folder")
+
+
 def deployment_rows(model_dir: str | Path, samples: Sequence, *, threads: int = 2, runs: int = 50,
-                    rounds: int = 3) -> list[dict]:
+                    rounds: int = 3, check_record: bool = True) -> list[dict]:
     """One Table 6 row per exported precision in ``model_dir``: weights and peak-layer
     memory, input size, COCO mAP@0.5 (per class and size) on ``samples``, and latency
     (median of ``runs`` frames, best of ``rounds`` interleaved rounds after every
-    evaluation, so no model is timed while another warms up)."""
+    evaluation, so no model is timed while another warms up). The files must be those
+    the folder's export.json records (:func:`check_export_record`; ``check_record=False``
+    for a caller that checked already)."""
     from vinescout.detection.bench import _time, best_of_rounds
     from vinescout.detection.evaluate import coco_map, predict_detector
     from vinescout.detection.runtime import Detector, preprocess
 
     model_dir = Path(model_dir)
+    if check_record:
+        check_export_record(model_dir)
     rows, dets = [], {}
     for p in DEPLOY_PRECISIONS:
         f = model_dir / f"detector_{p}.onnx"

@@ -1,9 +1,11 @@
 """Training: the paper's recipe by default, a from-scratch demo recipe by name.
 
-Resumable: a checkpoint after every epoch holds model, optimizer, epoch and config; the
-learning rate is a pure function of the global step and the data order/augmentation of an
-epoch depend only on (seed, epoch), so an interrupted-then-resumed run follows the same
-trajectory as an uninterrupted one.
+Resumable: a checkpoint after every epoch holds model, optimizer, epoch, config and the
+data's digests; the learning rate is a pure function of the global step and the data
+order/augmentation of an epoch depend only on (seed, epoch), so an interrupted-then-resumed
+run follows the same trajectory as an uninterrupted one. That holds only for the same
+settings and data, so a resume compares them with the checkpoint's and refuses any other
+(:func:`check_same_run`).
 """
 
 from __future__ import annotations
@@ -14,12 +16,14 @@ import io as _io
 import math
 import numbers
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from vinescout.detection.classes import CLASSES, INPUT_WH
 from vinescout.detection.errors import DatasetError, ModelError, OptionError
 from vinescout.detection.postprocess import STANDARD_SCALES
+from vinescout.errors import VinescoutError
 from vinescout.io import Writer, json_writer, text_writer
 from vinescout.provenance import DETECTION_PACKAGES, run_record
 
@@ -141,6 +145,35 @@ def lr_at(step: int, steps_per_epoch: int, cfg: TrainConfig) -> float:
 RUN_FILES = ("config.json", "log.csv", "last.pt", "model.pt", "result.json")
 """The files :func:`train` writes into ``cfg.out``."""
 
+RESUME_MAY_CHANGE: dict[str, str] = {
+    "out": "the folder may be a copy of the run's: its last.pt is what is resumed",
+    "data": "the path may differ (a moved copy); the content is compared instead: the sha256 of the annotation "
+            "files and of the images",
+    "init": "the path may differ; the file's sha256 is compared instead",
+    "pretrained": "the path may differ; the file's sha256 is compared instead",
+    "epochs": "may change as long as it stays above the epochs done; the cosine tail is re-planned",
+    "device": "where the run computes, not what it computes",
+    "threads": "how many CPU threads, not what they compute",
+    "val_every": "the held-out checks are evaluations only; they do not change the training",
+}
+"""The settings a ``resume`` may change, and why; every other field of :class:`TrainConfig`
+(the recipe, optimizer, learning-rate schedule, batch size, seed, input size, classes,
+anchors, augmentation, split, ...) decides the trajectory, and a resume refuses any change
+to it (:func:`check_same_run`). ``progress`` is no setting of the run at all."""
+
+LOG_INTS = ("epoch", "steps")
+"""log.csv columns holding whole numbers; every other column holds a float."""
+
+
+class TrainWarning(UserWarning):
+    """A run that trains something other than its settings suggest (a batch larger than the
+    data, a warm-up the run never finishes) or has nothing left to do."""
+
+
+class TrainingError(VinescoutError):
+    """A run that cannot go on: its loss diverged, or ``resume`` would continue a checkpoint
+    with other settings, other data or fewer epochs, or its log does not fit its checkpoint."""
+
 
 def _torch_writer(obj) -> Writer:
     """Serialize now (the checkpoint of this moment), write when the set is written."""
@@ -161,21 +194,44 @@ def _csv_writer(rows: list[dict]) -> Writer:
     return text_writer(s.getvalue())
 
 
-def _start_afresh(out: Path, keep: set[Path]) -> None:
-    """Remove an earlier run's files from ``out`` (not those this run reads, ``keep``), so
-    that none of them is taken for this run's: no old model.pt beside a new config.json,
-    no old last.pt that a later ``--resume`` would continue with the new settings."""
-    for name in RUN_FILES:
-        f = out / name
-        if f.is_file() and f.resolve() not in keep:
-            f.unlink()
+def _replaced_by_first_epoch(out: Path, keep: set[Path]) -> list[str]:
+    """The earlier run's files in ``out`` that a fresh run's first epoch checkpoint drops
+    (model.pt and result.json; config.json, last.pt and log.csv are replaced by the new
+    ones), except those this run reads as ``init`` or ``pretrained`` (``keep``)."""
+    return [name for name in ("model.pt", "result.json") if (out / name).resolve() not in keep]
 
 
-def _read_csv(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))
+def _read_log(path: Path, epochs_done: int) -> list[dict]:
+    """log.csv's rows of epochs 1..``epochs_done`` with their numbers typed as written
+    (whole numbers for :data:`LOG_INTS`, floats for the rest; a cell left empty, such as
+    ``val_map50`` of an epoch without a held-out check, is left out of its row).
+
+    The log and last.pt are written together, so a log that does not hold exactly those
+    epochs belongs to another run (or was edited): refused rather than resumed from."""
+    rows: list[dict] = []
+    if path.is_file():
+        with path.open(newline="", encoding="utf-8") as f:
+            for line, raw in enumerate(csv.DictReader(f), start=2):
+                row: dict = {}
+                for key, text in raw.items():
+                    if key is None or text is None:
+                        raise TrainingError(f"{path}:{line}: not as many fields as the header names")
+                    if text == "":
+                        continue
+                    try:
+                        value: float = int(text) if key in LOG_INTS else float(text)
+                    except ValueError:
+                        kind = "a whole number" if key in LOG_INTS else "a number"
+                        raise TrainingError(f"{path}:{line}: {key} must be {kind}, got {text!r}") from None
+                    row[key] = value
+                if row.get("epoch", 0) <= epochs_done:
+                    rows.append(row)
+    epochs = [r.get("epoch") for r in rows]
+    if epochs != list(range(1, epochs_done + 1)):
+        raise TrainingError(f"{path}: holds the epochs {epochs} but {path.parent / 'last.pt'} ends at epoch "
+                            f"{epochs_done} (expected rows for epochs 1 to {epochs_done}): the log does not belong "
+                            "to the checkpoint; start afresh without --resume")
+    return rows
 
 
 def check_device(device: str) -> None:
@@ -202,13 +258,29 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
     (full checkpoint), model.pt (weights), result.json.
 
     The folder is written as training goes, not staged and renamed at the end: ``last.pt``
-    must be in place after every epoch for ``resume``. What holds instead is that old and
-    new never mix: a fresh run (no ``resume``, or no last.pt to resume from) first removes
-    an earlier run's files (except one this run reads as ``init`` or ``pretrained``),
-    once the data and the starting weights are known to be usable; last.pt and log.csv
-    are written together after each epoch, model.pt and result.json together at the end
-    (:func:`vinescout.detection.outputs.write_set`). Other files in the folder are left alone.
-    config.json records the training data's content (:func:`~vinescout.detection.datasets.provenance_input`).
+    must be in place after every epoch for ``resume``. What holds instead:
+
+    * old and new never mix, and a fresh run that fails early loses nothing. A fresh run
+      (no ``resume``, or no last.pt to resume from) writes nothing until its first epoch
+      is done; then config.json, last.pt and log.csv are written as one set that also
+      removes an earlier run's model.pt and result.json (except a file this run reads as
+      ``init`` or ``pretrained``). A fresh run that fails before that (bad data, a
+      diverging loss, Ctrl-C) leaves an earlier run's files exactly as they were; one that
+      fails later leaves its own resumable checkpoint. After that, last.pt and log.csv are
+      written together after each epoch, model.pt and result.json together at the end
+      (:func:`vinescout.detection.outputs.write_set`). Other files in the folder are left alone.
+    * ``resume`` continues only the same run: before anything is written, the settings
+      and the data's sha256 are compared with the checkpoint's (:func:`check_same_run`;
+      :data:`RESUME_MAY_CHANGE` lists what may differ), and ``epochs`` must exceed the
+      epochs done. Asking for exactly the epochs done finishes a run whose model.pt and
+      result.json were not written yet, and otherwise rewrites nothing and warns
+      (:class:`TrainWarning`) that the run is already complete.
+    * a non-finite loss or weight stops the run with a :class:`TrainingError` naming the
+      epoch and step; nothing of that epoch is written.
+
+    config.json records the training data's content (:func:`~vinescout.detection.datasets.provenance_input`)
+    and ``batch_size_asked``; ``config.batch_size`` is the batch the steps really use
+    (at most the number of training images, with a :class:`TrainWarning` when it is fewer).
     """
     import torch
 
@@ -224,53 +296,60 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         eval_transforms,
         train_transforms,
     )
-    from vinescout.detection.datasets import provenance_input, read_dataset, split
+    from vinescout.detection.datasets import provenance_input, read_dataset, split, summarize
     from vinescout.detection.evaluate import coco_map, predict_torch
     from vinescout.detection.model import build_model
 
     ds = read_dataset(cfg.data, classes=cfg.classes, skip_invalid=cfg.skip_invalid)
     train_s, val_s = split(ds.samples, cfg.train_frac, cfg.seed)
     _check_train_split(cfg, train_s)
+    batch_size_asked = cfg.batch_size
+    cfg = _fit_batch(cfg, len(train_s))  # a copy: the caller's config is left as given
+    spe = steps_per_epoch(len(train_s), cfg)
+
+    meta = run_record(cfg, packages=DETECTION_PACKAGES, inputs={"init": cfg.init, "pretrained": cfg.pretrained})
+    meta["provenance"]["inputs"] = {"data": provenance_input(cfg.data, ds), **meta["provenance"]["inputs"]}
+    meta.update({"batch_size_asked": batch_size_asked, "num_train": len(train_s), "num_val": len(val_s),
+                 "data_issues": [str(i) for i in ds.issues[:200]], "data_issue_counts": summarize(ds.issues)})
+    inputs = run_inputs(meta)
+    config_json = json_writer(meta)
+
+    out = Path(cfg.out)  # nothing is written into it before the first epoch is done
+    ckpt_path = out / "last.pt"
+    fresh = not (resume and ckpt_path.exists())
+    start_epoch, log, ck = 0, [], None
+    if not fresh:
+        ck = _load_checkpoint(ckpt_path, cfg.device)
+        check_same_run(ckpt_path, ck, cfg, inputs, len(train_s))
+        start_epoch = ck["epoch"]
+        _check_epochs_left(ckpt_path, start_epoch, cfg.epochs)
+        log = _read_log(out / "log.csv", start_epoch)
+        if start_epoch == cfg.epochs:
+            complete = _completed_result(out, start_epoch, log)
+            if complete is not None:
+                return complete
+
+    _warn_short_warmup(cfg, spe)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    model = build_model(len(cfg.classes), tuple(cfg.input_wh), cfg.pretrained, cfg.anchor_scales)
-    if cfg.init is not None:
+    # a resumed run's weights come from last.pt: its starting weights were checked by digest only
+    model = build_model(len(cfg.classes), tuple(cfg.input_wh), cfg.pretrained if fresh else None, cfg.anchor_scales)
+    if fresh and cfg.init is not None:
         _load_init(model, cfg)
     model.empty_negatives = bool(cfg.empty_negatives)
     model = model.to(cfg.device)
-    out = Path(cfg.out)  # created (or an earlier run's files removed) only once the data and weights are usable
     params = [p for p in model.parameters() if p.requires_grad]
     if cfg.optimizer == "sgd":
         opt = torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
     else:
         opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    if ck is not None:
+        _restore(ckpt_path, ck, model, opt)
 
     train_set = DetectionDataset(train_s, train_transforms(tuple(cfg.input_wh)) if cfg.augment else eval_transforms(tuple(cfg.input_wh)))
-    spe = math.ceil(len(train_set) / cfg.batch_size)
-    if len(train_set) > 1 and len(train_set) % cfg.batch_size == 1:
-        spe -= 1  # a last batch of one image breaks BatchNorm on the 1x1 feature map
-    if cfg.max_steps_per_epoch:
-        spe = min(spe, cfg.max_steps_per_epoch)
-
-    start_epoch, log = 0, []
-    ckpt_path = out / "last.pt"
-    fresh = not (resume and ckpt_path.exists())
-    if not fresh:
-        start_epoch = _resume(ckpt_path, model, opt, cfg)
-        log = [r for r in _read_csv(out / "log.csv") if str(r.get("epoch", "")).isdigit() and int(r["epoch"]) <= start_epoch]
-    from vinescout.detection.datasets import summarize
-
-    meta = run_record(cfg, packages=DETECTION_PACKAGES, inputs={"init": cfg.init, "pretrained": cfg.pretrained})
-    meta["provenance"]["inputs"] = {"data": provenance_input(cfg.data, ds), **meta["provenance"]["inputs"]}
-    meta.update({"num_train": len(train_s), "num_val": len(val_s), "data_issues": [str(i) for i in ds.issues[:200]],
-                 "data_issue_counts": summarize(ds.issues)})
-    config_json = json_writer(meta)  # serialized before an earlier run's files are removed
-    if fresh:
-        out.mkdir(parents=True, exist_ok=True)
-        _start_afresh(out, {Path(f).resolve() for f in (cfg.init, cfg.pretrained) if f is not None})
-    write_set(out, {"config.json": config_json})
-
+    keep = {Path(f).resolve() for f in (cfg.init, cfg.pretrained) if f is not None}
+    config_pending = True  # config.json goes with this invocation's first checkpoint
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         g = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
@@ -296,15 +375,21 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
             losses = model(imgs, targets)
             loss = sum(losses.values())
             if not torch.isfinite(loss):
-                raise FloatingPointError(f"non-finite loss at epoch {epoch + 1} step {k}: {losses}")
+                parts = ", ".join(f"{kk} {float(v.detach()):g}" for kk, v in losses.items())
+                raise _diverged(cfg, epoch, k, spe, lr, f"the loss is not finite ({parts})", fresh and config_pending)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            if not all(bool(torch.isfinite(p).all()) for p in params):
+                raise _diverged(cfg, epoch, k, spe, lr, "the step made weights non-finite", fresh and config_pending)
             sums["loss"] += float(loss.detach())
             for kk, v in losses.items():
                 sums[kk] += float(v.detach())
             if progress:
                 bar.set_postfix(loss=f"{sums['loss'] / (k + 1):.3f}", lr=f"{lr:.2e}")  # type: ignore[union-attr]
+        if not _outputs_finite(model, imgs[0]):  # finite weights so large that no output is a number
+            raise _diverged(cfg, epoch, k, spe, lr, "the model's outputs are no longer finite",
+                            fresh and config_pending)
         row = {"epoch": epoch + 1, "steps": spe, "lr": lr, **{k: v / spe for k, v in sums.items()},
                "time_s": round(time.time() - t0, 2)}
         last = epoch + 1 == cfg.epochs
@@ -312,18 +397,210 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
             row["val_map50"] = coco_map(val_s, predict_torch(model, val_s, device=cfg.device), cfg.classes)["map50"]
             model.train()
         log.append(row)
-        write_set(out, {"last.pt": _torch_writer({"model": model.state_dict(), "optimizer": opt.state_dict(),
-                                                  "epoch": epoch + 1, "config": dataclasses.asdict(cfg)}),
-                        "log.csv": _csv_writer(log)})
+        writers = {"last.pt": _torch_writer({"model": model.state_dict(), "optimizer": opt.state_dict(),
+                                             "epoch": epoch + 1, "config": dataclasses.asdict(cfg),
+                                             "inputs": inputs}),
+                   "log.csv": _csv_writer(log)}
+        dropped: list[str] = []
+        if config_pending:
+            writers["config.json"] = config_json
+            dropped = _replaced_by_first_epoch(out, keep) if fresh else []
+        write_set(out, writers, optional=dropped)
+        config_pending = False
         if progress:
             print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
     result = {**meta, "final": log[-1] if log else None, "epochs_done": len(log)}
-    write_set(out, {"model.pt": _torch_writer({"model": model.state_dict(), "classes": list(cfg.classes),
-                                               "input_wh": list(cfg.input_wh),
-                                               "anchor_scales": list(cfg.anchor_scales), "recipe": cfg.recipe,
-                                               "seed": cfg.seed}),
-                    "result.json": json_writer(result)})
+    final = {"model.pt": _torch_writer({"model": model.state_dict(), "classes": list(cfg.classes),
+                                        "input_wh": list(cfg.input_wh),
+                                        "anchor_scales": list(cfg.anchor_scales), "recipe": cfg.recipe,
+                                        "seed": cfg.seed}),
+             "result.json": json_writer(result)}
+    if config_pending:  # a resume that only finishes a run whose last epoch was checkpointed
+        final["config.json"] = config_json
+    write_set(out, final)
     return result
+
+
+def _outputs_finite(model, image) -> bool:
+    """Whether the network's raw outputs for one image are finite, in eval mode (which
+    changes no state: no BatchNorm statistics, no random numbers), so the check leaves
+    the trajectory as it was. A huge step can leave finite weights whose activations
+    overflow: the loss would show it only at the next step, which the last step lacks."""
+    import torch
+
+    model.eval()
+    try:
+        with torch.no_grad():
+            images, _ = model.transform([image])
+            feats = list(model.backbone(images.tensors).values())
+            head = model.head(feats)
+        return all(bool(torch.isfinite(t).all()) for t in [*feats, *head.values()])
+    finally:
+        model.train()
+
+
+def steps_per_epoch(num_train: int, cfg: TrainConfig) -> int:
+    """Batches per epoch: a last batch of one image is dropped (BatchNorm on the 1x1
+    feature map refuses it), and at most ``max_steps_per_epoch``."""
+    spe = math.ceil(num_train / cfg.batch_size)
+    if num_train > 1 and num_train % cfg.batch_size == 1:
+        spe -= 1
+    if cfg.max_steps_per_epoch:
+        spe = min(spe, cfg.max_steps_per_epoch)
+    return spe
+
+
+def _fit_batch(cfg: TrainConfig, num_train: int) -> TrainConfig:
+    """The config with the batch the steps really use: a batch larger than the training
+    split trains on all of it at every step, and the saved config must say so."""
+    if cfg.batch_size <= num_train:
+        return cfg
+    warnings.warn(TrainWarning(
+        f"{cfg.data}: batch_size {cfg.batch_size} is more than the {num_train} training images: each step "
+        f"trains on all {num_train}; config.json records batch_size {num_train} (and batch_size_asked "
+        f"{cfg.batch_size})"), stacklevel=3)
+    return dataclasses.replace(cfg, batch_size=num_train)
+
+
+def _warn_short_warmup(cfg: TrainConfig, spe: int) -> None:
+    """Warn when the run ends inside its warm-up: it never trains at ``lr``, the rate its
+    settings name (:func:`lr_at` reaches it at step ``round(warmup_epochs * spe)``)."""
+    total = cfg.epochs * spe
+    warm = int(round(cfg.warmup_epochs * spe))
+    if warm < total:
+        return
+    peak = lr_at(total - 1, spe, cfg)
+    warnings.warn(TrainWarning(
+        f"the warm-up lasts {cfg.warmup_epochs:g} epoch(s) = {warm} step(s) at {spe} per epoch, but the run ends "
+        f"after {cfg.epochs} epoch(s) = {total} step(s): the learning rate climbs only to {peak:.3g} at the last step, never "
+        f"to the peak lr {cfg.lr:.3g}; train {warm // spe + 1} or more epochs to reach it"), stacklevel=3)
+
+
+def _diverged(cfg: TrainConfig, epoch: int, k: int, spe: int, lr: float, what: str, untouched: bool) -> TrainingError:
+    where = f"{cfg.out} is left as it was" if untouched else f"{Path(cfg.out) / 'last.pt'} keeps the last epoch done"
+    return TrainingError(f"training diverged at epoch {epoch + 1} step {k + 1} of {spe} (learning rate {lr:.3g}): "
+                         f"{what}; start afresh with a lower --lr than {cfg.lr:g} ({where})")
+
+
+def run_inputs(meta: dict) -> dict:
+    """What a checkpoint records of its inputs, for :func:`check_same_run`: the data's
+    annotation and image digests and the starting files' sha256 (None when not given)."""
+    rec = meta["provenance"]["inputs"]
+    data = rec["data"]
+    return {"data annotations": dict(data["annotations"]), "data images": dict(data["images"]),
+            **{k: ({"path": rec[k]["path"], "sha256": rec[k]["sha256"]} if k in rec else None)
+               for k in ("init", "pretrained")}}
+
+
+def _recorded_inputs(ck: dict, ckpt_path: Path) -> dict:
+    """A checkpoint's :func:`run_inputs`; for one written before they were kept in it,
+    those of the config.json beside it when that config.json belongs to the same run."""
+    if isinstance(ck.get("inputs"), dict):
+        return ck["inputs"]
+    from vinescout.io import read_json
+
+    cfg_path = ckpt_path.parent / "config.json"
+    meta = read_json(cfg_path, error=TrainingError) if cfg_path.is_file() else None
+    try:
+        if _plain(meta["config"]) == _plain(ck["config"]):
+            return run_inputs(meta)
+    except (KeyError, TypeError):
+        pass
+    raise TrainingError(f"{ckpt_path}: records no digest of its training data and {cfg_path} does not describe "
+                        "the same run: cannot check that --data is the data it was trained on; start afresh "
+                        "without --resume")
+
+
+def _plain(v):
+    """Lists and tuples alike (a checkpoint may hold either), for comparing settings."""
+    if isinstance(v, (list, tuple)):
+        return tuple(_plain(x) for x in v)
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    return v
+
+
+def _show(v) -> str:
+    v = _plain(v)
+    return repr(list(v)) if isinstance(v, tuple) else repr(v)
+
+
+def _show_input(rec: dict | None) -> str:
+    if rec is None:
+        return "none"
+    s = f"sha256 {str(rec.get('sha256'))[:16]}..."
+    if "files" in rec:
+        return f"{s} ({rec['files']} file(s), {rec.get('bytes')} bytes)"
+    return f"{s} ({rec.get('path')})"
+
+
+def check_same_run(ckpt_path: Path, ck: dict, cfg: TrainConfig, inputs: dict, num_train: int) -> None:
+    """Refuse to resume ``ck`` with settings or data other than its run's, listing every
+    difference as ``name: checkpoint X, asked Y`` in one error.
+
+    Every field of :class:`TrainConfig` is compared except :data:`RESUME_MAY_CHANGE`;
+    the data and the starting weights are compared by their recorded sha256
+    (:func:`run_inputs`). The batch size is compared as the batch the steps use, which
+    is at most ``num_train``."""
+    saved = ck.get("config")
+    if not isinstance(saved, dict):
+        raise TrainingError(f"{ckpt_path}: records no training settings: cannot check that this run continues it; "
+                            "start afresh without --resume")
+    asked = dataclasses.asdict(cfg)
+    diffs = []
+    for name in [*asked, *(k for k in saved if k not in asked)]:
+        if name in RESUME_MAY_CHANGE:
+            continue
+        if name == "anchor_scales":
+            before = _checkpoint_anchor_scales(ck, ckpt_path)
+        elif name not in saved:
+            diffs.append(f"{name}: checkpoint (not recorded), asked {_show(asked[name])}")
+            continue
+        else:
+            before = saved[name]
+        now = asked.get(name, "(no such setting)")
+        if name == "batch_size" and isinstance(before, int) and not isinstance(before, bool):
+            before = min(before, num_train)
+        if _plain(before) != _plain(now):
+            diffs.append(f"{name}: checkpoint {_show(before)}, asked {_show(now)}")
+    recorded = _recorded_inputs(ck, ckpt_path)
+    for name, now in inputs.items():
+        before = recorded.get(name)
+        sha_before = before.get("sha256") if isinstance(before, dict) else None
+        sha_now = now.get("sha256") if isinstance(now, dict) else None
+        if sha_before != sha_now:
+            diffs.append(f"{name}: checkpoint {_show_input(before)}, asked {_show_input(now)}")
+    if diffs:
+        raise TrainingError(
+            f"{ckpt_path}: --resume would continue this checkpoint with other settings or data than its run "
+            f"({len(diffs)} difference(s)): " + "; ".join(diffs) + ". Resume with the same settings and data (only "
+            "--epochs above the epochs done, --device, --threads, --val-every, --out and the paths may change), or "
+            "start afresh without --resume (into another --out to keep this run)")
+
+
+def _check_epochs_left(ckpt_path: Path, done: int, epochs: int) -> None:
+    if epochs < done:
+        raise TrainingError(f"{ckpt_path}: the run has already done {done} epochs, more than the {epochs} asked "
+                            f"(--epochs): nothing is resumed and nothing rewritten; give --epochs above {done} to "
+                            "train on, or start afresh without --resume")
+
+
+def _completed_result(out: Path, done: int, log: list[dict]) -> dict | None:
+    """The stored result of a run that already did all its ``done`` epochs and wrote its
+    model.pt and result.json (a :class:`TrainWarning` says nothing was done), else None:
+    a run stopped between its last checkpoint and its final files is finished instead."""
+    from vinescout.io import read_json
+
+    path = out / "result.json"
+    if not (path.is_file() and (out / "model.pt").is_file()):
+        return None
+    stored = read_json(path, error=TrainingError)
+    if not isinstance(stored, dict) or stored.get("epochs_done") != done:
+        return None
+    warnings.warn(TrainWarning(f"{out}: the run is already complete ({done} of {done} epochs, model.pt and "
+                               f"result.json in place): nothing to do, nothing rewritten; give --epochs above "
+                               f"{done} to train on"), stacklevel=3)
+    return {**stored, "final": log[-1]}
 
 
 def _load_init(model, cfg: TrainConfig) -> None:
@@ -347,20 +624,23 @@ def _check_train_split(cfg: TrainConfig, train_s: list) -> None:
         raise DatasetError(f"{cfg.data}: the training split holds no annotated box: nothing to learn")
 
 
-def _resume(ckpt_path: Path, model, opt, cfg: TrainConfig) -> int:
-    """Load model and optimizer state from a training checkpoint; the epoch it ended."""
+def _load_checkpoint(ckpt_path: Path, device: str) -> dict:
+    """A training checkpoint (model, optimizer, epoch), loaded without running code, its
+    ``epoch`` checked; the states are loaded by :func:`_restore` once the run is known to
+    be the same (:func:`check_same_run`)."""
     from vinescout.detection.model import load_torch_file
 
-    ck = load_torch_file(ckpt_path, map_location=cfg.device)
+    ck = load_torch_file(ckpt_path, map_location=device)
     if not isinstance(ck, dict) or not {"model", "optimizer", "epoch"} <= set(ck):
         raise ModelError(f"{ckpt_path}: not a vinescout training checkpoint (needs model, optimizer, epoch)")
-    before = _checkpoint_anchor_scales(ck, ckpt_path)
-    if before != tuple(cfg.anchor_scales):
-        raise ModelError(f"{ckpt_path}: trained with anchor scales {list(before)}, but this run asks for "
-                         f"{list(cfg.anchor_scales)}; resume with the same --anchors, or start afresh")
     epoch = ck["epoch"]
     if isinstance(epoch, bool) or not isinstance(epoch, int) or epoch < 0:
         raise ModelError(f"{ckpt_path}: 'epoch' must be a whole number >= 0, got {epoch!r}")
+    return ck
+
+
+def _restore(ckpt_path: Path, ck: dict, model, opt) -> None:
+    """Load a checkpoint's model and optimizer state; a clear error where they do not fit."""
     try:
         model.load_state_dict(ck["model"])
     except (RuntimeError, ValueError, KeyError, TypeError, AttributeError) as exc:
@@ -373,7 +653,6 @@ def _resume(ckpt_path: Path, model, opt, cfg: TrainConfig) -> int:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ModelError(f"{ckpt_path}: checkpoint does not fit this optimizer ({first}); "
                          "resume with the recipe it was trained with, or start afresh without --resume") from None
-    return epoch
 
 
 def _checkpoint_anchor_scales(ck: dict, path: Path) -> tuple[float, ...]:
