@@ -150,3 +150,29 @@ def test_replan_smooth_flies_fewer_bends_through_the_same_classes():
 def test_replan_smooth_has_no_float32_reference():
     with pytest.raises(VinescoutError, match="float32"):
         replan(_barrel_map(), (3.5, 0.0), "W", smooth=True, float32=True)
+
+
+def test_coverage_legs_round_known_barrels_are_string_pulled():
+    """``plan_coverage(smooth=True)``: the same waypoints, a path no longer and with fewer
+    bends, that still keeps the drone's body off every known barrel (no cell of it is one
+    the flight may not enter)."""
+    from vinescout.mission.scenario import ScenarioConfig, build_scenario
+    from vinescout.planning.coverage import flight_occupancy, plan_coverage
+    from vinescout.world.raster import world_grid
+
+    sc = build_scenario(ScenarioConfig(env="env2", barrel_percent=10.0, seed=3))
+    grid_plan = plan_coverage(sc.world, sc.plan.spec, known_barrels=True)
+    pulled = plan_coverage(sc.world, sc.plan.spec, known_barrels=True, smooth=True)
+    np.testing.assert_array_equal(pulled.waypoints[:, :2], grid_plan.waypoints[:, :2])
+
+    def bends(path):
+        d = np.diff(path[:, :2], axis=0)
+        h = np.arctan2(d[:, 1], d[:, 0])
+        return int((np.abs(np.diff(np.unwrap(h))) > 1e-6).sum())
+
+    assert bends(pulled.path) < bends(grid_plan.path)
+    assert pulled.length < grid_plan.length
+    grid = world_grid(sc.world)
+    blocked = flight_occupancy(sc.world, grid, pulled.waypoints[:, :2], known_barrels=True)
+    cells = polyline_cells(grid, pulled.path[:, :2])
+    assert not blocked[cells[:, 0], cells[:, 1]].any()

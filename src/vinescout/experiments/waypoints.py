@@ -167,7 +167,9 @@ def check_row(row: dict) -> str | None:
 
 @lru_cache(maxsize=8)
 def known_plan(env: int, density_pct: float, seed: int, passage_margin: float | None = None):
-    """The coverage plan of a layout made with its barrels on the map (same waypoints)."""
+    """The coverage plan of a layout made with its barrels on the map (same waypoints), its
+    legs round the barrels string-pulled as WM's routes are (a reference flown with the
+    grid's 45 deg steps would be slowed by every bend that WM's routes no longer make)."""
     import warnings
 
     from vinescout.planning.coverage import CoverageBudgetWarning, plan_coverage
@@ -175,7 +177,7 @@ def known_plan(env: int, density_pct: float, seed: int, passage_margin: float | 
     sc = _scenario(env, density_pct, seed, passage_margin)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CoverageBudgetWarning)
-        plan = plan_coverage(sc.world, sc.plan.spec, known_barrels=True)
+        plan = plan_coverage(sc.world, sc.plan.spec, known_barrels=True, smooth=True)
     if not np.array_equal(plan.waypoints[:, :2], sc.plan.waypoints[:, :2]):
         raise SweepError(f"env {env}, {density_pct:g} %, seed {seed}: the plan made with the barrels known has "
                          "other waypoints than the episode's; the reference flight would score other points")
@@ -235,7 +237,7 @@ def oracle_plan(env: int, density_pct: float, seed: int, episode: EpisodeConfig,
     first = set(visits.order)
     order = np.array([*visits.order, *(i for i in range(n) if i not in first)], dtype=np.int64)
     return reorder_plan(_scenario(env, density_pct, seed, passage_margin).world,
-                        known_plan(env, density_pct, seed, passage_margin), order, known_barrels=True)
+                        known_plan(env, density_pct, seed, passage_margin), order, known_barrels=True, smooth=True)
 
 
 def _oracle_metrics(task: dict, episode: EpisodeConfig) -> dict:

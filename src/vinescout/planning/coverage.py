@@ -38,6 +38,7 @@ from vinescout.geometry import lookahead_yaw
 from vinescout.grid import L_CELL, CellClass, GridSpec, body_clearance, polyline_cells, safety_ring
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import CostScheme, cell_costs
+from vinescout.planning.smoothing import obstacle_clearance, shortcut_path
 from vinescout.world.model import DRONE_RADIUS, World
 from vinescout.world.raster import rasterize, world_grid
 
@@ -502,13 +503,15 @@ def _listed(rows: np.ndarray, suffix: list[str] | None = None, limit: int = 20) 
 
 
 def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy: tuple[float, float] | None = None,
-                  known_barrels: bool = False) -> CoveragePlan:
+                  known_barrels: bool = False, smooth: bool = False) -> CoveragePlan:
     """Plan the coverage flight of ``world``'s static layout (barrels are not known a priori).
 
     ``start_xy`` (the take-off point) picks the end of the first or last aisle nearest to
     it as the start. ``known_barrels=True`` plans as if the barrels were on the map too:
     the flight a drone with perfect knowledge would need (a bound for the closed-loop
-    experiments). Warns with ``CoverageBudgetWarning`` when the flight exceeds
+    experiments). ``smooth=True`` string-pulls every leg A* routes (round a known barrel,
+    a headland turn; ``planning.smoothing``) instead of flying the grid's 45 deg steps, as
+    WM flies its own routes. Warns with ``CoverageBudgetWarning`` when the flight exceeds
     ``spec.exploring_budget``. Raises ``CoverageError`` (a ``VinescoutError``) when the
     field cannot be covered from inside it, saying why, and
     ``vinescout.world.raster.GridTooLargeError`` for a field past the grid limit.
@@ -538,7 +541,7 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
         notes.append(f"{int((~keep).sum())} waypoint(s) fell on static obstacles and were dropped")
         waypoints_xy, cells = waypoints_xy[keep], cells[keep]
 
-    path, index = _path(costs, grid, waypoints_xy, cells, spec)
+    path, index = _path(costs, grid, waypoints_xy, cells, spec, smooth=smooth)
     waypoints = path[index]
 
     once, both = _seen(blk, flown)
@@ -567,14 +570,15 @@ def plan_coverage(world: World, spec: CoverageSpec = CoverageSpec(), *, start_xy
 
 
 def _path(costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray,
-          spec: CoverageSpec) -> tuple[np.ndarray, np.ndarray]:
+          spec: CoverageSpec, *, smooth: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(N, 4) x, y, z, yaw path through the waypoints in order, and their indices in it."""
-    dense, index = _route_through(costs, grid, xy, cells)
+    dense, index = _route_through(costs, grid, xy, cells, smooth=smooth)
     yaw = lookahead_yaw(dense, spec.yaw_lookahead)
     return np.column_stack([dense, np.full(len(dense), spec.altitude), yaw]), index
 
 
-def reorder_plan(world: World, plan: CoveragePlan, order: np.ndarray, *, known_barrels: bool) -> CoveragePlan:
+def reorder_plan(world: World, plan: CoveragePlan, order: np.ndarray, *, known_barrels: bool,
+                 smooth: bool = False) -> CoveragePlan:
     """``plan`` with its waypoints visited in ``order`` (a permutation of their indices):
     the path routed through them as ``plan_coverage`` routes it, on the same grid. The
     rest (aisles, rows seen, notes) is ``plan``'s: the same waypoints see the same rows."""
@@ -585,7 +589,7 @@ def reorder_plan(world: World, plan: CoveragePlan, order: np.ndarray, *, known_b
     grid = world_grid(world)
     xy = plan.waypoints[order, :2]
     costs = _costs(flight_occupancy(world, grid, plan.waypoints[:, :2], known_barrels=known_barrels), plan.spec)
-    path, index = _path(costs, grid, xy, grid.to_cell(xy), plan.spec)
+    path, index = _path(costs, grid, xy, grid.to_cell(xy), plan.spec, smooth=smooth)
     return replace(plan, waypoints=path[index], path=path, waypoint_index=index)
 
 
@@ -704,7 +708,7 @@ def _costs(occupied: np.ndarray, spec: CoverageSpec) -> np.ndarray:
 
 
 def _route_through(
-    costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray, window: int = 20
+    costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray, window: int = 20, *, smooth: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Dense metric path through the waypoints, and each waypoint's index in it.
 
@@ -712,22 +716,26 @@ def _route_through(
     at the cell size); any other leg is routed with A* in a window around its two ends
     (cheap on a 2000x2000 field), and on the whole grid only if the window has no route.
     A leg with no route at all is refused: flying it straight would cross a row or leave
-    the field. The dense path is held to ``MAX_PATH_POINTS``.
+    the field. The dense path is held to ``MAX_PATH_POINTS``. ``smooth``: each A* leg is
+    string-pulled (``planning.smoothing.shortcut_path``, clearance to the ``inf`` cells).
     """
     straight = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) / grid.cell + len(xy)
     _check_path_points(straight, "at least")
     points: list[np.ndarray] = [xy[:1]]
     index = [0]
+    clearance = obstacle_clearance(np.isinf(costs)) if smooth else None
     for i in range(1, len(xy)):
-        metric = _leg(costs, grid, xy, cells, i, window)
+        metric = _leg(costs, grid, xy, cells, i, window, clearance)
         points.append(metric)
         index.append(index[-1] + len(metric))
         _check_path_points(index[-1] + 1, "more than")
     return np.concatenate(points), np.array(index, dtype=np.int64)
 
 
-def _leg(costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray, i: int, window: int) -> np.ndarray:
-    """The points after waypoint ``i - 1`` up to waypoint ``i`` (exactly), straight or by A*."""
+def _leg(costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray, i: int, window: int,
+         clearance: np.ndarray | None = None) -> np.ndarray:
+    """The points after waypoint ``i - 1`` up to waypoint ``i`` (exactly), straight or by A*
+    (string-pulled when a ``clearance`` is given)."""
     a, b = xy[i - 1], xy[i]
     line = polyline_cells(grid, np.stack([a, b]))
     if len(line) and np.all(costs[line[:, 0], line[:, 1]] == 0.0):
@@ -742,6 +750,8 @@ def _leg(costs: np.ndarray, grid: GridSpec, xy: np.ndarray, cells: np.ndarray, i
         )
     metric = grid.to_metric(leg[1:]) if len(leg) > 1 else xy[i: i + 1].copy()
     metric[-1] = b  # end exactly on the waypoint, not its cell centre
+    if clearance is not None and len(metric) > 1:
+        metric = shortcut_path(np.vstack([a[None], metric]), grid, costs, clearance)[1:]
     return metric
 
 
