@@ -110,7 +110,7 @@ def stem_cut_tensor(model, blocks: int) -> str:
 def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str | Path], *, per_channel: bool = True,
                   quant_format: str = "qdq", decompose_hardswish: bool = True, calibrate_method: str = "minmax",
                   weight_type: str = "int8", fold_scale: bool = True, pad_depthwise: bool = True,
-                  float_stem_blocks: int = FLOAT_STEM_BLOCKS) -> Path:
+                  float_stem_blocks: int = FLOAT_STEM_BLOCKS, reduce_range: bool = True) -> Path:
     """Static post-training int8 quantization with ONNX Runtime, calibrated on images.
 
     The defaults are the fastest exact configuration on ONNX Runtime's CPU provider (each
@@ -126,6 +126,12 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
       (16-channel depthwise) stay float32, where ONNX Runtime's NCHWc kernels with fused
       HardSwish beat its int8 ones; 0 quantizes every layer (smallest peak memory, the
       configuration of a microcontroller target).
+    * ``reduce_range``: weights on 7 bits. ONNX Runtime's u8 x s8 kernels on x86 CPUs
+      without VNNI (AVX2, AVX-512 without VNNI) add pairs of products in int16, which
+      8-bit weights can saturate: the same file then computes other numbers on such a
+      CPU (a random model's int8 logits correlate 0.81-0.86 with fp32 on an AVX2 EPYC
+      where a VNNI Xeon gives > 0.9; 0.92 with 7-bit weights). 7 bits give every x86 CPU
+      the same result, at a small cost in precision.
     """
     import tempfile
 
@@ -179,7 +185,7 @@ def quantize_int8(src: str | Path, dst: str | Path, calib_images: Sequence[str |
                         quant_format=QuantFormat.QDQ if quant_format == "qdq" else QuantFormat.QOperator,
                         per_channel=per_channel, activation_type=QuantType.QUInt8,
                         weight_type=QuantType.QInt8 if weight_type == "int8" else QuantType.QUInt8,
-                        nodes_to_exclude=exclude,
+                        nodes_to_exclude=exclude, reduce_range=reduce_range,
                         calibrate_method={"minmax": CalibrationMethod.MinMax, "entropy": CalibrationMethod.Entropy,
                                           "percentile": CalibrationMethod.Percentile}[calibrate_method])
         q = onnx.load(str(out))
