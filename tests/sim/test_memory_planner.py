@@ -35,14 +35,13 @@ def test_wm_passes_a_barrel_in_the_middle_of_the_aisle_where_w_does_not(bx, seed
     assert abs(wm.trajectory[i, 2] - 1.4) > BARREL_RADIUS + 0.065
 
 
-@pytest.mark.parametrize("seed, expected", [(0, []), (1, []), (2, [2])])
+@pytest.mark.parametrize("seed, expected", [(0, [2]), (1, []), (2, [2])])
 def test_a_waypoint_inside_an_unexpected_barrel_is_skipped_not_the_flight_ended(seed, expected):
     """Nothing on a real field keeps an unexpected obstacle off the waypoints. The barrel
     here stands on the third of five waypoints: WM tries its remedies, then aims at the
     next one, so the flight ends at the last waypoint with only that one missed, said in a
-    ``skip_waypoint`` replan, and without touching the barrel (the detours of seeds 0 and 1
-    come within reach of the fourth waypoint on their own, which the episode counts, so no
-    skip is needed)."""
+    ``skip_waypoint`` replan, and without touching the barrel (seed 1's detour comes within
+    reach of the fourth waypoint on its own, which the episode counts, so no skip is needed)."""
     plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)  # waypoints at x = 0.5, 3.5, 6.5, 9.5, 12.5
     r = run_episode(aisle_world(barrels=((6.5, 1.4),)), plan, "WM", seed=seed)
     assert r.end_reason is EndReason.PATH_END, r.metrics()
@@ -482,11 +481,11 @@ def _bends(route: np.ndarray) -> int:
     return int((np.abs(np.diff(np.unwrap(np.arctan2(d[:, 1], d[:, 0])))) > 1e-6).sum())
 
 
-def test_wm_flies_string_pulled_routes_where_w_and_s_fly_the_grid():
-    """WM's base-station route round a measured barrel: straight legs, not the grid's
-    45 deg staircase, and never nearer the barrel than A*'s own cells (``smooth=False``)."""
-    assert (make_planner("W").smooth, make_planner("S").smooth) == (False, False)
-    assert (make_planner("WM").smooth, make_planner("WMO").smooth) == (True, True)
+def test_wm_smooth_flies_string_pulled_base_station_routes():
+    """With ``smooth``, WM's base-station route round a measured barrel has straight legs,
+    not the grid's 45 deg staircase, and comes no nearer the barrel than A*'s own cells.
+    Every planner flies A*'s cells by default (the paper's W, and WM: see its docstring)."""
+    assert [make_planner(n).smooth for n in ("W", "S", "WM", "WMO")] == [False] * 4
     routes = {}
     for smooth in (True, False):
         wm, world, plan = _wm(world=aisle_world(barrels=((6.5, 1.4),)), smooth=smooth)

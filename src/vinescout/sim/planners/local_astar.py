@@ -6,7 +6,8 @@ the route being flown, A* (metric W or S) plans from the drone to the next waypo
 projected into the map, and the drone flies that detour; when the detour ends, it
 rejoins the global path at its closest point between the last and the next waypoint.
 "No route" holds the drone in place and retries at the next frame. The paper's W and S fly
-A*'s cells as they are; ``smooth=True`` (WM, WMO) flies them string-pulled.
+A*'s cells as they are; ``smooth=True`` (an option of every local planner) flies them
+string-pulled.
 """
 
 from __future__ import annotations

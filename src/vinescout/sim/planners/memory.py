@@ -32,13 +32,15 @@ waiting out the stuck rule and its random recoveries (the global map holds every
 the local one does, and more); ``base_scheme``, the base station's cell costs
 (``BASE_STATION_COSTS``: distance first; by default the local map's, W).
 
-Unlike the paper's W, WM flies every detour and base-station route string-pulled
-(``smooth``, ``planning.smoothing``): straight where the line of sight keeps the route's
-cell classes and its distance to obstacles, not in the grid's 45 deg steps, each of which
-the tracker slows down for (corner speed, heading rule). W's metric makes such steps
-everywhere: a fixed cost per cell entered favours diagonals. In Env 3 at 10 % (seeds 0-4)
-it took WM from 73 % to 85 % of the waypoints, with no collision; ``smooth=False`` flies
-A*'s cells as W does.
+``smooth`` (off, as in W) flies every detour and base-station route string-pulled
+(``planning.smoothing``): straight where the line of sight keeps the route's cell classes
+and its distance to measured obstacles, not in the grid's 45 deg steps, each of which
+the tracker slows down for (W's metric, a fixed cost per cell entered, favours
+diagonals). In Env 3 at 10 % it took WM from 73 % to 85 % of the waypoints on seeds 0-4
+but not over 20 layouts (67 % both), where it won on 12 layouts (by 1-27) and lost on 5,
+one of them by a collision: a shortcut through a 0.2 m slot between a row and a barrel
+whose flank had not been measured (seed 9). Off until a shortcut also keeps off space
+the ToF has not seen.
 """
 
 from __future__ import annotations
@@ -174,7 +176,7 @@ class MemoryPlanner(LocalAStarPlanner):
     def __init__(self, *, stuck_after_s: float = 6.0, recoveries: int = 2, step_m: float = 0.8,
                  global_replans: int = 6, hit_range: float = 1.5, subgoal_m: float = 3.0,
                  base_scheme: CostScheme | None = None, hold_to_base_s: float | None = None,
-                 smooth: bool = True, **kwargs) -> None:
+                 smooth: bool = False, **kwargs) -> None:
         check_options(self.name, positive={"stuck_after_s": stuck_after_s, "step_m": step_m,
                                            "hit_range": hit_range, "subgoal_m": subgoal_m},
                       off_or_non_negative={"hold_to_base_s": hold_to_base_s},

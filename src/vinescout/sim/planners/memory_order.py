@@ -17,9 +17,9 @@ coverage path through the waypoints in that order, and the drone flies the first
 WM flies a base-station route; otherwise it replans as WM does.
 
 It also turns on WM's two time-saving options (``ORDERING_DEFAULTS``): the base station
-is asked after 0.5 s without a local route, and plans on distance-first costs. Its
-routes are string-pulled, as WM's (``smooth``; the legs of a reordered path each on its
-own). And when
+is asked after 0.5 s without a local route, and plans on distance-first costs.
+``smooth`` string-pulls its routes as WM's (the legs of a reordered path each on its own;
+off, as in WM). And when
 its order is done with waypoints passed by (a leg reached one past them), it goes back
 for those as an order of their own (``sweeps`` times at most) instead of hovering out the
 battery. On Env 3 at 10 %, seeds 0-9, the two options took WMO from 73 % to 78 %. Over
