@@ -4,7 +4,7 @@ WM keeps the coverage plan's order, so a barrel that closes an aisle costs a lon
 round to the waypoint just past it (back out, along a neighbouring aisle, in from the far
 end) and then the aisles after it are flown as planned. The Table 5 oracle shows what the
 order is worth: with every barrel known, visiting the waypoints in the order that suits
-reaches all of them in 360 s (Env 3 at 10 %), the plan's order flown as ``known`` 89 %. WMO does what a base
+reaches all of them in 360 s (Env 3 at 10 %), the plan's order flown as ``known`` 95 %. WMO does what a base
 station can do without that knowledge: whenever WM would call it (stuck beyond local
 recovery), it orders every waypoint not yet reached as an open tour from the drone
 (``planning.tour.solve_tour``, greedy descent so that an episode is the same for a seed
