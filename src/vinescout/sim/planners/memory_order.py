@@ -23,8 +23,8 @@ off, as in WM). And when
 its order is done with waypoints passed by (a leg reached one past them), it goes back
 for those as an order of their own (``sweeps`` times at most) instead of hovering out the
 battery. On Env 3 at 10 %, seeds 0-9, the two options took WMO from 73 % to 78 %. Over
-20 layouts (docs/results/table5_env3_10pct_20seeds.md) WMO reaches 75 % of the waypoints
-against WM's 67 %, more than WM on 13 layouts (by 1-39), fewer on 1 (by 5).
+20 layouts (docs/results/table5_env3_10pct_20seeds.md) WMO reaches 73 % of the waypoints
+against WM's 67 %, more than WM on 13 layouts (by 1-25), fewer on 2 (by 6 and 19).
 
 Scoring: a waypoint counts whenever the drone comes within the reach radius
 (``targets_waypoints = False``), because the order is the planner's own; the plan's
