@@ -33,6 +33,13 @@ def _cells_of(grid, xy):
     return polyline_cells(grid, xy)
 
 
+def _bends(xy):
+    """Vertices where the polyline changes direction."""
+    d = np.diff(xy[:, :2], axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    return int((np.abs(np.diff(np.unwrap(h))) > 1e-6).sum())
+
+
 def test_staircase_in_open_space_becomes_the_straight_line():
     g = _grid()
     costs = np.full(g.shape, 25.0)  # metric W in free space: A* takes 45 deg steps
@@ -47,33 +54,33 @@ def test_staircase_in_open_space_becomes_the_straight_line():
     assert steps.max() <= g.cell + 1e-9  # resampled at the cell size
 
 
-def test_never_closer_to_an_obstacle_than_the_path():
+def _pulled_round(block: tuple[slice, slice], polyline: list) -> tuple:
+    """A polyline (resampled at 0.1 m) round an obstacle block on a uniform grid, pulled:
+    (obstacle, clearance, path, pulled path, the path's smallest clearance)."""
     g = _grid()
     obstacle = np.zeros(g.shape, dtype=bool)
-    obstacle[10:30, 18:22] = True  # a wall across the middle
+    obstacle[block] = True
     costs = np.where(obstacle, np.inf, 1.0)
     clearance = obstacle_clearance(obstacle)
-    # round the wall's lower end, 5 cells off it, and back up on the other side
-    xy = resample_polyline(np.array([[1.25, 2.0], [1.25, 0.45], [2.65, 0.45], [2.65, 2.0]]), 0.1)
-    before = clearance[tuple(_cells_of(g, xy).T)].min()
+    xy = resample_polyline(np.array(polyline), 0.1)
     out = shortcut_path(xy, g, costs, clearance)
-    cells = _cells_of(g, out)
+    return obstacle, clearance, xy, out, clearance[tuple(_cells_of(g, xy).T)].min()
+
+
+def test_never_closer_to_an_obstacle_than_the_path():
+    # round a wall's lower end, 5 cells off it, and back up on the other side
+    obstacle, clearance, xy, out, before = _pulled_round(
+        (slice(10, 30), slice(18, 22)), [[1.25, 2.0], [1.25, 0.45], [2.65, 0.45], [2.65, 2.0]])
+    cells = _cells_of(_grid(), out)
     assert not obstacle[cells[:, 0], cells[:, 1]].any()
     assert clearance[cells[:, 0], cells[:, 1]].min() >= before  # a chord under the wall's end would pass nearer
 
 
 def test_a_corner_around_a_barrel_is_not_cut():
-    g = _grid()
-    obstacle = np.zeros(g.shape, dtype=bool)
-    obstacle[18:22, 18:22] = True  # a barrel in the middle
-    costs = np.where(obstacle, np.inf, 1.0)
-    clearance = obstacle_clearance(obstacle)
-    # a detour that keeps 5 cells off the barrel's corner
-    xy = resample_polyline(np.array([[1.0, 0.5], [2.7, 0.5], [2.7, 3.0]]), 0.1)
-    before = clearance[tuple(_cells_of(g, xy).T)].min()
+    # a detour that keeps 5 cells off a barrel's corner
+    _, clearance, xy, out, before = _pulled_round((slice(18, 22), slice(18, 22)), [[1.0, 0.5], [2.7, 0.5], [2.7, 3.0]])
     assert before >= 5
-    out = shortcut_path(xy, g, costs, clearance)
-    after = clearance[tuple(_cells_of(g, out).T)].min()
+    after = clearance[tuple(_cells_of(_grid(), out).T)].min()
     assert after >= before  # without the clearance rule the chord passes ~2 cells from the barrel
     assert _length(out) < _length(xy)
 
@@ -133,13 +140,7 @@ def test_replan_smooth_flies_fewer_bends_through_the_same_classes():
     smooth = replan(lm, target, "W", smooth=True)
     np.testing.assert_array_equal(smooth.cells, grid_plan.cells)  # A*'s own path is kept
     np.testing.assert_array_equal(smooth.waypoints[[0, -1], :2], grid_plan.waypoints[[0, -1], :2])
-
-    def bends(wp):
-        d = np.diff(wp[:, :2], axis=0)
-        h = np.arctan2(d[:, 1], d[:, 0])
-        return int((np.abs(np.diff(np.unwrap(h))) > 1e-6).sum())
-
-    assert bends(smooth.waypoints) < bends(grid_plan.waypoints)
+    assert _bends(smooth.waypoints) < _bends(grid_plan.waypoints)
     costs = cell_costs(lm.classes, "W")
     worst = costs[grid_plan.cells[:, 0], grid_plan.cells[:, 1]].max()
     cells = polyline_cells(lm.grid, smooth.waypoints[:, :2])  # world = body at this pose
@@ -164,13 +165,7 @@ def test_coverage_legs_round_known_barrels_are_string_pulled():
     grid_plan = plan_coverage(sc.world, sc.plan.spec, known_barrels=True)
     pulled = plan_coverage(sc.world, sc.plan.spec, known_barrels=True, smooth=True)
     np.testing.assert_array_equal(pulled.waypoints[:, :2], grid_plan.waypoints[:, :2])
-
-    def bends(path):
-        d = np.diff(path[:, :2], axis=0)
-        h = np.arctan2(d[:, 1], d[:, 0])
-        return int((np.abs(np.diff(np.unwrap(h))) > 1e-6).sum())
-
-    assert bends(pulled.path) < bends(grid_plan.path)
+    assert _bends(pulled.path) < _bends(grid_plan.path)
     assert pulled.length < grid_plan.length
     grid = world_grid(sc.world)
     blocked = flight_occupancy(sc.world, grid, pulled.waypoints[:, :2], known_barrels=True)
