@@ -24,6 +24,17 @@ def test_info_json_contract():
     assert r["coco_reference"]["params"] == 3_440_060
 
 
+@pytest.mark.parametrize("args, words", [
+    ([], "4 labels instead of 91; 320x240 pixels instead of 320x320 cut MACs"),
+    (["--width", "320", "--height", "320"], "the same 320x320 pixels"),
+    (["--width", "640", "--height", "480"], "640x480 pixels instead of 320x320 add MACs"),
+])
+def test_info_text_describes_the_input_size_asked(args, words):
+    res = runner.invoke(app, ["detect", "info", *args])
+    assert res.exit_code == 0, res.output
+    assert words in res.stdout
+
+
 def test_synth_and_eval_json_contract(tmp_path, onnx_dir):
     res = runner.invoke(app, ["detect", "synth", "--n", "3", "--seed", "77", "--out", str(tmp_path / "d")])
     assert res.exit_code == 0, res.output

@@ -145,6 +145,23 @@ def test_predict_writes_one_set_with_provenance(tmp_path, synth_dir):
     assert set(saved["detections"]) == {str(p) for p in imgs}
 
 
+def test_predict_again_into_the_same_folder_drops_the_earlier_drawings_only(tmp_path, synth_dir):
+    """A second ``predict`` into the folder: the first run's drawing that it does not redraw
+    goes with the new set (detections.json lists every drawing beside it), a file the first
+    run did not write stays."""
+    imgs = sorted((synth_dir / "images").glob("*.jpg"))[:2]
+    out = tmp_path / "p"
+    assert runner.invoke(app, ["detect", "predict", str(imgs[0]), "--out", str(out)]).exit_code == 0
+    (out / "mine_det.png").write_bytes(b"the user's")
+    res = runner.invoke(app, ["detect", "predict", str(imgs[1]), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in out.iterdir()) == sorted(["detections.json", "mine_det.png", f"{imgs[1].stem}_det.png"])
+    assert set(json.loads((out / "detections.json").read_text())["detections"]) == {str(imgs[1])}
+    (out / "detections.json").write_text("not json")  # not predict's: nothing is removed on its word
+    assert runner.invoke(app, ["detect", "predict", str(imgs[0]), "--out", str(out)]).exit_code == 0
+    assert f"{imgs[1].stem}_det.png" in {p.name for p in out.iterdir()}
+
+
 def test_synth_replaces_its_set_whole_or_leaves_it(tmp_path, monkeypatch):
     from vinescout.detection import synth
 

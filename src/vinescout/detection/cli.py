@@ -217,7 +217,16 @@ def info(
                f"{res['params'] / 1e6:.3f} M params, {res['macs'] / 1e6:.1f} M MACs")
     typer.echo(f"COCO:  91 labels at 320x320: {ref['params'] / 1e6:.3f} M params, {ref['macs'] / 1e6:.1f} M MACs "
                f"(torchvision publishes 3.44 M and 0.58 GFLOPS; the paper's Table 1 uses those)")
-    typer.echo("The class head shrinks with 4 labels instead of 91 and 240 rows instead of 320 cut the MACs.")
+    typer.echo(_info_summary(res["num_classes"], width, height))
+
+
+def _info_summary(num_classes: int, width: int, height: int) -> str:
+    """What makes ours differ from the COCO configuration, for the input size asked."""
+    labels = num_classes + 1
+    pixels = width * height
+    size = ("the same 320x320 pixels" if pixels == 320 * 320 else
+            f"{width}x{height} pixels instead of 320x320 {'cut' if pixels < 320 * 320 else 'add'} MACs")
+    return f"The class head has {labels} labels instead of 91; {size}."
 
 
 def _load_predictor(model: str, threads: int):
@@ -434,7 +443,20 @@ def predict(
         "model": str(det.path), "precision": det.precision, "demo_model": det.is_demo, "score_thresh": score,
         "detections": {str(p): d.to_list() for p, d in found.items()},
         "provenance": provenance(DETECTION_PACKAGES, inputs=inputs)})
-    write_set(out, writers)
+    write_set(out, writers, optional=_earlier_drawings(out))
+
+
+def _earlier_drawings(out: Path) -> list[str]:
+    """The drawings an earlier ``detect predict`` into ``out`` recorded in its
+    detections.json: those this run does not redraw are removed with the new set, so the
+    folder never holds a drawing its detections.json does not list. Files it did not
+    record (the user's own) are left alone, and so is everything when that detections.json
+    is not one ``predict`` wrote."""
+    try:
+        earlier = json.loads((out / "detections.json").read_text(encoding="utf-8"))["detections"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    return [f"{Path(k).stem}_det.png" for k in earlier] if isinstance(earlier, dict) else []
 
 
 @app.command()
