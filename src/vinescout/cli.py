@@ -557,12 +557,14 @@ def mission(
     from vinescout.mission.config import load_config
     from vinescout.mission.output import write_mission
     from vinescout.mission.run import MissionConfig, prepare_mission, run_mission
+    from vinescout.parallel import check_executor_options
     from vinescout.provenance import run_record
     from vinescout.sim.backends.base import BACKENDS
     from vinescout.sim.planners.base import PLANNERS
 
     if workers is not None and workers < 1:
         raise VinescoutError(f"--workers must be >= 1, got {workers}")
+    check_executor_options(scheduler, workers)  # before anything is read or flown
     # a problem in the file is named by the file, section and key: no option to blame
     cfg = load_config(config) if config is not None else MissionConfig()
     # a value's problem is named by where it came from: the option typed, else the file

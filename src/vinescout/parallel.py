@@ -24,6 +24,17 @@ SCHEDULER_TIMEOUT_S = 10.0
 """How long ``executor`` tries to reach a Dask scheduler before it gives up."""
 
 
+def check_executor_options(scheduler: str | None, workers: int | None) -> None:
+    """Refuse an empty scheduler address and ``workers`` beside a scheduler (``executor``'s
+    rules), for a command to call before it does any work."""
+    if scheduler is not None and not scheduler.strip():  # not silently read as "local processes"
+        raise ExecutorError("--scheduler: empty address; give a Dask scheduler address such as "
+                            "tcp://host:8786, or leave the option out for local processes")
+    if scheduler and workers is not None:  # the cluster's own workers run the tasks: --workers would be ignored
+        raise ExecutorError(f"--workers {workers} sets local processes, but --scheduler {scheduler!r} runs the tasks "
+                            "on the cluster's workers: give one of the two")
+
+
 def executor(scheduler: str | None, workers: int | None) -> tuple[Submit, Callable[[Iterable], Iterator], Callable[[], None]]:
     """``(submit(fn, *args) -> future, as_completed(futures), close())``.
 
@@ -33,12 +44,7 @@ def executor(scheduler: str | None, workers: int | None) -> tuple[Submit, Callab
     worker runs each task in this process at submit time: exact tracebacks, no start-up.
     An empty address, or ``workers`` beside a scheduler, is refused rather than ignored.
     """
-    if scheduler is not None and not scheduler.strip():  # not silently read as "local processes"
-        raise ExecutorError("--scheduler: empty address; give a Dask scheduler address such as "
-                            "tcp://host:8786, or leave the option out for local processes")
-    if scheduler and workers is not None:  # the cluster's own workers run the tasks: --workers would be ignored
-        raise ExecutorError(f"--workers {workers} sets local processes, but --scheduler {scheduler!r} runs the tasks "
-                            "on the cluster's workers: give one of the two")
+    check_executor_options(scheduler, workers)
     if scheduler:
         try:
             from distributed import Client, as_completed

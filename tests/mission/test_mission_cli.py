@@ -197,3 +197,19 @@ def test_with_nothing_to_find_the_summary_says_so_instead_of_a_perfect_recall(fi
     res = _run("--world", field_file, "--hotspots", 0, "--out", tmp_path / "z")
     assert res.exit_code == 0, res.output
     assert "0 true, 0 found (recall n/a: none to find)" in res.output
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:9"], "give one of the two"),
+    (["--scheduler", " "], "empty address"),
+])
+def test_executor_options_are_refused_before_the_field_is_read(tmp_path, field_file, monkeypatch, args, words):
+    from vinescout.mission import run
+
+    def read(*a, **k):
+        raise AssertionError("the field was read before the executor options were checked")
+
+    monkeypatch.setattr(run, "prepare_mission", read)
+    res = _run("--world", field_file, *args, "--out", tmp_path / "o")
+    assert res.exit_code == 2, res.output
+    assert words in res.output and "Traceback" not in res.output
