@@ -213,3 +213,13 @@ def test_executor_options_are_refused_before_the_field_is_read(tmp_path, field_f
     res = _run("--world", field_file, *args, "--out", tmp_path / "o")
     assert res.exit_code == 2, res.output
     assert words in res.output and "Traceback" not in res.output
+
+
+def test_a_config_asking_more_aisles_per_pass_than_any_block_has_is_refused_before_flying(tmp_path, field_file):
+    cfg = tmp_path / "wide.toml"
+    cfg.write_text("[coverage]\naisles_per_pass = 50\n")
+    res = _run("--world", field_file, "--config", cfg, "--out", tmp_path / "o")
+    assert res.exit_code == 2, res.output
+    assert "aisles_per_pass 50 is more than the aisles of any block" in res.output and "give 1 to" in res.output
+    assert "Traceback" not in res.output
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())

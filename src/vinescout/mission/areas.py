@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from vinescout.errors import VinescoutError
-from vinescout.planning.coverage import CoverageBudgetWarning, CoveragePlan, CoverageSpec, plan_coverage
+from vinescout.planning.coverage import (CoverageBudgetWarning, CoveragePlan, CoverageSpec, plan_coverage,
+                                         vineyard_aisles)
 from vinescout.world.model import World
 from vinescout.world.vineyard import block_world, find_blocks
 
@@ -69,6 +70,16 @@ def _bands(rows: tuple[int, ...], k: int) -> list[tuple[int, ...]]:
     return [rows[a:b] for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
 
 
+def _check_aisles_per_pass(world: World, blocks: list[World], spec: CoverageSpec) -> None:
+    """Refuse an ``aisles_per_pass`` above the aisle count of every block: it could not be
+    flown as asked anywhere (a plan flies a block's first aisle and its last, whatever k)."""
+    most = max(1 + max(a.index for a in vineyard_aisles(w, turn_margin=spec.turn_margin,
+                                                         boundary_margin=spec.boundary_margin)) for w in blocks)
+    if spec.aisles_per_pass > most:
+        raise AreaError(f"aisles_per_pass {spec.aisles_per_pass} is more than the aisles of any block of "
+                        f"{world.name!r} (the most: {most}): give 1 to {most}")
+
+
 def split_areas(world: World, spec: CoverageSpec = CoverageSpec(), *, max_bands: int = 64) -> list[Area]:
     """One area per block, or bands of a block's rows where one flight does not fit
     ``spec.exploring_budget``. Raises ``AreaError`` for a field without rows."""
@@ -76,9 +87,10 @@ def split_areas(world: World, spec: CoverageSpec = CoverageSpec(), *, max_bands:
         raise AreaError(f"field {world.name!r} has no vine rows: there is nothing to explore along "
                         "(draw rows, or let vinescout fill the field: vineyard_in_field)")
     blocks = find_blocks(world)
+    subs = [block_world(world, rows, name=f"{world.name}-block{b}") for b, rows in enumerate(blocks)]
+    _check_aisles_per_pass(world, subs, spec)
     areas: list[Area] = []
-    for b, rows in enumerate(blocks):
-        sub = block_world(world, rows, name=f"{world.name}-block{b}")
+    for b, (rows, sub) in enumerate(zip(blocks, subs)):
         plan, notes = _plan(sub, spec)
         pieces = [(rows, sub, plan, notes)]
         if plan.flight_time > spec.exploring_budget:
