@@ -146,6 +146,16 @@ def _from_file(world: Optional[Path]) -> Iterator[None]:
         raise CoverageError(f"{world}: {exc}") from exc
 
 
+def _planner_option(option: str, spec: str) -> str:
+    """A planner name, or a name with options (``WM(smooth=true)``), checked before any work."""
+    from vinescout.sim.planners.base import check_planner
+
+    try:
+        return check_planner(spec)
+    except VinescoutError as exc:
+        raise VinescoutError(f"{option}: {exc}") from None
+
+
 def _known(option: str, kind: str, name: str, known: list[str]) -> None:
     """Refuse an unknown registered name before any work (a flight takes seconds)."""
     if name not in known:
@@ -415,10 +425,9 @@ def fly(
     from vinescout.mission.scenario import ScenarioConfig, build_scenario
     from vinescout.provenance import provenance
     from vinescout.sim.backends.base import BACKENDS
-    from vinescout.sim.planners.base import PLANNERS
     from vinescout.sim.types import EpisodeConfig
 
-    _known("--planner", "planner", planner, PLANNERS.names())
+    planner = _planner_option("--planner", planner)
     _known("--backend", "backend", backend, BACKENDS.names())
     with naming_options(_FLY_OPTIONS):
         name, given = _given_world(env, world)
@@ -560,7 +569,6 @@ def mission(
     from vinescout.parallel import check_executor_options
     from vinescout.provenance import run_record
     from vinescout.sim.backends.base import BACKENDS
-    from vinescout.sim.planners.base import PLANNERS
 
     if workers is not None and workers < 1:
         raise VinescoutError(f"--workers must be >= 1, got {workers}")
@@ -583,7 +591,8 @@ def mission(
         if model is not None:
             changes["detection"] = dataclasses.replace(cfg.detection, model=model)
         cfg = dataclasses.replace(cfg, **changes)
-        _known("--planner", "planner", cfg.planner, PLANNERS.names())
+        given_in = "--planner" if planner is not None else (str(config) if config is not None else "planner")
+        cfg = dataclasses.replace(cfg, planner=_planner_option(given_in, cfg.planner))
         _known("--backend", "backend", cfg.backend, BACKENDS.names())
         cfg, field, notes = prepare_mission(cfg, world, origin)
 

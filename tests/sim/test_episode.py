@@ -129,7 +129,7 @@ def test_planner_registry_and_errors():
     assert {"B", "R", "W", "S"} <= set(PLANNERS) or make_planner("W")
     with pytest.raises(ValueError, match="unknown planner 'X'.*W"):
         make_planner("X")
-    with pytest.raises(ValueError, match="bad options"):
+    with pytest.raises(ValueError, match=r"unknown option\(s\) nonsense; it takes: "):
         make_planner("W", nonsense=1)
 
     @register_planner("test-hover")

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vinescout.errors import VinescoutError
 from vinescout.experiments.results_file import ResultsFile, SweepError, read_rows
 from vinescout.experiments.results_file import latest_rows as _latest_rows
 from vinescout.experiments.results_file import number_problems
@@ -89,7 +90,7 @@ class SweepSpec:
     """The layouts' passage rule (``world.barrels.PASSAGE_MARGIN``): part of the config hash."""
 
     def __post_init__(self) -> None:
-        from vinescout.sim.planners.base import planner_names
+        from vinescout.sim.planners.base import check_planner, planner_names
         from vinescout.world.barrels import passage_margin_problem
 
         problems = []
@@ -102,10 +103,20 @@ class SweepSpec:
             problems.append(f"densities must have at most 6 decimals (as the results file keeps them), got "
                             f"{list(self.densities)}")
         known = planner_names() + list(PSEUDO_PLANNERS)
-        bad = [p for p in self.planners if p not in known]
+        words, bad = [], []
+        for p in self.planners:  # a name, or a name with options: WM(smooth=true)
+            if p in PSEUDO_PLANNERS:
+                words.append(p)
+                continue
+            try:
+                words.append(check_planner(p))
+            except VinescoutError as exc:
+                bad.append(str(exc))
         if not self.planners or bad:
-            problems.append(f"planners must be known names ({', '.join(known)}): "
-                            + (f"unknown planner(s) {bad}" if bad else "none given"))
+            problems.append(f"planners must be known names ({', '.join(known)}), with options as "
+                            "NAME(key=value;...): " + ("; ".join(bad) if bad else "none given"))
+        else:  # one spelling per planner, so that a resumed sweep finds its rows
+            object.__setattr__(self, "planners", tuple(words))
         problems += filter(None, [passage_margin_problem(self.passage_margin)])
         if not (isinstance(self.seeds, int) and self.seeds >= 1):
             problems.append(f"seeds must be a count >= 1, got {self.seeds!r}")

@@ -9,7 +9,9 @@ from vinescout.sim.planners.base import (
     Planner,
     PlanResult,
     PlanStatus,
+    check_planner,
     make_planner,
+    parse_planner,
     planner_names,
     register_planner,
 )
@@ -17,7 +19,7 @@ from vinescout.sim.types import DroneState, EndReason, EpisodeConfig, EpisodeRes
 
 __all__ = [
     "BACKENDS", "DroneBackend", "make_backend", "register_backend", "run_episode",
-    "PLANNERS", "MissionInfo", "Observation", "Planner", "PlanResult", "PlanStatus", "make_planner",
-    "planner_names", "register_planner",
+    "PLANNERS", "MissionInfo", "Observation", "Planner", "PlanResult", "PlanStatus", "check_planner", "make_planner",
+    "parse_planner", "planner_names", "register_planner",
     "DroneState", "EndReason", "EpisodeConfig", "EpisodeResult", "Event", "VelocityCommand",
 ]

@@ -8,6 +8,7 @@ and a user's class registered anywhere before the lookup is found the same way.
 from __future__ import annotations
 
 import importlib
+import inspect
 from typing import Callable, TypeVar
 
 from vinescout.errors import VinescoutError
@@ -53,7 +54,32 @@ class Registry(dict):
         self._load()
         if name not in self:
             raise VinescoutError(f"unknown {self.kind} {name!r}; known: {', '.join(self)}")
+        cls = self[name]
+        accepted = _keywords(cls)
+        unknown = sorted(set(options) - accepted) if accepted is not None else []
+        if unknown:
+            raise VinescoutError(f"{self.kind} {name!r}: unknown option(s) {', '.join(unknown)}; it takes: "
+                                 f"{', '.join(sorted(accepted)) or 'none'}")
         try:
-            return self[name](**options)
+            return cls(**options)
         except TypeError as exc:
             raise VinescoutError(f"{self.kind} {name!r}: bad options {sorted(options)} ({exc})") from None
+
+
+def _keywords(cls) -> set[str] | None:
+    """The keyword options ``cls(...)`` takes, following ``**kwargs`` up the base classes'
+    constructors; None when that cannot be told (a factory, a ``**kwargs`` at the root)."""
+    names: set[str] = set()
+    for klass in getattr(cls, "__mro__", ()):
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        try:
+            params = inspect.signature(init).parameters.values()
+        except (TypeError, ValueError):
+            return None
+        names |= {p.name for p in params if p.name != "self"
+                  and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        if not any(p.kind is p.VAR_KEYWORD for p in params):
+            return names
+    return None

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Protocol, runtime_checkable
@@ -123,8 +124,76 @@ def planner_names() -> list[str]:
     return PLANNERS.names()
 
 
+_SPEC = re.compile(r"\s*([A-Za-z_][\w-]*)\s*(?:\((.*)\))?\s*")
+_KEY = re.compile(r"[A-Za-z_]\w*")
+
+
+def parse_planner(spec: str) -> tuple[str, dict]:
+    """``"WM(smooth=true;hold_to_base_s=0.5)"`` -> ``("WM", {"smooth": True, "hold_to_base_s": 0.5})``.
+
+    A planner with constructor options as one word, for the command line and the results
+    file: options are ``key=value`` separated by ``;`` (a comma separates planners in a
+    list), values ``true``, ``false``, ``none`` or a number. A bare name has no options.
+    """
+    if not isinstance(spec, str):
+        raise VinescoutError(f"a planner is a name such as 'WM' or 'WM(smooth=true)', got {spec!r}")
+    m = _SPEC.fullmatch(spec)
+    if m is None:
+        raise VinescoutError(f"planner {spec!r}: expected NAME or NAME(key=value;...), e.g. 'WM(smooth=true)'")
+    name, body = m.group(1), m.group(2)
+    options: dict = {}
+    for item in ([] if body is None or not body.strip() else body.split(";")):
+        key, eq, text = (part.strip() for part in item.partition("="))
+        if not eq or not _KEY.fullmatch(key) or not text:
+            raise VinescoutError(f"planner {spec!r}: option {item.strip()!r} is not key=value")
+        if key in options:
+            raise VinescoutError(f"planner {spec!r}: option {key!r} is given twice")
+        options[key] = _option_value(spec, key, text)
+    return name, options
+
+
+def _option_value(spec: str, key: str, text: str):
+    words = {"true": True, "false": False, "none": None}
+    if text.lower() in words:
+        return words[text.lower()]
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        raise VinescoutError(f"planner {spec!r}: option {key}={text!r}: expected true, false, none or a number"
+                             ) from None
+
+
+def planner_spec(name: str, options: dict) -> str:
+    """The canonical word of a planner and its options (keys sorted): one planner, one
+    spelling, so that a results file keys its rows the same whatever the user typed."""
+    if not options:
+        return name
+    def word(v) -> str:
+        return "none" if v is None else ("true" if v is True else "false" if v is False else repr(v))
+    return f"{name}(" + ";".join(f"{k}={word(options[k])}" for k in sorted(options)) + ")"
+
+
+def check_planner(spec: str) -> str:
+    """The canonical ``planner_spec`` of ``spec`` once a planner has been made from it: an
+    unknown name, option or value is refused here, before any flight, naming the spec."""
+    name, options = parse_planner(spec)
+    make_planner(name, **options)
+    return planner_spec(name, options)
+
+
 def make_planner(name: str, **options) -> Planner:
-    """A fresh planner by registered name (options go to its constructor)."""
+    """A fresh planner by registered name (options go to its constructor); ``name`` may
+    carry options as ``parse_planner`` reads them (``"WM(smooth=true)"``)."""
+    if isinstance(name, str) and "(" in name:
+        base, given = parse_planner(name)
+        both = sorted(set(given) & set(options))
+        if both:
+            raise VinescoutError(f"planner {name!r}: option(s) {both} given in the name and as keywords")
+        return PLANNERS.make(base, **given, **options)
     return PLANNERS.make(name, **options)
 
 
