@@ -92,6 +92,8 @@ def test_the_cli_takes_a_planner_with_options_and_refuses_a_bad_one(tmp_path):
     res = runner.invoke(app, ["reproduce", "waypoints", "--envs", "1", "--densities", "0", "--seeds", "1",
                               "--planners", "W,WM(smoth=true)", "--out", str(tmp_path / "r")])
     assert res.exit_code == 2 and "unknown option(s) smoth" in res.output, res.output
+    with pytest.raises(VinescoutError, match="'oracle' is a reference row, not a planner: it takes no options"):
+        SweepSpec(planners=("W", "oracle(seconds=10)"))
     res = runner.invoke(app, ["fly", "--env", "env1", "--barrels", "0", "--planner", "WM(recoveries=none)",
                               "--no-gif", "--out", str(tmp_path / "f")])
     assert res.exit_code == 2 and "--planner: planner 'WM': recoveries must be a whole number" in res.output, res.output

@@ -108,6 +108,9 @@ class SweepSpec:
             if p in PSEUDO_PLANNERS:
                 words.append(p)
                 continue
+            if p.split("(")[0].strip() in PSEUDO_PLANNERS:
+                bad.append(f"{p!r}: {p.split('(')[0].strip()!r} is a reference row, not a planner: it takes no options")
+                continue
             try:
                 words.append(check_planner(p))
             except VinescoutError as exc:
