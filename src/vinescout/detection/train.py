@@ -380,7 +380,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            if not all(bool(torch.isfinite(p).all()) for p in params):
+            if not bool(torch.stack([torch.isfinite(p).all() for p in params]).all()):  # one device sync
                 raise _diverged(cfg, epoch, k, spe, lr, "the step made weights non-finite", fresh and config_pending)
             sums["loss"] += float(loss.detach())
             for kk, v in losses.items():

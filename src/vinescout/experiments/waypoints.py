@@ -90,7 +90,7 @@ class SweepSpec:
     """The layouts' passage rule (``world.barrels.PASSAGE_MARGIN``): part of the config hash."""
 
     def __post_init__(self) -> None:
-        from vinescout.sim.planners.base import check_planner, planner_names
+        from vinescout.sim.planners.base import check_planner, parse_planner, planner_names
         from vinescout.world.barrels import passage_margin_problem
 
         problems = []
@@ -105,14 +105,12 @@ class SweepSpec:
         known = planner_names() + list(PSEUDO_PLANNERS)
         words, bad = [], []
         for p in self.planners:  # a name, or a name with options: WM(smooth=true)
-            if p in PSEUDO_PLANNERS:
-                words.append(p)
-                continue
-            if p.split("(")[0].strip() in PSEUDO_PLANNERS:
-                bad.append(f"{p!r}: {p.split('(')[0].strip()!r} is a reference row, not a planner: it takes no options")
-                continue
             try:
-                words.append(check_planner(p))
+                name, options = parse_planner(p)
+                if name in PSEUDO_PLANNERS and options:
+                    bad.append(f"{p!r}: {name!r} is a reference row, not a planner: it takes no options")
+                else:
+                    words.append(name if name in PSEUDO_PLANNERS else check_planner(p))
             except VinescoutError as exc:
                 bad.append(str(exc))
         if not self.planners or bad:

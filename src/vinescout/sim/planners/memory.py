@@ -37,7 +37,7 @@ the local one does, and more); ``base_scheme``, the base station's cell costs
 and its distance to measured obstacles, not in the grid's 45 deg steps, each of which
 the tracker slows down for (W's metric, a fixed cost per cell entered, favours
 diagonals). In Env 3 at 10 % it took WM from 73 % to 85 % of the waypoints on seeds 0-4
-but not over 20 layouts (67 % both), where it won on 12 layouts (by 1-27) and lost on 5,
+but not over 20 layouts (67 % both), where it won on 12 layouts (by 2-27) and lost on 5,
 one of them by a collision: a shortcut through a 0.2 m slot between a row and a barrel
 whose flank had not been measured (seed 9; docs/results/table5_env3_10pct_20seeds_smooth.md,
 ``--planners "WM(smooth=true),WMO(smooth=true)"``). Off until a shortcut also keeps off
