@@ -50,7 +50,7 @@ def run_episode(
         raise VinescoutError("run_episode: the coverage plan has no waypoints")
     mission = MissionInfo(world.with_barrels(()), plan.path, wps, plan.waypoint_index, tof,
                           float(plan.spec.altitude), config.reach_radius, config.battery_s,
-                          config.footprint_radius)
+                          config.footprint_radius, config.max_accel)
     x0, y0, z0, yaw0 = (float(v) for v in plan.path[0])
     state = be.reset(world, Pose(x0, y0, z0, yaw0), config, tof, sensor_rng)
     dt = config.dt
@@ -83,6 +83,8 @@ def run_episode(
             events.append(Event(t, "no_plan", s.x, s.y, dict(res.info)))
             tracker = RouteTracker(np.array([[s.x, s.y, s.z, s.yaw]]), config.cruise_speed, config.lookahead,
                                    seen_half_angle=seen)
+        # every answer sets the cap until the next one (None: none)
+        tracker.speed_cap = math.inf if res.speed_limit is None else float(res.speed_limit)
         replan_map = config.record_replan_maps and res.status is PlanStatus.NEW and res.kind != "global"
         if res.local_map is not None and (replan_map or (config.record_maps_every_s is not None
                                                          and t - last_map_t >= config.record_maps_every_s - 1e-9)):

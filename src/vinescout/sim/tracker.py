@@ -4,7 +4,9 @@ The tracker keeps the arc length flown along the current route (monotone, projec
 in a short window ahead so a route that passes near itself does not jump), aims at a
 carrot ``lookahead`` metres further, and commands the cruise speed toward it, slowing
 down for the route's end and while the yaw is far from the direction of travel (the
-ToF looks forward, so the drone turns before it moves sideways: ``heading_speed_factor``).
+ToF looks forward, so the drone turns before it moves sideways: ``heading_speed_factor``),
+and never above the planner's cap (``speed_cap``, from ``PlanResult.speed_limit``; at 0
+the drone brakes where it is and turns to the route's yaw).
 
 It runs at the control rate on a window of a few segments, where numpy's per-call
 overhead would cost more than the arithmetic itself: the closest point of the window and
@@ -105,6 +107,7 @@ class RouteTracker:
         self.cum = np.concatenate([[0.0], np.cumsum(seg)])
         self.length = float(self.cum[-1])
         self.progress = 0.0
+        self.speed_cap = math.inf  # the planner's cap (``PlanResult.speed_limit``)
         self._k = 0  # segment index of ``progress``
         self.cruise = cruise_speed
         self.lookahead = lookahead
@@ -153,10 +156,14 @@ class RouteTracker:
         dx, dy = cx - x, cy - y
         dist = math.hypot(dx, dy)
         # cruise, then a proportional approach to the end of the route, slower into turns
-        speed = min(self.cruise, self.gain * (self.length - self.progress + dist))
+        speed = min(self.cruise, self.speed_cap, self.gain * (self.length - self.progress + dist))
         speed = min(speed, turn_speed(self._point, self.progress, self.cruise))
         yaw = cyaw
-        if dist > 1e-3:
+        if self.speed_cap <= 0.0:
+            # told to stop: brake where it is and take the route's yaw, not the direction
+            # of the few centimetres to the route (which would turn the sensor at random)
+            vx = vy = 0.0
+        elif dist > 1e-3:
             travel = math.atan2(dy, dx)
             # The route's yaw looks a few steps ahead; where it points far from the way
             # the drone must go now, turn to the direction of travel instead, so the

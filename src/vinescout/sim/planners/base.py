@@ -47,7 +47,10 @@ class PlanResult:
     ``route`` (N, 4) world-frame x, y, z, yaw to fly through in order (with NEW);
     ``kind`` labels it for the event log (``global``, ``detour``, ``random``, ...);
     ``info`` carries planner-specific numbers (A* cost, nodes expanded, ...);
-    ``local_map`` the map the decision was made on, if any (for plots).
+    ``local_map`` the map the decision was made on, if any (for plots);
+    ``speed_limit`` a cap (m/s, >= 0) on the drone's speed until the planner's next
+    answer, None for none (a planner that knows where it has not looked can slow down
+    for it: ``vinescout.sim.guard``).
     """
 
     status: PlanStatus
@@ -55,8 +58,14 @@ class PlanResult:
     kind: str = ""
     info: dict = field(default_factory=dict)
     local_map: object | None = None
+    speed_limit: float | None = None
 
     def __post_init__(self) -> None:
+        v = self.speed_limit
+        if v is not None and not (isinstance(v, numbers.Real) and not isinstance(v, bool)
+                                  and not math.isnan(v) and v >= 0):
+            raise VinescoutError(f"PlanResult: speed_limit must be None or a number >= 0 (m/s), "
+                                 f"got {v!r}")
         if self.status is PlanStatus.NEW:
             r = np.asarray(self.route, dtype=float) if self.route is not None else None
             if r is None or r.ndim != 2 or r.shape[1] != 4 or len(r) == 0 or not np.isfinite(r).all():
@@ -80,6 +89,7 @@ class MissionInfo:
     reach_radius: float
     battery_s: float
     footprint_radius: float = DRONE_RADIUS  # the drone's half-width with propellers
+    max_accel: float = 2.0  # m/s^2 the drone accelerates and brakes at
 
 
 @dataclass(frozen=True, eq=False)

@@ -42,6 +42,20 @@ one of them by a collision: a shortcut through a 0.2 m slot between a row and a 
 whose flank had not been measured (seed 9; docs/results/table5_env3_10pct_20seeds_smooth.md,
 ``--planners "WM(smooth=true),WMO(smooth=true)"``). Off until a shortcut also keeps off
 space the ToF has not seen.
+
+``guard`` (off) is that: the drone flies only as fast as it can stop within the
+corridor it has checked (``vinescout.sim.guard``). The cells its footprint, grown by
+5 cm, sweeps along the route over the next metre must have been seen, flown, looked at
+(``WorldMemory.look``) or be on the static map, and the bare footprint must not meet a
+cell measured occupied. Short of an unknown cell it stops and turns to look at it (once
+per cell, ``look`` in the events); short of an occupied one it brakes, and the stuck
+rule and the base station find the way round. With ``smooth`` in Env 3 at 10 % over 20
+layouts it took WM to 78 % on seeds 0-4 and 68.5 % over the 20 (from 73.5 / 66.5 %),
+WMO to 84 / 77 % (from 79 / 73 %), with no collision in the 40 episodes where
+``smooth`` alone had two (docs/results/table5_env3_10pct_20seeds_guard.md,
+``--planners "WM(smooth=true;guard=true),WMO(smooth=true;guard=true)"``). Off by
+default, so that WM's and WMO's published numbers stay those of the rules as the
+paper states them.
 """
 
 from __future__ import annotations
@@ -52,7 +66,7 @@ import math
 import numpy as np
 
 from vinescout.errors import VinescoutError
-from vinescout.geometry import arc_lengths, body_to_world, lookahead_yaw, world_to_body
+from vinescout.geometry import arc_lengths, body_to_world, lookahead_yaw, world_to_body, wrap_angle
 from vinescout.grid import CellClass, GridSpec, polyline_mask, safety_ring
 from vinescout.planning.astar import astar
 from vinescout.planning.costs import CostScheme, cell_costs
@@ -61,6 +75,7 @@ from vinescout.sensing.localmap import LocalMap, build_local_map, local_map_from
 from vinescout.sensing.tof import RayScene, ToFSensor
 from vinescout.sim.planners.base import (MissionInfo, Observation, PlanResult, PlanStatus, check_options,
                                          register_planner)
+from vinescout.sim.guard import corridor_speed
 from vinescout.sim.planners.local_astar import LocalAStarPlanner
 from vinescout.sim.types import WAYPOINTS_AHEAD
 from vinescout.world.raster import rasterize
@@ -72,6 +87,24 @@ static map holds, open unless a barrel stands in it: a route pays 30 % more per 
 through it than through space seen free, not about 2x as with W's costs, which sent the drone on
 ~80 m ways round through aisles flown before (Env 3 at 10 %). Next to an obstacle a
 metre costs 4x, so routes keep off barrels where the aisle allows."""
+
+
+GUARD_MARGIN_M = 0.05
+"""``guard``: the footprint's growth for the corridor and the braking distance's margin."""
+GUARD_HORIZON_M = 1.0
+"""``guard``: how far along the route the corridor is checked (braking from 1 m/s at
+2 m/s^2 takes 0.25 m)."""
+LOOK_BELOW_MPS = 0.5
+"""``guard``: a cap below this (the first unknown cell within ~11 cm, 6 cm beyond the
+margin) stops the drone to turn toward the cell, if it has not looked at it before. At
+0.25 m/s (~7 cm) string-pulled WM still slid along the unseen flank of a barrel beside
+it at 0.45 m/s into contact (Env 3 at 10 %, seeds 4 and 9)."""
+LOOK_YAW_TOL = 0.15
+"""``guard``: a look is done within this many rad of facing the cell (the tracker's own yaw tolerance)."""
+LOOK_TIMEOUT_S = 2.0
+"""``guard``: a look is given up after this long (a half turn at 200 deg/s takes ~1 s)."""
+LOOK_REACH_M = 1.0
+"""``guard``: how far a frame's cones count as looked at (``WorldMemory.look``)."""
 
 
 class WorldMemory:
@@ -94,8 +127,11 @@ class WorldMemory:
         self.seen = np.zeros(self.grid.shape, dtype=bool)
         self.flown = np.zeros(self.grid.shape, dtype=bool)  # cells the drone's centre has been in
         self._last_visit: np.ndarray | None = None
+        # cells a frame's cone covered in front of its return, near the drone (``look``)
+        self.looked = np.zeros(self.grid.shape, dtype=bool)
         self.hit, self.miss, self.clamp = hit, miss, clamp
         self._offsets: dict = {}
+        self._cones: dict = {}
 
     def _flat(self, xy: np.ndarray) -> np.ndarray:
         """Flat indices of the distinct grid cells under the points (off-grid ones dropped)."""
@@ -124,6 +160,26 @@ class WorldMemory:
         seen = self.seen.reshape(-1)
         seen[hit] = True
         seen[miss] = True
+
+    def look(self, lm: LocalMap, ranges: np.ndarray, fov: float, reach: float) -> None:
+        """Mark the cells within ``reach`` that one zone row's cones (``ranges``, left to
+        right over ``fov`` rad, NaN for invalid zones) covered in front of their returns.
+        Wider than ``seen``: it holds the accuracy band in front of a return and the returns
+        the static map explains, which the occupancy update leaves out; what is there is
+        the surface measured, not something unseen."""
+        n = len(ranges)
+        key = (lm.grid.origin, lm.grid.shape, lm.grid.cell, fov, reach, n)
+        if key not in self._cones:
+            c = self._body_points(lm)
+            dist = np.hypot(c[:, 0], c[:, 1])
+            zone = np.floor((fov / 2 - np.arctan2(c[:, 1], c[:, 0])) / (fov / n)).astype(np.int64)
+            inside = np.flatnonzero((c[:, 0] > 0) & (dist <= reach) & (zone >= 0) & (zone < n))
+            self._cones[key] = (inside, zone[inside], dist[inside])
+        idx, zone, dist = self._cones[key]
+        r = np.asarray(ranges, dtype=float)[zone]
+        front = ~np.isnan(r) & (dist <= np.nan_to_num(r, nan=0.0, posinf=np.inf))
+        flat = self._flat(body_to_world(lm.pose, self._body_points(lm)[idx[front]]))
+        self.looked.reshape(-1)[flat] = True
 
     def visit(self, xy: np.ndarray) -> None:
         """Mark the cell under the drone (and the straight line from the last mark)."""
@@ -177,7 +233,7 @@ class MemoryPlanner(LocalAStarPlanner):
     def __init__(self, *, stuck_after_s: float = 6.0, recoveries: int = 2, step_m: float = 0.8,
                  global_replans: int = 6, hit_range: float = 1.5, subgoal_m: float = 3.0,
                  base_scheme: CostScheme | None = None, hold_to_base_s: float | None = None,
-                 smooth: bool = False, **kwargs) -> None:
+                 smooth: bool = False, guard: bool = False, **kwargs) -> None:
         check_options(self.name, positive={"stuck_after_s": stuck_after_s, "step_m": step_m,
                                            "hit_range": hit_range, "subgoal_m": subgoal_m},
                       off_or_non_negative={"hold_to_base_s": hold_to_base_s},
@@ -194,6 +250,7 @@ class MemoryPlanner(LocalAStarPlanner):
         self.global_replans = global_replans
         self.hit_range = hit_range
         self.subgoal_m = subgoal_m
+        self.guard = bool(guard)
         self._arc_spec = dataclasses.replace(self.map_spec, band_scale=0.0)
 
     def reset(self, mission: MissionInfo, rng: np.random.Generator) -> PlanResult:
@@ -217,6 +274,9 @@ class MemoryPlanner(LocalAStarPlanner):
         self.base_along = np.zeros(0)
         self.skip_to = 0  # the first waypoint not given up on (the events say which were)
         self.hold_since: float | None = None
+        self.resume: tuple[np.ndarray, str] | None = None  # the route a look interrupted, and its mode
+        self.looks: set[tuple[int, int]] = set()  # the cells looked at (each once)
+        self.look_t = 0.0  # when the current look began
         return super().reset(mission, rng)
 
     # -- progress and stuck ---------------------------------------------------------------
@@ -273,6 +333,8 @@ class MemoryPlanner(LocalAStarPlanner):
         fc = fresh.classes
         self.memory.update(fresh, arcs.classes == CellClass.OBSTACLE, fc == CellClass.FREE)
         self.memory.visit(obs.pose.xy)
+        if self.guard:
+            self.memory.look(fresh, ToFSensor.row(frame, self.map_spec.row), math.radians(tof.fov_deg), LOOK_REACH_M)
         static = self.memory.sample(fresh, self.static)
         # where the drone has flown is free, whatever a grazing arc or a conservative hit
         # painted there since: a drone wedged in a pocket can always back out along its trail
@@ -420,7 +482,80 @@ class MemoryPlanner(LocalAStarPlanner):
         return PlanResult(res.status, res.route, kind="skip_waypoint", info={"skipped": k, **res.info},
                           local_map=lm)
 
+    # -- the seen-corridor guard (``guard``) --------------------------------------------------
+
+    def _corridor(self, xy: np.ndarray, route: np.ndarray, start: float,
+                  along: np.ndarray | None) -> tuple[float, np.ndarray | None]:
+        mem = self.memory
+        known = mem.seen | mem.flown | mem.looked | self.static
+        along = arc_lengths(route) if along is None else along
+        return corridor_speed(known, mem.grid, xy, route, start, along, radius=self.mission.footprint_radius,
+                              margin=GUARD_MARGIN_M, accel=self.mission.max_accel, horizon=GUARD_HORIZON_M)
+
+    def _guarded(self, obs: Observation, res: PlanResult) -> PlanResult:
+        """``res`` with the corridor's speed cap; a look first where the cap all but stops
+        the drone short of a cell it could see by turning."""
+        if res.status is PlanStatus.NEW:
+            route, start, along = res.route, 0.0, None
+        elif res.status is PlanStatus.KEEP:
+            route, start, along = obs.route, obs.route_progress, obs.route_along
+        else:
+            return res
+        v, cell = self._corridor(obs.pose.xy, route, start, along)
+        while cell is not None and v < LOOK_BELOW_MPS and self.recovery_phase is None:
+            key = tuple(int(c) for c in self.memory.grid.to_cell(cell))
+            if key not in self.looks:
+                self.looks.add(key)
+                along = arc_lengths(route) if along is None else along
+                k = max(int(np.searchsorted(along, start, side="right")) - 1, 0)
+                self.resume = (np.asarray(route)[k:], self.mode)
+                self.mode = "look"
+                self.look_t = obs.t
+                heading = math.atan2(cell[1] - obs.pose.y, cell[0] - obs.pose.x)
+                look = np.array([[obs.pose.x, obs.pose.y, self.mission.altitude, heading]])
+                return PlanResult(PlanStatus.NEW, look, kind="look", local_map=res.local_map, speed_limit=0.0,
+                                  info={"heading": round(heading, 4)})
+            # looked at once and still not known (behind what the frame measured): it
+            # stays unknown, the drone goes on at the pace the rest of the corridor allows
+            self.memory.looked[key] = True
+            v, cell = self._corridor(obs.pose.xy, route, start, along)
+        return dataclasses.replace(res, speed_limit=min(v, self._clearance_speed(obs.pose.xy, route, start, along)))
+
+    def _clearance_speed(self, xy: np.ndarray, route: np.ndarray, start: float, along: np.ndarray | None) -> float:
+        """The cap that stops the bare footprint short of a cell known occupied: a local
+        route may thread a slot narrower than the drone between two obstacle cells (their
+        safety rings are a price, not a wall); the stuck rule and the base station, which
+        plans on obstacles grown by a cell, find the way round instead."""
+        mem = self.memory
+        clear = ~((mem.obstacle_mask() & ~mem.flown) | self.static)
+        along = arc_lengths(route) if along is None else along
+        v, _ = corridor_speed(clear, mem.grid, xy, route, start, along, radius=self.mission.footprint_radius,
+                              margin=0.0, accel=self.mission.max_accel, horizon=GUARD_HORIZON_M)
+        return v
+
+    def _resume_after_look(self, obs: Observation) -> PlanResult:
+        route, mode = self.resume
+        self.resume = None
+        self.mode = mode
+        j = int(np.argmin(((route[:, :2] - obs.pose.xy) ** 2).sum(axis=1)))
+        here = np.array([[obs.pose.x, obs.pose.y, route[j, 2], route[j, 3]]])
+        return PlanResult(PlanStatus.NEW, np.vstack([here, route[j + 1:]]), kind="look_resume")
+
     def update(self, obs: Observation) -> PlanResult:
+        if not self.guard:
+            return self._update(obs)
+        if self.mode == "look":
+            if obs.frame is not None:
+                self.local_map(obs)  # the frames of the turn are what it is for: they fill the memory
+            # done when facing the cell: where the drone stops braking is its own (the
+            # tracker, told to stop, no longer flies to the look's point)
+            heading = float(obs.route[-1, 3])
+            if abs(wrap_angle(obs.pose.yaw - heading)) > LOOK_YAW_TOL and obs.t - self.look_t < LOOK_TIMEOUT_S:
+                return PlanResult(PlanStatus.KEEP, speed_limit=0.0)
+            return self._guarded(obs, self._resume_after_look(obs))
+        return self._guarded(obs, self._update(obs))
+
+    def _update(self, obs: Observation) -> PlanResult:
         episode_next = obs.next_waypoint
         if self.skip_to > episode_next:  # aim past the waypoints given up on
             obs = dataclasses.replace(obs, next_waypoint=self.skip_to)
