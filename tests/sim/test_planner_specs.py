@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 
 from vinescout.cli import app
 from vinescout.errors import VinescoutError
+from vinescout.experiments.results_file import SweepError
 from vinescout.experiments.waypoints import SweepSpec, run_sweep
 from vinescout.sim.planners.base import (KEEP, PLANNERS, PlanResult, PlanStatus, check_planner, make_planner,
                                          parse_planner, planner_spec, register_planner)
@@ -21,6 +22,10 @@ def test_a_spec_parses_to_a_name_and_typed_options_and_is_spelled_one_way():
         "WM", {"smooth": True, "hold_to_base_s": 0.5, "recoveries": 3, "flank": None})
     assert check_planner("WM( smooth = TRUE ; hold_to_base_s=0.5 )") == "WM(hold_to_base_s=0.5;smooth=true)"
     assert check_planner("WM()") == "WM" == planner_spec("WM", {})
+    # a whole number written as a float is the same value, so the same word (and row key)
+    assert check_planner("WM(stuck_after_s=3.0)") == check_planner("WM(stuck_after_s=3)") == "WM(stuck_after_s=3)"
+    with pytest.raises(SweepError, match=r"planners must not repeat, got \['WM\(stuck_after_s=3\)', 'WM\(stuck"):
+        SweepSpec(planners=("WM(stuck_after_s=3)", "WM(stuck_after_s=3.0)"))
     wm = make_planner("WM(smooth=true;stuck_after_s=3)")
     assert (wm.smooth, wm.stuck_after_s) == (True, 3)
     assert make_planner("WM(smooth=true)", recoveries=0).recoveries == 0

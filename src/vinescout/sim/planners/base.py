@@ -183,6 +183,8 @@ def planner_spec(name: str, options: dict) -> str:
     if not options:
         return name
     def word(v) -> str:
+        if isinstance(v, float) and v.is_integer():
+            v = int(v)  # 3.0 and 3 are one value to a planner: one spelling, one row key
         return "none" if v is None else ("true" if v is True else "false" if v is False else repr(v))
     return f"{name}(" + ";".join(f"{k}={word(options[k])}" for k in sorted(options)) + ")"
 
