@@ -222,7 +222,7 @@ def test_a_killed_worker_loses_only_unfinished_episodes(tmp_path, monkeypatch):
     import multiprocessing as mp
     import os
 
-    import vinescout.experiments.waypoints as wp
+    import vinescout.parallel as par
 
     @register_planner("test-dies")
     class Dies:
@@ -239,7 +239,7 @@ def test_a_killed_worker_loses_only_unfinished_episodes(tmp_path, monkeypatch):
         pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
         return pool.submit, cf.as_completed, (lambda: pool.shutdown(cancel_futures=True))
 
-    monkeypatch.setattr(wp, "_executor", forked)
+    monkeypatch.setattr(par, "executor", forked)
     spec = _small(densities=(0.0,), planners=("B", "W", "test-dies"))
     try:
         with pytest.raises(SweepError, match="a worker process died.*run the same command again"):

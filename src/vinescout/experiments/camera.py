@@ -32,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vinescout.experiments.results_file import ResultsFile, SweepError, latest_rows, number_problems, read_rows
+from vinescout.experiments.results_file import (SweepError, check_out_folder, latest_rows, number_problems, read_rows,
+                                              sweep_session)
 from vinescout.mission.run import MissionConfig
 from vinescout.sensing.camera import CANOPY_DISTANCE_M, POPILLIA_LENGTH_M, CameraError, CameraSpec
 
@@ -211,11 +212,8 @@ def run_camera_study(spec: CameraStudySpec, out: Path, *, scheduler: str | None 
     written: a foreign file or an unreachable ``scheduler`` leaves ``out`` as it was."""
     from vinescout import __version__
     from vinescout.mission.run import check_model
-    from vinescout.parallel import ExecutorError, executor
 
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise SweepError(f"--out {out} exists and is not a folder")
+    out = check_out_folder(out)
     check_model(spec.mission.detection.model)
     path = out / "camera.csv"
     chash = spec.config_hash()
@@ -226,22 +224,11 @@ def run_camera_study(spec: CameraStudySpec, out: Path, *, scheduler: str | None 
                          f"{sorted(foreign)} != {chash}); use another --out")
     keys = [(h, f) for h, f, _ in spec.rigs()]
     todo = [s for s in range(spec.seeds) if any((s, h, f) not in latest for h, f in keys)]
-    pool = None
-    if todo:
-        try:
-            pool = executor(scheduler, workers)
-        except ExecutorError as exc:
-            raise SweepError(str(exc)) from None
-    try:
-        results = ResultsFile(path, COLUMNS, row_key, "camera", check_row)
-    except BaseException:
-        if pool is not None:
-            pool[2]()
-        raise
-    try:
+    with sweep_session(path, COLUMNS, row_key, "camera", check_row, work=bool(todo), scheduler=scheduler,
+                       workers=workers) as (results, pool):
         _write_config(out, spec, chash, inputs)
         if pool is not None:
-            submit, as_completed, close = pool
+            submit, as_completed, _ = pool
             bar = None
             try:
                 if progress:
@@ -257,12 +244,9 @@ def run_camera_study(spec: CameraStudySpec, out: Path, *, scheduler: str | None 
             finally:
                 if bar is not None:
                     bar.close()
-                close()
         wanted = {(s, h, f) for s in range(spec.seeds) for h, f in keys}
         rows = [r for k, r in latest_rows(results.rows, row_key).items() if k in wanted]
         return StudyReport(spec.seeds, spec.seeds - len(todo), len(todo), results.dropped, rows)
-    finally:
-        results.close()
 
 
 def _write_config(out: Path, spec: CameraStudySpec, chash: str,

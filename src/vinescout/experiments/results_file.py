@@ -15,7 +15,8 @@ import csv
 import io
 import math
 import os
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 from vinescout.errors import VinescoutError
@@ -120,6 +121,48 @@ class ResultsFile:
 
     def close(self) -> None:
         self._f.close()
+
+
+def check_out_folder(out: Path) -> Path:
+    """``out`` as a Path, refused when it exists and is not a folder."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"--out {out} exists and is not a folder")
+    return out
+
+
+@contextmanager
+def sweep_session(path: Path, columns: Sequence[str], key: Key, kind: str, check: Check | None, *,
+                  work: bool, scheduler: str | None, workers: int | None) -> Iterator[tuple]:
+    """(results file, executor or None) for one run of a sweep; both closed at the end.
+
+    The executor is reached first, and only when there is ``work``: an unreachable
+    scheduler is a ``SweepError`` before the results file is opened (and so created),
+    which leaves ``out`` as it was. The executor is ``vinescout.parallel.executor``'s
+    (submit, as_completed, close); its close is this session's.
+    """
+    from vinescout.parallel import ExecutorError, executor
+
+    pool = None
+    if work:
+        try:
+            pool = executor(scheduler, workers)
+        except ExecutorError as exc:
+            raise SweepError(str(exc)) from None
+    try:
+        results = ResultsFile(path, columns, key, kind, check)
+    except BaseException:
+        if pool is not None:
+            pool[2]()
+        raise
+    try:
+        yield results, pool
+    finally:
+        try:
+            if pool is not None:
+                pool[2]()
+        finally:
+            results.close()
 
 
 def latest_rows(rows: Iterable[dict], key: Key) -> dict[tuple, dict]:

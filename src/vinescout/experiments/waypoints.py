@@ -24,10 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from vinescout.errors import VinescoutError
-from vinescout.experiments.results_file import ResultsFile, SweepError, read_rows
+from vinescout.experiments.results_file import SweepError, check_out_folder, read_rows, sweep_session
 from vinescout.experiments.results_file import latest_rows as _latest_rows
 from vinescout.experiments.results_file import number_problems
-from vinescout.parallel import ExecutorError, executor
 from vinescout.sim.types import EpisodeConfig
 
 PAPER_TABLE5: dict[int, dict[str, tuple[float, ...]]] = {
@@ -322,14 +321,6 @@ def latest_rows(rows: Iterable[dict]) -> dict[tuple, dict]:
 # -- running --------------------------------------------------------------------------------
 
 
-def _executor(scheduler: str | None, workers: int | None):
-    """(submit(fn, *args) -> future, as_completed(futures), close()); see ``vinescout.parallel``."""
-    try:
-        return executor(scheduler, workers)
-    except ExecutorError as exc:
-        raise SweepError(str(exc)) from None
-
-
 @dataclass
 class SweepReport:
     total: int
@@ -347,26 +338,18 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None, worke
     The results file is checked (read only) and the executor reached before anything is
     written: a foreign file or an unreachable ``scheduler`` leaves ``out`` as it was.
     """
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise SweepError(f"--out {out} exists and is not a folder")
+    out = check_out_folder(out)
     path = out / "waypoints.csv"
     chash = spec.config_hash()
     tasks = spec.tasks()
     todo = _todo(read_results(path)[0], tasks, chash, path)
-    pool = _executor(scheduler, workers) if todo else None
-    try:
-        results = ResultsFile(path, COLUMNS, task_key, "waypoints", check_row)
-    except BaseException:
-        if pool is not None:
-            pool[2]()
-        raise
-    try:
+    with sweep_session(path, COLUMNS, task_key, "waypoints", check_row, work=bool(todo), scheduler=scheduler,
+                       workers=workers) as (results, pool):
         latest = latest_rows(results.rows)
         _write_config(out, spec, chash)
         failed = 0
         if pool is not None:
-            submit, as_completed, close = pool
+            submit, as_completed, _ = pool
             bar = None
             try:
                 if progress:
@@ -393,11 +376,8 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None, worke
             finally:
                 if bar is not None:
                     bar.close()
-                close()
         rows = [r for k, r in latest_rows(results.rows).items() if k in {task_key(t) for t in tasks}]
         return SweepReport(len(tasks), len(tasks) - len(todo), len(todo), failed, results.dropped, rows)
-    finally:
-        results.close()
 
 
 def _todo(rows: Sequence[dict], tasks: Sequence[dict], chash: str, path: Path) -> list[dict]:
