@@ -195,3 +195,20 @@ def test_guarded_wm_caps_its_speed_short_of_a_cell_known_occupied_and_of_one_unk
     mem.logodds[cell] = 0.0
     mem.seen[cell] = False
     assert wm._guarded(obs, keep).speed_limit == pytest.approx(math.sqrt(2 * 2.0 * (0.90 - 0.05)), abs=1e-6)
+
+
+def test_a_look_resumes_its_route_where_it_began_not_on_a_later_pass_nearby():
+    """The route spikes 0.8 m out to a waypoint and back past where the look began (nearer
+    the drone than the route's start): the resumed route still flies the spike."""
+    from vinescout.sim.planners.base import Observation
+
+    out = np.linspace(0.0, 0.8, 9)
+    xs = np.r_[out, out[::-1][1:], np.zeros(5)]
+    ys = np.r_[np.zeros(9), np.full(8, 0.02), np.linspace(0.1, 0.5, 5)]  # back 2 cm to the side
+    route = np.column_stack([xs, ys, np.ones(len(xs)), np.zeros(len(xs))])
+    wm = make_planner("WM(guard=true)")
+    wm.resume, wm.mode = (route, "global"), "look"
+    obs = Observation(1.0, Pose(0.0, 0.015, 1.0, 0.0), None, 0, np.zeros(1, bool), route[:1], 0.0, True)
+    res = wm._resume_after_look(obs)
+    assert wm.mode == "global" and res.kind == "look_resume"
+    assert res.route[:, 0].max() == pytest.approx(0.8) and len(res.route) == len(route)

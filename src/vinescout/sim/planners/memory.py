@@ -537,7 +537,10 @@ class MemoryPlanner(LocalAStarPlanner):
         route, mode = self.resume
         self.resume = None
         self.mode = mode
-        j = int(np.argmin(((route[:, :2] - obs.pose.xy) ** 2).sum(axis=1)))
+        # the nearest vertex of the route's first metre (it starts where the look began):
+        # a route that folds back on itself (a spike to a waypoint) is not cut short
+        first = max(int(np.searchsorted(arc_lengths(route), 1.0, side="right")), 1)
+        j = int(np.argmin(((route[:first, :2] - obs.pose.xy) ** 2).sum(axis=1)))
         here = np.array([[obs.pose.x, obs.pose.y, route[j, 2], route[j, 3]]])
         return PlanResult(PlanStatus.NEW, np.vstack([here, route[j + 1:]]), kind="look_resume")
 
