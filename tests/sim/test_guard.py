@@ -144,6 +144,12 @@ def test_memory_looks_at_the_cells_in_front_of_each_zones_return():
     assert not looked(0.3, 0.3)  # outside the field of view
 
 
+def test_guard_is_a_switch():
+    with pytest.raises(VinescoutError, match="guard must be true or false, got 'yes'"):
+        make_planner("WM", guard="yes")
+    assert make_planner("WMO(guard=true)").guard is True and make_planner("WM").guard is False
+
+
 def test_guarded_wm_looks_before_it_moves_and_still_completes_an_open_aisle(aisle_plan):
     """At take-off nothing beside the drone has been seen: it turns to look before moving.
     The guard must not deadlock: the aisle is flown to its end, the looks are few."""

@@ -50,8 +50,8 @@ corridor it has checked (``vinescout.sim.guard``). The cells its footprint, grow
 cell measured occupied. Short of an unknown cell it stops and turns to look at it (once
 per cell, ``look`` in the events); short of an occupied one it brakes, and the stuck
 rule and the base station find the way round. With ``smooth`` in Env 3 at 10 % over 20
-layouts it took WM to 78 % on seeds 0-4 and 68.5 % over the 20 (from 73.5 / 66.5 %),
-WMO to 84 / 77 % (from 79 / 73 %), with no collision in the 40 episodes where
+layouts it took WM to 78 % on seeds 0-4 and 69 % over the 20 (from 73 / 67 %), WMO
+to 84 / 77 % (from 79 / 73 %), with no collision in the 40 episodes where
 ``smooth`` alone had two (docs/results/table5_env3_10pct_20seeds_guard.md,
 ``--planners "WM(smooth=true;guard=true),WMO(smooth=true;guard=true)"``). Off by
 default, so that WM's and WMO's published numbers stay those of the rules as the
@@ -250,7 +250,9 @@ class MemoryPlanner(LocalAStarPlanner):
         self.global_replans = global_replans
         self.hit_range = hit_range
         self.subgoal_m = subgoal_m
-        self.guard = bool(guard)
+        if not isinstance(guard, bool):
+            raise VinescoutError(f"planner {self.name!r}: guard must be true or false, got {guard!r}")
+        self.guard = guard
         self._arc_spec = dataclasses.replace(self.map_spec, band_scale=0.0)
 
     def reset(self, mission: MissionInfo, rng: np.random.Generator) -> PlanResult:
