@@ -48,9 +48,13 @@ def test_the_first_unknown_cell_on_the_corridor_sets_the_braking_cap():
     so the cap is sqrt(2 * 2 * (0.85 - 0.05))."""
     route = [[0.55, 1.05], [3.55, 1.05]]
     assert _cap(np.ones(GRID.shape, bool), (0.55, 1.05), route) == (math.inf, None)
-    v, cell = _cap(_known_but((10, 15)), (0.55, 1.05), route)
+    known = _known_but((10, 15))
+    v, cell = _cap(known, (0.55, 1.05), route)
     assert v == pytest.approx(math.sqrt(2 * ACCEL * (0.85 - MARGIN)), abs=1e-9)
     assert cell == pytest.approx([1.55, 1.05])
+    # the same "known" as a function of the cells asked for
+    v2, cell2 = _cap(lambda r, c: known[r, c], (0.55, 1.05), route)
+    assert v2 == v and tuple(cell2) == tuple(cell)
 
 
 @pytest.mark.parametrize("row, swept", [(11, True), (12, False), (8, False), (9, True)])

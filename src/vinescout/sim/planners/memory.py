@@ -489,7 +489,10 @@ class MemoryPlanner(LocalAStarPlanner):
     def _corridor(self, xy: np.ndarray, route: np.ndarray, start: float,
                   along: np.ndarray | None) -> tuple[float, np.ndarray | None]:
         mem = self.memory
-        known = mem.seen | mem.flown | mem.looked | self.static
+
+        def known(r: np.ndarray, c: np.ndarray) -> np.ndarray:
+            return mem.seen[r, c] | mem.flown[r, c] | mem.looked[r, c] | self.static[r, c]
+
         along = arc_lengths(route) if along is None else along
         return corridor_speed(known, mem.grid, xy, route, start, along, radius=self.mission.footprint_radius,
                               margin=GUARD_MARGIN_M, accel=self.mission.max_accel, horizon=GUARD_HORIZON_M)
@@ -529,7 +532,10 @@ class MemoryPlanner(LocalAStarPlanner):
         safety rings are a price, not a wall); the stuck rule and the base station, which
         plans on obstacles grown by a cell, find the way round instead."""
         mem = self.memory
-        clear = ~((mem.obstacle_mask() & ~mem.flown) | self.static)
+
+        def clear(r: np.ndarray, c: np.ndarray) -> np.ndarray:
+            return ~(((mem.logodds[r, c] > 0) & ~mem.flown[r, c]) | self.static[r, c])
+
         along = arc_lengths(route) if along is None else along
         v, _ = corridor_speed(clear, mem.grid, xy, route, start, along, radius=self.mission.footprint_radius,
                               margin=0.0, accel=self.mission.max_accel, horizon=GUARD_HORIZON_M)
