@@ -102,3 +102,16 @@ def test_the_cli_takes_a_planner_with_options_and_refuses_a_bad_one(tmp_path):
     res = runner.invoke(app, ["fly", "--env", "env1", "--barrels", "0", "--planner", "WM(recoveries=none)",
                               "--no-gif", "--out", str(tmp_path / "f")])
     assert res.exit_code == 2 and "--planner: planner 'WM': recoveries must be a whole number" in res.output, res.output
+
+
+def test_a_flight_records_its_planner_with_the_options_it_flew(aisle_plan):
+    """The plot's title, episode.json and the metrics name the planner as asked, options
+    included and in the one spelling: a guarded flight is not recorded as plain WM."""
+    from tests.sim.conftest import aisle_world
+    from vinescout.sim import EpisodeConfig, run_episode
+
+    r = run_episode(aisle_world(), aisle_plan, "WM( smooth = true )", seed=0, config=EpisodeConfig(battery_s=2.0))
+    assert r.planner == "WM(smooth=true)" == r.metrics()["planner"]
+    assert run_episode(aisle_world(), aisle_plan, make_planner("WM"), seed=0,
+                       config=EpisodeConfig(battery_s=2.0)).planner == "WM"
+

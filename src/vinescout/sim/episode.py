@@ -22,7 +22,8 @@ from vinescout.geometry import Pose
 from vinescout.planning.coverage import CoveragePlan
 from vinescout.sensing.tof import ToFSpec
 from vinescout.sim.backends.base import DroneBackend, make_backend
-from vinescout.sim.planners.base import MissionInfo, Observation, Planner, PlanResult, PlanStatus, make_planner
+from vinescout.sim.planners.base import (MissionInfo, Observation, Planner, PlanResult, PlanStatus, make_planner,
+                                         parse_planner, planner_spec)
 from vinescout.sim.tracker import RouteTracker
 from vinescout.sim.types import WAYPOINTS_AHEAD, EndReason, EpisodeConfig, EpisodeResult, Event
 from vinescout.world.model import World
@@ -43,6 +44,8 @@ def run_episode(
     pose-estimate noise, each from its own stream. ``progress(t)`` is called about once
     per simulated second."""
     pl = make_planner(planner) if isinstance(planner, str) else planner
+    # a planner asked for by its word is recorded by its word: "WM(guard=true)", not "WM"
+    label = planner_spec(*parse_planner(planner)) if isinstance(planner, str) else pl.name
     be = make_backend(backend) if isinstance(backend, str) else backend
     sensor_rng, planner_rng, noise_rng = np.random.default_rng(seed).spawn(3)
     wps = np.asarray(plan.waypoints, dtype=float)
@@ -201,7 +204,7 @@ def run_episode(
     events.append(Event(traj[-1][0], "end", traj[-1][1], traj[-1][2], {"reason": end.value}))
     clock["total"] = time.perf_counter() - t_wall
     return EpisodeResult(
-        planner=pl.name, backend=be.name, seed=seed, trajectory=np.asarray(traj, dtype=float),
+        planner=label, backend=be.name, seed=seed, trajectory=np.asarray(traj, dtype=float),
         events=tuple(events), waypoints=wps, reached_t=reached_t, end_reason=end, replans=counts["replans"],
         no_plans=counts["no_plans"], frames=counts["frames"], config=config, collision_with=hit,
         maps=tuple(maps), timings_s={k: round(v, 4) for k, v in clock.items()},
