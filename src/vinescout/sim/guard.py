@@ -62,9 +62,9 @@ def corridor_speed(known: np.ndarray | Callable[[np.ndarray, np.ndarray], np.nda
     ``known`` (``grid.shape``, bool) marks cells whose content is known, or is a function
     of (rows, cols) index arrays giving the same for those cells (a planner whose "known"
     is several grids combined then reads only the few hundred cells the corridor needs);
-    cells off the grid count as unknown. ``xy`` is the drone's position, ``route`` (N, >=2) the route's
-    vertices with arc lengths ``along`` (N,). The cap is ``inf`` (and the cell None) when
-    the whole corridor within ``horizon`` is known.
+    cells off the grid count as unknown. ``xy`` is the drone's position, ``route`` (N, >=2)
+    the route's vertices with arc lengths ``along`` (N,). The cap is ``inf`` (and the cell
+    None) when the whole corridor within ``horizon`` is known.
     """
     if not callable(known):
         mask = np.asarray(known, dtype=bool)

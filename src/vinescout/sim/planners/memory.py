@@ -487,13 +487,12 @@ class MemoryPlanner(LocalAStarPlanner):
     # -- the seen-corridor guard (``guard``) --------------------------------------------------
 
     def _corridor(self, xy: np.ndarray, route: np.ndarray, start: float,
-                  along: np.ndarray | None) -> tuple[float, np.ndarray | None]:
+                  along: np.ndarray) -> tuple[float, np.ndarray | None]:
         mem = self.memory
 
         def known(r: np.ndarray, c: np.ndarray) -> np.ndarray:
             return mem.seen[r, c] | mem.flown[r, c] | mem.looked[r, c] | self.static[r, c]
 
-        along = arc_lengths(route) if along is None else along
         return corridor_speed(known, mem.grid, xy, route, start, along, radius=self.mission.footprint_radius,
                               margin=GUARD_MARGIN_M, accel=self.mission.max_accel, horizon=GUARD_HORIZON_M)
 
@@ -501,9 +500,10 @@ class MemoryPlanner(LocalAStarPlanner):
         """``res`` with the corridor's speed cap; a look first where the cap all but stops
         the drone short of a cell it could see by turning."""
         if res.status is PlanStatus.NEW:
-            route, start, along = res.route, 0.0, None
+            route, start, along = res.route, 0.0, arc_lengths(res.route)
         elif res.status is PlanStatus.KEEP:
-            route, start, along = obs.route, obs.route_progress, obs.route_along
+            route, start = obs.route, obs.route_progress
+            along = arc_lengths(route) if obs.route_along is None else obs.route_along
         else:
             return res
         v, cell = self._corridor(obs.pose.xy, route, start, along)
@@ -511,7 +511,6 @@ class MemoryPlanner(LocalAStarPlanner):
             key = tuple(int(c) for c in self.memory.grid.to_cell(cell))
             if key not in self.looks:
                 self.looks.add(key)
-                along = arc_lengths(route) if along is None else along
                 k = max(int(np.searchsorted(along, start, side="right")) - 1, 0)
                 self.resume = (np.asarray(route)[k:], self.mode)
                 self.mode = "look"
@@ -526,7 +525,7 @@ class MemoryPlanner(LocalAStarPlanner):
             v, cell = self._corridor(obs.pose.xy, route, start, along)
         return dataclasses.replace(res, speed_limit=min(v, self._clearance_speed(obs.pose.xy, route, start, along)))
 
-    def _clearance_speed(self, xy: np.ndarray, route: np.ndarray, start: float, along: np.ndarray | None) -> float:
+    def _clearance_speed(self, xy: np.ndarray, route: np.ndarray, start: float, along: np.ndarray) -> float:
         """The cap that stops the bare footprint short of a cell known occupied: a local
         route may thread a slot narrower than the drone between two obstacle cells (their
         safety rings are a price, not a wall); the stuck rule and the base station, which
@@ -536,7 +535,6 @@ class MemoryPlanner(LocalAStarPlanner):
         def clear(r: np.ndarray, c: np.ndarray) -> np.ndarray:
             return ~(((mem.logodds[r, c] > 0) & ~mem.flown[r, c]) | self.static[r, c])
 
-        along = arc_lengths(route) if along is None else along
         v, _ = corridor_speed(clear, mem.grid, xy, route, start, along, radius=self.mission.footprint_radius,
                               margin=0.0, accel=self.mission.max_accel, horizon=GUARD_HORIZON_M)
         return v
