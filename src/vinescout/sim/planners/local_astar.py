@@ -8,6 +8,13 @@ rejoins the global path at its closest point between the last and the next waypo
 "No route" holds the drone in place and retries at the next frame. The paper's W and S fly
 A*'s cells as they are; ``smooth=True`` (an option of every local planner) flies them
 string-pulled.
+
+``flow=True`` (every local planner, off) flies a detour and its rejoin as one route: the
+detour's cells, then the global path on from the vertex ahead of the detour's end. The
+tracker slows to a stop at the end of whatever route it flies, and the rejoin route starts
+from standing: in Env 3 at 10 % barrels string-pulled, guarded WM spent ~10 s of its 360 s
+braking into detour ends. The rule "an obstacle on the route being flown -> replan" then
+also watches the path beyond the detour, so the drone replans at most frames near barrels.
 """
 
 from __future__ import annotations
@@ -32,10 +39,12 @@ class LocalAStarPlanner:
     stuck_timeout_s: float | None = 20.0
 
     def __init__(self, scheme: CostScheme = METRIC_W, map_spec: LocalMapSpec = LocalMapSpec(),
-                 window_m: float = 12.0, *, smooth: bool = False) -> None:
-        if not isinstance(smooth, bool):
-            raise VinescoutError(f"planner {self.name!r}: smooth must be true or false, got {smooth!r}")
+                 window_m: float = 12.0, *, smooth: bool = False, flow: bool = False) -> None:
+        for key, value in (("smooth", smooth), ("flow", flow)):
+            if not isinstance(value, bool):
+                raise VinescoutError(f"planner {self.name!r}: {key} must be true or false, got {value!r}")
         self.smooth = smooth  # fly string-pulled detours (planning.smoothing), not the grid's steps
+        self.flow = flow  # a detour goes on into the route it rejoins, not to a stop at its end
         self.scheme = scheme
         self.map_spec = map_spec
         self.window_m = window_m
@@ -71,6 +80,18 @@ class LocalAStarPlanner:
         self.mode = "global"
         return PlanResult(PlanStatus.NEW, np.vstack([here, gp[j:]]), kind="rejoin", info={"path_index": j})
 
+    def _onward(self, obs: Observation, end: np.ndarray) -> np.ndarray:
+        """The route a detour ending at ``end`` rejoins (``flow``): the global path on from
+        its vertex nearest ``end`` between the last and the next waypoint, or from the
+        vertex after it where ``end`` lies past that one, so the route does not fold back."""
+        lo, hi = self._path_span(obs.next_waypoint)
+        gp = self.mission.global_path
+        j = lo + int(np.argmin(((gp[lo:hi + 1, :2] - end) ** 2).sum(axis=1)))
+        if j + 1 < len(gp) and (np.hypot(*(gp[j, :2] - end)) < 1e-6
+                                or float(np.dot(gp[j + 1, :2] - gp[j, :2], end - gp[j, :2])) > 0.0):
+            j += 1
+        return gp[j:]
+
     def _detour(self, obs: Observation, lm: LocalMap) -> PlanResult:
         wp = self.mission.waypoints
         return self._plan_to(obs, lm, wp[min(obs.next_waypoint, len(wp) - 1), :2])
@@ -83,7 +104,8 @@ class LocalAStarPlanner:
             self.mode = "hold"
             return PlanResult(PlanStatus.NO_PLAN, kind="no_route", local_map=lm)
         self.mode = "detour"
-        return PlanResult(PlanStatus.NEW, p.waypoints, kind="detour", local_map=lm,
+        route = np.vstack([p.waypoints, self._onward(obs, p.waypoints[-1, :2])]) if self.flow else p.waypoints
+        return PlanResult(PlanStatus.NEW, route, kind="detour", local_map=lm,
                           info={"metric": p.metric, "cost": round(p.cost, 3), "expanded": p.expanded,
                                 "cells": int(len(p.cells)), **info})
 

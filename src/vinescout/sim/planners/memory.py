@@ -369,6 +369,13 @@ class MemoryPlanner(LocalAStarPlanner):
             lm = dataclasses.replace(lm, classes=classes)
         return super()._detour(obs, lm)
 
+    def _onward(self, obs: Observation, end: np.ndarray) -> np.ndarray:
+        """On a base-station route, that route on from its vertex after ``end``."""
+        if self.base_route is None:
+            return super()._onward(obs, end)
+        j = int(np.argmin(((self.base_route[:, :2] - end) ** 2).sum(axis=1)))
+        return self.base_route[j + 1:]
+
     def _rejoin(self, obs: Observation) -> PlanResult:
         if self.base_route is None:
             return super()._rejoin(obs)
