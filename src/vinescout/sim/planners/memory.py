@@ -56,6 +56,12 @@ to 84 / 77 % (from 79 / 73 %), with no collision in the 40 episodes where
 ``--planners "WM(smooth=true;guard=true),WMO(smooth=true;guard=true)"``). Off by
 default, so that WM's and WMO's published numbers stay those of the rules as the
 paper states them.
+
+``flow`` (off; every local planner, ``sim.planners.local_astar``) flies a detour on into
+the route it rejoins; on a base-station route, into that route (``_onward``). With
+``smooth`` and ``guard`` in Env 3 at 10 % over 20 layouts it took WM to 80 % on seeds
+0-4 and 74 % over the 20, WMO to 93 / 86 %, with no collision in the 40 episodes
+(docs/results/table5_env3_10pct_20seeds_flow.md).
 """
 
 from __future__ import annotations
