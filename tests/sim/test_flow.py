@@ -47,9 +47,9 @@ def test_onward_of_a_base_station_route_is_that_route_on_from_the_vertex_after_t
     np.testing.assert_array_equal(p._onward(_obs(plan, 2.0, 0.8, 3), base[3, :2]), base[4:])
 
 
-def test_flow_is_off_by_default_but_in_wmo_and_takes_only_a_bool():
-    assert [make_planner(n).flow for n in ("W", "S", "WM", "WMO")] == [False, False, False, True]
-    assert make_planner("W(flow=true)").flow is True and make_planner("WMO(flow=false)").flow is False
+def test_flow_is_off_by_default_and_takes_only_a_bool():
+    assert [make_planner(n).flow for n in ("W", "S", "WM", "WMO")] == [False] * 4
+    assert make_planner("WMO(flow=true)").flow is True
     with pytest.raises(VinescoutError, match="flow must be true or false, got 1"):
         make_planner("W", flow=1)
 

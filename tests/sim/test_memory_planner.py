@@ -268,17 +268,14 @@ def test_wmo_hands_over_the_reached_first_then_the_shortest_order_left():
 
 def test_wm_keeps_the_papers_rules_and_wmo_turns_on_the_time_savers():
     """WM's base station plans on its local costs (W) and waits out the stuck rule; WMO asks
-    the base station after 0.5 s without a route, on distance-first costs, and flies
-    string-pulled, guarded and flowing; a keyword wins."""
+    the base station after 0.5 s without a route, on distance-first costs; a keyword wins."""
     from vinescout.planning.costs import METRIC_W
     from vinescout.sim.planners.memory import BASE_STATION_COSTS
 
     wm, wmo = make_planner("WM"), make_planner("WMO")
-    assert (wm.hold_to_base_s, wm.base_scheme, wm.smooth, wm.guard, wm.flow) == (None, METRIC_W, False, False, False)
-    assert (wmo.hold_to_base_s, wmo.base_scheme, wmo.smooth, wmo.guard, wmo.flow) == (
-        0.5, BASE_STATION_COSTS, True, True, True)
+    assert (wm.hold_to_base_s, wm.base_scheme) == (None, METRIC_W)
+    assert (wmo.hold_to_base_s, wmo.base_scheme) == (0.5, BASE_STATION_COSTS)
     assert make_planner("WMO", hold_to_base_s=None).hold_to_base_s is None
-    assert make_planner("WMO(guard=false)").guard is False
     world = aisle_world()
     plan = straight_plan(0.5, 12.5, 1.4, spacing=3.0)
     for p, free, unknown in ((wm, 25.0, 50.0), (wmo, 0.0, 0.3)):
@@ -308,15 +305,12 @@ def test_a_held_drone_asks_the_base_station_before_any_random_recovery():
 def test_wmo_goes_back_for_waypoints_its_route_passed_by():
     """Env 2 at 10 %, seed 3: ways round reach waypoints past some the drone could not get
     to yet, which the order then counts as passed by. At the order's end WMO goes back for
-    them as an order of their own and reaches all 28, where hovering out the battery left 26.
-    (WMO's routes as the rules state them: string-pulled, guarded and flowing, it reaches
-    all 28 in its first order on this layout.)"""
+    them as an order of their own and reaches all 28, where hovering out the battery left 26."""
     from vinescout.mission.scenario import ScenarioConfig, build_scenario
 
     sc = build_scenario(ScenarioConfig("env2", 10.0, 3))
-    plain = "WMO(smooth=false;guard=false;flow=false)"
-    with_sweep = run_episode(sc.world, sc.plan, plain, seed=3)
-    without = run_episode(sc.world, sc.plan, make_planner(plain, sweeps=0), seed=3)
+    with_sweep = run_episode(sc.world, sc.plan, "WMO", seed=3)
+    without = run_episode(sc.world, sc.plan, make_planner("WMO", sweeps=0), seed=3)
     assert (with_sweep.waypoints_reached, without.waypoints_reached) == (28, 26)
     assert not with_sweep.collided
 
@@ -490,9 +484,8 @@ def _bends(route: np.ndarray) -> int:
 def test_wm_smooth_flies_string_pulled_base_station_routes():
     """With ``smooth``, WM's base-station route round a measured barrel has straight legs,
     not the grid's 45 deg staircase, and comes no nearer the barrel than A*'s own cells.
-    The paper's W and S, and WM, fly A*'s cells by default (see WM's docstring); WMO
-    string-pulls (``ORDERING_DEFAULTS``)."""
-    assert [make_planner(n).smooth for n in ("W", "S", "WM", "WMO")] == [False, False, False, True]
+    Every planner flies A*'s cells by default (the paper's W, and WM: see its docstring)."""
+    assert [make_planner(n).smooth for n in ("W", "S", "WM", "WMO")] == [False] * 4
     routes = {}
     for smooth in (True, False):
         wm, world, plan = _wm(world=aisle_world(barrels=((6.5, 1.4),)), smooth=smooth)

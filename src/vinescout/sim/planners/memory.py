@@ -40,8 +40,8 @@ diagonals). In Env 3 at 10 % it took WM from 73 % to 85 % of the waypoints on se
 but not over 20 layouts (67 % both), where it won on 12 layouts (by 2-27) and lost on 5,
 one of them by a collision: a shortcut through a 0.2 m slot between a row and a barrel
 whose flank had not been measured (seed 9; docs/results/table5_env3_10pct_20seeds_smooth.md,
-``--planners "WM(smooth=true),WMO(smooth=true;guard=false;flow=false)"``). Off in WM
-until a shortcut also keeps off space the ToF has not seen.
+``--planners "WM(smooth=true),WMO(smooth=true)"``). Off until a shortcut also keeps off
+space the ToF has not seen.
 
 ``guard`` (off) is that: the drone flies only as fast as it can stop within the
 corridor it has checked (``vinescout.sim.guard``). The cells its footprint, grown by
@@ -53,15 +53,19 @@ rule and the base station find the way round. With ``smooth`` in Env 3 at 10 % o
 layouts it took WM to 78 % on seeds 0-4 and 69 % over the 20 (from 73 / 67 %), WMO
 to 84 / 77 % (from 79 / 73 %), with no collision in the 40 episodes where
 ``smooth`` alone had two (docs/results/table5_env3_10pct_20seeds_guard.md,
-``--planners "WM(smooth=true;guard=true),WMO(smooth=true;guard=true;flow=false)"``). Off in
-WM, so that its published numbers stay those of the rules as the paper states them.
+``--planners "WM(smooth=true;guard=true),WMO(smooth=true;guard=true)"``). Off by
+default, so that WM's and WMO's published numbers stay those of the rules as the
+paper states them.
 
-``flow`` (off in WM; every local planner, ``sim.planners.local_astar``) flies a detour on into
+``flow`` (off; every local planner, ``sim.planners.local_astar``) flies a detour on into
 the route it rejoins; on a base-station route, into that route (``_onward``). With
 ``smooth`` and ``guard`` in Env 3 at 10 % over 20 layouts it took WM to 80 % on seeds
 0-4 and 74 % over the 20, WMO to 93 / 86 %, with no collision in the 40 episodes
-(docs/results/table5_env3_10pct_20seeds_flow.md). WMO flies with all three
-(``memory_order.ORDERING_DEFAULTS``).
+(docs/results/table5_env3_10pct_20seeds_flow.md). Off, because with a 3 cm pose error it
+hits a barrel the plain and the guarded WMO pass (``vinescout fly --env env3 --barrels 10
+--seed 2 --pose-noise 0.03 --planner "WMO(flow=true)"``): not braking at detour ends, the
+drone carries its speed into a route that turns sharply away from a barrel just ahead,
+and the guard checks the route as drawn, not the line the drone's momentum follows.
 """
 
 from __future__ import annotations

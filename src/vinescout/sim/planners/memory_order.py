@@ -16,13 +16,10 @@ be closed, and a reorder through it was what lost time in the trials), plans the
 coverage path through the waypoints in that order, and the drone flies the first leg as
 WM flies a base-station route; otherwise it replans as WM does.
 
-It also turns on WM's options that buy time (``ORDERING_DEFAULTS``): the base station
-is asked after 0.5 s without a local route and plans on distance-first costs; routes are
-string-pulled (``smooth``; the legs of a reordered path each on its own), flown within
-the corridor seen (``guard``), and a detour flies on into the route it rejoins (``flow``).
-The last three took WMO in Env 3 at 10 % from 79 to 93 % on seeds 0-4 and from 73 to 86 %
-over 20 layouts, with no collision (docs/results/table5_env3_10pct_20seeds_flow.md);
-``WMO(smooth=false;guard=false;flow=false)`` flies without them. And when
+It also turns on WM's two time-saving options (``ORDERING_DEFAULTS``): the base station
+is asked after 0.5 s without a local route, and plans on distance-first costs.
+``smooth`` string-pulls its routes as WM's (the legs of a reordered path each on its own;
+off, as in WM). And when
 its order is done with waypoints passed by (a leg reached one past them), it goes back
 for those as an order of their own (``sweeps`` times at most) instead of hovering out the
 battery. On Env 3 at 10 %, seeds 0-9, the two options took WMO from 73 % to 78 %. Over
@@ -49,8 +46,7 @@ from vinescout.sim.planners.base import (KEEP, MissionInfo, Observation, PlanRes
 from vinescout.sim.planners.memory import BASE_STATION_COSTS, MemoryPlanner
 from vinescout.sim.types import WAYPOINTS_AHEAD
 
-ORDERING_DEFAULTS = {"hold_to_base_s": 0.5, "base_scheme": BASE_STATION_COSTS, "smooth": True, "guard": True,
-                     "flow": True}
+ORDERING_DEFAULTS = {"hold_to_base_s": 0.5, "base_scheme": BASE_STATION_COSTS}
 """WM's options WMO sets (see ``sim.planners.memory``); a keyword given to WMO wins."""
 UNREACHABLE_M = 1e6
 """Stand-in length (m) for a pair no known path joins, so that the tour is still solved.
