@@ -222,3 +222,53 @@ def test_a_look_resumes_its_route_where_it_began_not_on_a_later_pass_nearby():
     res = wm._resume_after_look(obs)
     assert wm.mode == "global" and res.kind == "look_resume"
     assert res.route[:, 0].max() == pytest.approx(0.8) and len(res.route) == len(route)
+
+
+def test_guarded_wm_brakes_straight_where_its_line_of_motion_meets_what_it_must_not():
+    """The drone moves east at 1 m/s (two answers 1/15 s apart) and its new route turns
+    south, whose corridor is clear; while it turns it carries on east. A cell 0.2-0.3 m
+    east measured occupied: the bare footprint meets it 0.15 m along the line of motion,
+    so braking from 1 m/s (0.25 m) would not stop short of it and the drone is told to stop
+    (cap 0: it brakes straight). At 0.3-0.4 m (0.25 m along: a cap of 1.0 m/s) it would from
+    0.95 m/s, and no cap is set.
+    An unknown cell counts with the grown footprint and the margin. A route that leads the
+    way the drone moves has its own corridor on that line, and a first answer (no velocity
+    yet) or a hover has no line of motion."""
+    from vinescout.sim.planners.base import MissionInfo, Observation
+    from vinescout.sensing.tof import ToFSpec
+
+    plan = straight_plan(0.5, 12.5, 1.4)
+    mission = MissionInfo(aisle_world(), plan.path, plan.waypoints, plan.waypoint_index, ToFSpec(), 1.0, 0.3, 360.0)
+    wm = make_planner("WM(guard=true)")
+    wm.reset(mission, np.random.default_rng(0))
+    mem = wm.memory
+    mem.seen[:] = True
+    x0, y0 = 3.0, 1.4
+    south = np.array([[x0, y0, 1.0, -math.pi / 2], [x0, y0 - 0.5, 1.0, -math.pi / 2]])  # clear of the row
+    east = np.array([[x0, y0, 1.0, 0.0], [x0 + 1.0, y0, 1.0, 0.0]])
+
+    def cap(route, speed=1.0, first=False):
+        wm._last_fix = None if first else (0.0, np.array([x0 - speed / 15.0, y0]))
+        along = np.array([0.0, float(np.hypot(*(route[1, :2] - route[0, :2])))])
+        obs = Observation(1.0 / 15.0, Pose(x0, y0, 1.0, 0.0), None, 0, np.zeros(len(plan.waypoints), bool),
+                          route, 0.0, False, along)
+        return wm._guarded(obs, PlanResult(PlanStatus.KEEP)).speed_limit
+
+    def cell(dx):
+        return tuple(mem.grid.to_cell((x0 + dx + 0.05, y0)))  # spans x0 + dx .. x0 + dx + 0.1
+
+    assert cap(south) == math.inf
+    mem.logodds[cell(0.2)] = 1.0
+    assert cap(south) == 0.0
+    assert cap(south, first=True) == math.inf and cap(south, speed=0.01) == math.inf
+    assert cap(east) == pytest.approx(math.sqrt(2 * 2.0 * 0.15), abs=1e-6)  # the route's own check
+    assert cap(south, speed=0.7) == math.inf  # braking from 0.7 m/s takes 0.12 m
+    mem.logodds[cell(0.2)] = 0.0
+    mem.logodds[cell(0.3)] = 1.0
+    assert cap(south, speed=0.95) == math.inf and cap(south, speed=1.05) == 0.0  # the line's cap is 1.0 m/s
+    mem.logodds[cell(0.3)] = 0.0
+    mem.seen[cell(0.3)] = False  # unknown: grown footprint 0.115 m meets it 0.2 m along, cap sqrt(4 * 0.15)
+    assert cap(south) == 0.0
+    mem.seen[cell(0.3)] = True
+    mem.seen[cell(0.4)] = False  # 0.3 m along: cap sqrt(4 * 0.25) = 1.0
+    assert cap(south, speed=0.95) == math.inf and cap(south, speed=1.05) == 0.0
