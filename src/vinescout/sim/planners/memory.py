@@ -115,13 +115,6 @@ LOOK_TIMEOUT_S = 2.0
 """``guard``: a look is given up after this long (a half turn at 200 deg/s takes ~1 s)."""
 LOOK_REACH_M = 1.0
 """``guard``: how far a frame's cones count as looked at (``WorldMemory.look``)."""
-DRIFT_MIN_MPS = 0.05
-"""``guard``: below this speed the drone's own line of motion is not checked (a hover's jitter)."""
-DRIFT_TURN_RAD = math.radians(30.0)
-"""``guard``: the line of motion is checked where the route leads this far off it (where
-they agree, the route's corridor is that line)."""
-DRIFT_AIM_M = 0.3
-"""``guard``: how far along the route its lead is taken."""
 
 
 class WorldMemory:
@@ -296,7 +289,6 @@ class MemoryPlanner(LocalAStarPlanner):
         self.resume: tuple[np.ndarray, str] | None = None  # the route a look interrupted, and its mode
         self.looks: set[tuple[int, int]] = set()  # the cells looked at (each once)
         self.look_t = 0.0  # when the current look began
-        self._last_fix: tuple[float, np.ndarray] | None = None  # (t, xy) of the last guarded answer
         return super().reset(mission, rng)
 
     # -- progress and stuck ---------------------------------------------------------------
@@ -548,40 +540,7 @@ class MemoryPlanner(LocalAStarPlanner):
             # stays unknown, the drone goes on at the pace the rest of the corridor allows
             self.memory.looked[key] = True
             v, cell = self._corridor(obs.pose.xy, route, start, along)
-        v = min(v, self._clearance_speed(obs.pose.xy, route, start, along))
-        if self._drift_unsafe(obs, route, start, along):
-            v = 0.0  # brake straight: a command to the side would take from the braking
-        return dataclasses.replace(res, speed_limit=v)
-
-    def _drift_unsafe(self, obs: Observation, route: np.ndarray, start: float, along: np.ndarray) -> bool:
-        """Whether the drone, braking now along its line of motion, would meet a cell it has
-        not seen or one measured occupied, where the route leads away from that line.
-
-        The corridor checks hold for the route as drawn. A route that turns sharply at
-        speed is not flown as drawn: while the drone turns, it carries on along its
-        velocity (estimated from the poses of the last two guarded answers). With ``flow``
-        in Env 3 at 10 %, seed 2, a 3 cm pose error: every frame's detour turned away from a
-        barrel just ahead, so no route's corridor met it, and the drone flew on into it.
-        Where the line's cap is below the speed the drone is told to stop, and brakes
-        straight at its full deceleration."""
-        last, self._last_fix = self._last_fix, (obs.t, obs.pose.xy.copy())
-        if last is None or obs.t <= last[0]:
-            return False
-        vel = (obs.pose.xy - last[1]) / (obs.t - last[0])
-        speed = float(np.hypot(*vel))
-        if speed < DRIFT_MIN_MPS:
-            return False
-        k = min(int(np.searchsorted(along, start + DRIFT_AIM_M, side="right")), len(route) - 1)
-        aim = np.asarray(route)[k, :2] - obs.pose.xy
-        if float(np.dot(aim, vel)) >= math.cos(DRIFT_TURN_RAD) * speed * float(np.hypot(*aim)):
-            return False
-        ahead = obs.pose.xy + vel / speed * GUARD_HORIZON_M
-        line = np.array([[obs.pose.x, obs.pose.y, obs.pose.z, obs.pose.yaw],
-                         [ahead[0], ahead[1], obs.pose.z, obs.pose.yaw]])
-        line_along = np.array([0.0, GUARD_HORIZON_M])
-        cap = min(self._corridor(obs.pose.xy, line, 0.0, line_along)[0],
-                  self._clearance_speed(obs.pose.xy, line, 0.0, line_along))
-        return cap < speed
+        return dataclasses.replace(res, speed_limit=min(v, self._clearance_speed(obs.pose.xy, route, start, along)))
 
     def _clearance_speed(self, xy: np.ndarray, route: np.ndarray, start: float, along: np.ndarray) -> float:
         """The cap that stops the bare footprint short of a cell known occupied: a local
