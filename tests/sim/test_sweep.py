@@ -4,6 +4,7 @@ and the same rows from a Dask cluster as from local execution."""
 from __future__ import annotations
 
 import csv
+import json
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -356,3 +357,28 @@ def test_the_layout_rule_reaches_the_episodes(tmp_path):
     body = run_sweep(SweepSpec(**spec, passage_margin=0.0), tmp_path / "body", workers=1, progress=False).rows
     wide = run_sweep(SweepSpec(**spec), tmp_path / "wide", workers=1, progress=False).rows
     assert float(body[0]["known_route_m"]) != float(wide[0]["known_route_m"])
+
+
+def test_cli_reproduce_waypoints_flies_on_a_noisy_pose_when_asked(tmp_path):
+    """``--pose-noise`` reaches every episode (recorded in waypoints.json and said in the
+    table), changes the flight (another config hash: a results file of noise-free episodes
+    is refused, not mixed), and is refused by its option's name when negative."""
+    runner = CliRunner()
+    base = ["reproduce", "waypoints", "--envs", "1", "--densities", "10", "--planners", "W", "--seeds", "1",
+            "--workers", "1", "--no-progress"]
+    r = runner.invoke(app, [*base, "--pose-noise", "0.05", "--out", str(tmp_path / "noisy")])
+    assert r.exit_code == 0, r.output
+    meta = json.loads((tmp_path / "noisy" / "waypoints.json").read_text())
+    assert meta["spec"]["episode"]["pose_noise_xy"] == 0.05
+    assert "pose estimate with 0.05 m of x/y noise" in (tmp_path / "noisy" / "waypoints.md").read_text()
+    r = runner.invoke(app, [*base, "--out", str(tmp_path / "plain")])
+    assert r.exit_code == 0 and "pose estimate" not in (tmp_path / "plain" / "waypoints.md").read_text()
+    noisy_row = (tmp_path / "noisy" / "waypoints.csv").read_text().splitlines()[1]
+    plain_row = (tmp_path / "plain" / "waypoints.csv").read_text().splitlines()[1]
+    for column in ("config_hash", "distance_m"):  # another configuration, and another flight
+        assert noisy_row.split(",")[COLUMNS.index(column)] != plain_row.split(",")[COLUMNS.index(column)], column
+    r = runner.invoke(app, [*base, "--pose-noise", "0.05", "--out", str(tmp_path / "plain")])
+    assert r.exit_code == 2 and "another episode configuration" in r.output
+    r = runner.invoke(app, [*base, "--pose-noise", "-0.1", "--out", str(tmp_path / "bad")])
+    assert r.exit_code == 2 and "--pose-noise: pose_noise_xy must be a finite number >= 0" in r.output
+    assert not (tmp_path / "bad").exists()

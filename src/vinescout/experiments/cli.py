@@ -39,6 +39,9 @@ def waypoints(
     passage_margin: float = typer.Option(0.10, "--passage-margin", callback=finite_option,
                                          help="Room each side of the drone in the passage every layout keeps, in m "
                                               "(0: a gap the body fits)."),
+    pose_noise: float = typer.Option(0.0, "--pose-noise", callback=finite_option,
+                                     help="Std of the pose estimate's x/y error the planners fly on (m); each "
+                                          "episode draws it from its seed."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: local processes)."),
     workers: Optional[int] = typer.Option(None, "--workers",
                                           help="Local worker processes (default: CPU count; not with --scheduler)."),
@@ -62,7 +65,8 @@ def waypoints(
                          densities=parse_list(densities, float, "--densities"),
                          planners=parse_list(planners, str, "--planners", "planner names"), seeds=seeds,
                          backend=backend,
-                         episode=EpisodeConfig(battery_s=battery_s, exploring_s=min(300.0, battery_s)),
+                         episode=EpisodeConfig(battery_s=battery_s, exploring_s=min(300.0, battery_s),
+                                               pose_noise_xy=pose_noise),
                          passage_margin=passage_margin)
     except ValueError as exc:  # name the options the user typed, not the fields
         raise VinescoutError(_sweep_options(str(exc))) from exc
@@ -90,9 +94,9 @@ def _sweep_options(message: str) -> str:
     """``SweepSpec`` joins its problems with "; " and names fields: prefix each by its option."""
     options = (("envs", "--envs"), ("densities", "--densities"), ("planners", "--planners"), ("seeds", "--seeds"),
                ("backend", "--backend"), ("battery_s", "--battery-s"), ("exploring_s", "--battery-s"),
-               ("passage_margin", "--passage-margin"))
+               ("passage_margin", "--passage-margin"), ("pose_noise_xy", "--pose-noise"))
     parts = []
-    for part in message.split("; "):
+    for part in message.removeprefix("EpisodeConfig: ").split("; "):
         opt = next((o for field, o in options if part.startswith(field)), None)
         parts.append(f"{opt}: {part}" if opt else part)
     return "; ".join(parts)

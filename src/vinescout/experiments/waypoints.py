@@ -447,6 +447,8 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
              "parentheses (one layout per cell there). Reached = within "
              f"{spec.episode.reach_radius:g} m; end = last waypoint, collision, stuck, or "
              f"{spec.episode.battery_s:g} s of battery."
+             + (f" The planners fly on a pose estimate with {spec.episode.pose_noise_xy:g} m of x/y noise "
+                "(standard deviation, drawn from each episode's seed)." if spec.episode.pose_noise_xy else "")
              + (f" `{KNOWN}` is not a planner but the reference: the coverage plan made with the barrels on "
                 "the map, flown blind (no stuck rule), i.e. what a drone that knew every barrel reaches in the "
                 "same battery." if KNOWN in spec.planners else "")
