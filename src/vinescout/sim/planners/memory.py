@@ -53,9 +53,12 @@ rule and the base station find the way round. With ``smooth`` in Env 3 at 10 % o
 layouts it took WM to 78 % on seeds 0-4 and 69 % over the 20 (from 73 / 67 %), WMO
 to 84 / 77 % (from 79 / 73 %), with no collision in the 40 episodes where
 ``smooth`` alone had two (docs/results/table5_env3_10pct_20seeds_guard.md,
-``--planners "WM(smooth=true;guard=true),WMO(smooth=true;guard=true)"``). Off by
-default, so that WM's and WMO's published numbers stay those of the rules as the
-paper states them.
+``--planners "WM(smooth=true;guard=true),WMO(smooth=true;guard=true)"``). That is on
+an exact pose: with 3 cm of pose noise, over 10 layouts, WM hit a barrel once and WMO
+twice, where WM and WMO without the options hit none
+(docs/results/table5_env3_10pct_noise3cm.md; the corridor and the memory sit where the
+estimate puts them). Off by default, so that WM's and WMO's published numbers stay
+those of the rules as the paper states them.
 
 ``flow`` (off; every local planner, ``sim.planners.local_astar``) flies a detour on into
 the route it rejoins; on a base-station route, into that route (``_onward``). With
