@@ -210,10 +210,12 @@ def make_planner(name: str, **options) -> Planner:
 
 
 def check_options(planner: str, *, positive: dict | None = None, non_negative: dict | None = None,
-                  off_or_non_negative: dict | None = None, counts: dict | None = None) -> None:
-    """Refuse a planner's numeric options outside their range, all problems in one error:
+                  off_or_non_negative: dict | None = None, counts: dict | None = None,
+                  switches: dict | None = None) -> None:
+    """Refuse a planner's options outside their range, all problems in one error:
     ``positive`` finite numbers > 0, ``non_negative`` finite numbers >= 0,
-    ``off_or_non_negative`` the same or None (the option off), ``counts`` whole numbers >= 0."""
+    ``off_or_non_negative`` the same or None (the option off), ``counts`` whole numbers >= 0,
+    ``switches`` True or False (not 1, not "yes")."""
     def real(v) -> bool:
         return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -225,5 +227,7 @@ def check_options(planner: str, *, positive: dict | None = None, non_negative: d
                  for k, v in (off_or_non_negative or {}).items() if v is not None and not (real(v) and v >= 0)]
     problems += [f"{k} must be a whole number >= 0, got {v!r}" for k, v in (counts or {}).items()
                  if not (isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 0)]
+    problems += [f"{k} must be true or false, got {v!r}" for k, v in (switches or {}).items()
+                 if not isinstance(v, bool)]
     if problems:
         raise VinescoutError(f"planner {planner!r}: " + "; ".join(problems))

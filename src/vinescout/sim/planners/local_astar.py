@@ -23,12 +23,12 @@ import dataclasses
 
 import numpy as np
 
-from vinescout.errors import VinescoutError
 from vinescout.geometry import polyline_window
 from vinescout.planning.costs import METRIC_W, CostScheme
 from vinescout.planning.local import path_blocked, replan
 from vinescout.sensing.localmap import LocalMap, LocalMapSpec, local_map_from_frame
-from vinescout.sim.planners.base import KEEP, MissionInfo, Observation, PlanResult, PlanStatus, register_planner
+from vinescout.sim.planners.base import (KEEP, MissionInfo, Observation, PlanResult, PlanStatus, check_options,
+                                         register_planner)
 
 
 class LocalAStarPlanner:
@@ -40,9 +40,7 @@ class LocalAStarPlanner:
 
     def __init__(self, scheme: CostScheme = METRIC_W, map_spec: LocalMapSpec = LocalMapSpec(),
                  window_m: float = 12.0, *, smooth: bool = False, flow: bool = False) -> None:
-        for key, value in (("smooth", smooth), ("flow", flow)):
-            if not isinstance(value, bool):
-                raise VinescoutError(f"planner {self.name!r}: {key} must be true or false, got {value!r}")
+        check_options(self.name, switches={"smooth": smooth, "flow": flow})
         self.smooth = smooth  # fly string-pulled detours (planning.smoothing), not the grid's steps
         self.flow = flow  # a detour goes on into the route it rejoins, not to a stop at its end
         self.scheme = scheme
@@ -70,12 +68,15 @@ class LocalAStarPlanner:
         return local_map_from_frame(frame, self.mission.global_path[lo:hi + 1], spec=self.map_spec,
                                     tof=self.mission.tof)
 
+    def _nearest_on_span(self, obs: Observation, xy: np.ndarray) -> int:
+        """Index of the global path's vertex nearest ``xy`` between the last and the next waypoint."""
+        lo, hi = self._path_span(obs.next_waypoint)
+        return lo + int(np.argmin(((self.mission.global_path[lo:hi + 1, :2] - xy) ** 2).sum(axis=1)))
+
     def _rejoin(self, obs: Observation) -> PlanResult:
         """Back onto the global path at its closest point between last and next waypoint."""
-        lo, hi = self._path_span(obs.next_waypoint)
         gp = self.mission.global_path
-        seg = gp[lo:hi + 1, :2]
-        j = lo + int(np.argmin(((seg - obs.pose.xy) ** 2).sum(axis=1)))
+        j = self._nearest_on_span(obs, obs.pose.xy)
         here = np.array([[obs.pose.x, obs.pose.y, gp[j, 2], gp[j, 3]]])
         self.mode = "global"
         return PlanResult(PlanStatus.NEW, np.vstack([here, gp[j:]]), kind="rejoin", info={"path_index": j})
@@ -84,9 +85,8 @@ class LocalAStarPlanner:
         """The route a detour ending at ``end`` rejoins (``flow``): the global path on from
         its vertex nearest ``end`` between the last and the next waypoint, or from the
         vertex after it where ``end`` lies past that one, so the route does not fold back."""
-        lo, hi = self._path_span(obs.next_waypoint)
         gp = self.mission.global_path
-        j = lo + int(np.argmin(((gp[lo:hi + 1, :2] - end) ** 2).sum(axis=1)))
+        j = self._nearest_on_span(obs, end)
         if j + 1 < len(gp) and (np.hypot(*(gp[j, :2] - end)) < 1e-6
                                 or float(np.dot(gp[j + 1, :2] - gp[j, :2], end - gp[j, :2])) > 0.0):
             j += 1

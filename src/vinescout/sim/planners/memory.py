@@ -250,7 +250,7 @@ class MemoryPlanner(LocalAStarPlanner):
         check_options(self.name, positive={"stuck_after_s": stuck_after_s, "step_m": step_m,
                                            "hit_range": hit_range, "subgoal_m": subgoal_m},
                       off_or_non_negative={"hold_to_base_s": hold_to_base_s},
-                      counts={"recoveries": recoveries, "global_replans": global_replans})
+                      counts={"recoveries": recoveries, "global_replans": global_replans}, switches={"guard": guard})
         if base_scheme is not None and not isinstance(base_scheme, CostScheme):
             raise VinescoutError(f"planner {self.name!r}: base_scheme must be a CostScheme or None, "
                                  f"got {type(base_scheme).__name__}")
@@ -263,8 +263,6 @@ class MemoryPlanner(LocalAStarPlanner):
         self.global_replans = global_replans
         self.hit_range = hit_range
         self.subgoal_m = subgoal_m
-        if not isinstance(guard, bool):
-            raise VinescoutError(f"planner {self.name!r}: guard must be true or false, got {guard!r}")
         self.guard = guard
         self._arc_spec = dataclasses.replace(self.map_spec, band_scale=0.0)
 
@@ -386,8 +384,7 @@ class MemoryPlanner(LocalAStarPlanner):
         """On a base-station route, that route on from its vertex after ``end``."""
         if self.base_route is None:
             return super()._onward(obs, end)
-        j = int(np.argmin(((self.base_route[:, :2] - end) ** 2).sum(axis=1)))
-        return self.base_route[j + 1:]
+        return self.base_route[self._nearest_on_base(end) + 1:]
 
     def _rejoin(self, obs: Observation) -> PlanResult:
         if self.base_route is None:
