@@ -370,7 +370,8 @@ def test_cli_reproduce_waypoints_flies_on_a_noisy_pose_when_asked(tmp_path):
     assert r.exit_code == 0, r.output
     meta = json.loads((tmp_path / "noisy" / "waypoints.json").read_text())
     assert meta["spec"]["episode"]["pose_noise_xy"] == 0.05
-    assert "pose estimate with 0.05 m of x/y noise" in (tmp_path / "noisy" / "waypoints.md").read_text()
+    assert "pose estimate with 0.05 m of x/y noise (standard deviation, drawn from each episode's seed, independent " \
+        "at every estimate)" in (tmp_path / "noisy" / "waypoints.md").read_text()
     r = runner.invoke(app, [*base, "--out", str(tmp_path / "plain")])
     assert r.exit_code == 0 and "pose estimate" not in (tmp_path / "plain" / "waypoints.md").read_text()
     noisy_row = (tmp_path / "noisy" / "waypoints.csv").read_text().splitlines()[1]
@@ -381,4 +382,29 @@ def test_cli_reproduce_waypoints_flies_on_a_noisy_pose_when_asked(tmp_path):
     assert r.exit_code == 2 and "another episode configuration" in r.output
     r = runner.invoke(app, [*base, "--pose-noise", "-0.1", "--out", str(tmp_path / "bad")])
     assert r.exit_code == 2 and "--pose-noise: pose_noise_xy must be a finite number >= 0" in r.output
+    assert not (tmp_path / "bad").exists()
+
+
+def test_a_rule_added_later_leaves_older_results_files_resumable():
+    """The hashes of the default and of a noisy sweep are those results files were written
+    with before ``pose_noise_tau_s`` existed; a correlation time is another configuration."""
+    from vinescout.sim.types import EpisodeConfig
+
+    assert SweepSpec().config_hash() == "45684f0b069c"
+    assert SweepSpec(episode=EpisodeConfig(pose_noise_xy=0.03)).config_hash() == "aacd76af6ba5"
+    assert SweepSpec(episode=EpisodeConfig(pose_noise_xy=0.03, pose_noise_tau_s=1.0)).config_hash() != "aacd76af6ba5"
+
+
+def test_cli_reproduce_waypoints_flies_on_a_drifting_pose_when_asked(tmp_path):
+    runner = CliRunner()
+    base = ["reproduce", "waypoints", "--envs", "1", "--densities", "10", "--planners", "W", "--seeds", "1",
+            "--workers", "1", "--no-progress", "--pose-noise", "0.05"]
+    r = runner.invoke(app, [*base, "--pose-noise-tau", "1.5", "--out", str(tmp_path / "drift")])
+    assert r.exit_code == 0, r.output
+    meta = json.loads((tmp_path / "drift" / "waypoints.json").read_text())
+    assert meta["spec"]["episode"]["pose_noise_tau_s"] == 1.5
+    assert "0.05 m of x/y noise (standard deviation, drawn from each episode's seed, correlated over 1.5 s)" in (
+        tmp_path / "drift" / "waypoints.md").read_text()
+    r = runner.invoke(app, [*base, "--pose-noise-tau", "-1", "--out", str(tmp_path / "bad")])
+    assert r.exit_code == 2 and "--pose-noise-tau: pose_noise_tau_s must be a finite number >= 0" in r.output
     assert not (tmp_path / "bad").exists()

@@ -67,6 +67,8 @@ COLUMNS: tuple[str, ...] = (
 
 MAX_EPISODES = 100_000
 """A sweep larger than this is refused (each episode is seconds to minutes of CPU)."""
+LATER_FIELDS = {"pose_noise_tau_s": 0.0}
+"""``EpisodeConfig`` fields added after results files were written, with their defaults."""
 
 
 def _default_passage_margin() -> float:
@@ -139,9 +141,14 @@ class SweepSpec:
                 for e in self.envs for d in self.densities for s in range(self.seeds) for p in self.planners]
 
     def config_hash(self) -> str:
-        """Hash of everything that changes an episode's outcome except its own key."""
-        blob = json.dumps({"episode": asdict(self.episode), "passage_margin": float(self.passage_margin)},
-                          sort_keys=True)
+        """Hash of everything that changes an episode's outcome except its own key. A rule
+        added later leaves the hash as it was while at its default (``LATER_FIELDS``), so a
+        results file written before it resumes."""
+        episode = asdict(self.episode)
+        for name, default in LATER_FIELDS.items():
+            if episode.get(name) == default:
+                del episode[name]
+        blob = json.dumps({"episode": episode, "passage_margin": float(self.passage_margin)}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
@@ -448,7 +455,9 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
              f"{spec.episode.reach_radius:g} m; end = last waypoint, collision, stuck, or "
              f"{spec.episode.battery_s:g} s of battery."
              + (f" The planners fly on a pose estimate with {spec.episode.pose_noise_xy:g} m of x/y noise "
-                "(standard deviation, drawn from each episode's seed)." if spec.episode.pose_noise_xy else "")
+                "(standard deviation, drawn from each episode's seed"
+                + (f", correlated over {spec.episode.pose_noise_tau_s:g} s" if spec.episode.pose_noise_tau_s
+                   else ", independent at every estimate") + ")." if spec.episode.pose_noise_xy else "")
              + (f" `{KNOWN}` is not a planner but the reference: the coverage plan made with the barrels on "
                 "the map, flown blind (no stuck rule), i.e. what a drone that knew every barrel reaches in the "
                 "same battery." if KNOWN in spec.planners else "")

@@ -187,7 +187,10 @@ def _match(boxes: np.ndarray, labels: list[str], truth: list[tuple[list[float], 
 
 def _believed(pose: np.ndarray, episode: EpisodeConfig, rng: np.random.Generator) -> np.ndarray:
     """The pose the drone places a detection from: its estimate, as noisy as the one its
-    planner gets (``pose_noise_xy``, ``pose_noise_yaw``), not the simulator's truth."""
+    planner gets (``pose_noise_xy``, ``pose_noise_yaw``), not the simulator's truth. Drawn
+    per frame from the frame's own seed, so a frame renders the same alone or in a run:
+    each detection's error has the planner's spread; with ``pose_noise_tau_s`` > 0 the
+    camera's errors are not correlated over time as the planner's are."""
     if episode.pose_noise_xy == 0 and episode.pose_noise_yaw == 0:
         return pose
     n = rng.standard_normal(3)

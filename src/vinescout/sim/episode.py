@@ -24,6 +24,7 @@ from vinescout.sensing.tof import ToFSpec
 from vinescout.sim.backends.base import DroneBackend, make_backend
 from vinescout.sim.planners.base import (MissionInfo, Observation, Planner, PlanResult, PlanStatus, make_planner,
                                          parse_planner, planner_spec)
+from vinescout.sim.pose_error import PoseError
 from vinescout.sim.tracker import RouteTracker
 from vinescout.sim.types import WAYPOINTS_AHEAD, EndReason, EpisodeConfig, EpisodeResult, Event
 from vinescout.world.model import World
@@ -65,12 +66,7 @@ def run_episode(
     counts = {"replans": 0, "no_plans": 0, "frames": 0}
     last_map_t = -math.inf
 
-    def estimate(s) -> Pose:
-        if config.pose_noise_xy == 0 and config.pose_noise_yaw == 0:
-            return s.pose
-        n = noise_rng.standard_normal(3)
-        return Pose(s.x + config.pose_noise_xy * n[0], s.y + config.pose_noise_xy * n[1], s.z,
-                    s.yaw + config.pose_noise_yaw * n[2])
+    pose_error = PoseError(config.pose_noise_xy, config.pose_noise_yaw, config.pose_noise_tau_s, noise_rng)
 
     seen = math.radians(tof.fov_deg) / 2.0  # where the tracker lets the drone move at speed
 
@@ -173,7 +169,7 @@ def run_episode(
         done = tracker.done(state)
         if frame is not None or (done and t - last_call_t >= min_call - 1e-9):
             c0 = time.perf_counter()
-            est = estimate(state)
+            est = pose_error.estimate(t, state.pose)
             if frame is not None:
                 frame = dataclasses.replace(frame, pose=est)
             obs = Observation(t, est, frame, next_wp, ~np.isnan(reached_t), tracker.route, tracker.progress, done,

@@ -112,7 +112,10 @@ class EpisodeConfig:
     timeout. End: the last waypoint, a collision, stuck, leaving the field by more than
     ``geofence_margin``, or ``battery_s``. Local maps are kept every
     ``record_maps_every_s`` (for animations) and, with ``record_replan_maps``, at every
-    replan (what a mission viewer shows).
+    replan (what a mission viewer shows). Pose: the planner flies on an estimate off by
+    ``pose_noise_xy`` m and ``pose_noise_yaw`` rad (standard deviations), drawn afresh at
+    every estimate or, with ``pose_noise_tau_s`` > 0, drifting with that correlation time
+    (``vinescout.sim.pose_error``).
     """
 
     control_hz: float = 50.0
@@ -127,6 +130,7 @@ class EpisodeConfig:
     footprint_radius: float = DRONE_RADIUS
     pose_noise_xy: float = 0.0
     pose_noise_yaw: float = 0.0
+    pose_noise_tau_s: float = 0.0
     tof_noise: bool = True
     geofence_margin: float = 1.0
     path_window_m: float = 12.0
@@ -141,7 +145,7 @@ class EpisodeConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 problems.append(f"{name} must be a finite number > 0, got {v!r}")
-        for name in ("pose_noise_xy", "pose_noise_yaw"):
+        for name in ("pose_noise_xy", "pose_noise_yaw", "pose_noise_tau_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 problems.append(f"{name} must be a finite number >= 0, got {v!r}")
