@@ -129,3 +129,41 @@ def test_detections_are_placed_from_the_pose_estimate_not_the_truth(flown):
     xy = np.array([(d["x"], d["y"]) for d in located])
     err = np.linalg.norm(xy[:, None] - pests.beetle_xyz[None, :, :2], axis=2).min(axis=1)
     assert err.max() > 0.005  # 5 cm of pose noise shows in where the beetles are put
+
+
+def test_a_drifting_camera_pose_error_is_one_slow_process():
+    """With a correlation time the camera's error is one process over its frame times:
+    frames 0.15 s apart are off by nearly the same vector (white errors change by about
+    sqrt(2) of their spread from one frame to the next); none without noise or drift."""
+    from vinescout.mission.explore import _drift
+
+    times = np.arange(0.0, 300.0, 1 / 6.8)
+    e = _drift(times, EpisodeConfig(pose_noise_xy=0.05, pose_noise_yaw=0.01, pose_noise_tau_s=10.0),
+               np.random.default_rng(0))
+    assert e.shape == (len(times), 3)
+    assert np.std(e[:, 0]) == pytest.approx(0.05, rel=0.3)
+    assert np.std(np.diff(e[:, 0])) < 0.2 * np.std(e[:, 0])
+    assert _drift(times, EpisodeConfig(pose_noise_xy=0.05), np.random.default_rng(0)) is None
+    assert _drift(times, EpisodeConfig(pose_noise_tau_s=10.0), np.random.default_rng(0)) is None
+
+
+def test_detections_are_placed_from_the_drifting_estimate_when_it_drifts(flown):
+    """Each located frame's pose is the true one plus the camera's drift at that frame
+    (blind B flies the same route whatever the noise, and the images are the same)."""
+    world, plan, pests, exact = flown
+    import dataclasses
+
+    from vinescout.mission.explore import _drift
+    from vinescout.sensing import camera as cam_model
+
+    episode = EpisodeConfig(pose_noise_xy=0.05, pose_noise_tau_s=5.0)
+    task = dataclasses.replace(_task(world, plan, pests), episode=episode)
+    r = fly_sortie(task)
+    truth = {d["frame"]: np.array(d["pose"]) for d in exact.detections}
+    assert {d["frame"] for d in r.detections} == truth.keys() and truth
+    for d in r.detections:
+        c, k = (int(v) for v in d["frame"].split("c")[1].split("f"))
+        cam = DEFAULT_RIG[c]
+        times = cam_model.frame_times(0.0, float(exact.trajectory[-1, 0]), cam.fps)
+        e = _drift(times, episode, np.random.default_rng([task.seed, task.area, task.sortie, c, 1, 11]))[k]
+        assert np.allclose(np.array(d["pose"]) - truth[d["frame"]], [e[0], e[1], 0.0, e[2]], atol=2e-3), d["frame"]

@@ -185,17 +185,32 @@ def _match(boxes: np.ndarray, labels: list[str], truth: list[tuple[list[float], 
     return len(pest), count_found(pest, det)
 
 
-def _believed(pose: np.ndarray, episode: EpisodeConfig, rng: np.random.Generator) -> np.ndarray:
+def _believed(pose: np.ndarray, episode: EpisodeConfig, rng: np.random.Generator,
+              drift: np.ndarray | None = None) -> np.ndarray:
     """The pose the drone places a detection from: its estimate, as noisy as the one its
-    planner gets (``pose_noise_xy``, ``pose_noise_yaw``), not the simulator's truth. Drawn
-    per frame from the frame's own seed, so a frame renders the same alone or in a run:
-    each detection's error has the planner's spread; with ``pose_noise_tau_s`` > 0 the
-    camera's errors are not correlated over time as the planner's are."""
+    planner gets (``pose_noise_xy``, ``pose_noise_yaw``), not the simulator's truth. A
+    white error is drawn per frame from the frame's own seed, so a frame renders the same
+    alone or in a run; a drifting one (``pose_noise_tau_s`` > 0) is the frame's row of
+    ``drift``, the camera's error series over its frame times (``_drift``)."""
     if episode.pose_noise_xy == 0 and episode.pose_noise_yaw == 0:
         return pose
+    if drift is not None:
+        dx, dy, dyaw = drift
+        return pose + np.array([dx, dy, 0.0, dyaw])
     n = rng.standard_normal(3)
     return pose + np.array([episode.pose_noise_xy * n[0], episode.pose_noise_xy * n[1], 0.0,
                             episode.pose_noise_yaw * n[2]])
+
+
+def _drift(times: np.ndarray, episode: EpisodeConfig, rng: np.random.Generator) -> np.ndarray | None:
+    """(frames, 3) pose errors at the frame times when the error drifts, else None: one
+    process per camera, of the planner's spread and correlation time (not its very draws)."""
+    if episode.pose_noise_tau_s == 0 or (episode.pose_noise_xy == 0 and episode.pose_noise_yaw == 0):
+        return None
+    from vinescout.sim.pose_error import PoseError
+
+    source = PoseError(episode.pose_noise_xy, episode.pose_noise_yaw, episode.pose_noise_tau_s, rng)
+    return np.array([source.sample(float(t)) for t in times]).reshape(-1, 3)
 
 
 @dataclass(frozen=True, eq=False)
@@ -237,6 +252,8 @@ def film(task: SortieTask, trajectory: np.ndarray, rig: tuple[CameraSpec, ...] |
     for c, cam in enumerate(rig):
         times = cam_model.frame_times(0.0, float(trajectory[-1, 0]), cam.fps)
         poses = poses_at(trajectory, times)
+        # six words: never the stream of a frame's own seed (five)
+        drift = _drift(times, task.episode, np.random.default_rng([task.seed, task.area, task.sortie, c, 1, 11]))
         stats["frames"] += len(times)
         seen: list[tuple[int, tuple]] = []
         empty: list[int] = []
@@ -276,7 +293,7 @@ def film(task: SortieTask, trajectory: np.ndarray, rig: tuple[CameraSpec, ...] |
                 stats["popillia_false_alarms_on_empty"] += sum(lab in PEST_CLASSES for lab in labels)
             if not len(labels):
                 continue
-            pose = _believed(poses[k], task.episode, frame_rng)
+            pose = _believed(poses[k], task.episode, frame_rng, None if drift is None else drift[k])
             centres = np.column_stack([(found.boxes[:, 0] + found.boxes[:, 2]) / 2,
                                        (found.boxes[:, 1] + found.boxes[:, 3]) / 2])
             xy = cam_model.georeference(task.rows, cam, tuple(pose), centres)
