@@ -57,7 +57,8 @@ to 84 / 77 % (from 79 / 73 %), with no collision in the 40 episodes where
 an exact pose: with 3 cm of pose noise, over 10 layouts, WM hit a barrel once and WMO
 twice, where WM and WMO without the options hit none
 (docs/results/table5_env3_10pct_noise3cm.md; the corridor and the memory sit where the
-estimate puts them). Off by default, so that WM's and WMO's published numbers stay
+estimate puts them); with that error drifting over 1 s, three and four times
+(docs/results/table5_env3_10pct_noise3cm_drift1s.md). Off by default, so that WM's and WMO's published numbers stay
 those of the rules as the paper states them.
 
 ``flow`` (off; every local planner, ``sim.planners.local_astar``) flies a detour on into
