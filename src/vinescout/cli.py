@@ -176,7 +176,8 @@ _SCENARIO_OPTIONS = {"percent": "--barrels", "barrel_percent": "--barrels", "pre
 _PLAN_OPTIONS = {**_SCENARIO_OPTIONS, "aisles_per_pass": "--aisles-per-pass", "waypoint_spacing": "--spacing",
                  "exploring_budget": "--budget"}
 _FLY_OPTIONS = {**_SCENARIO_OPTIONS, "planner": "--planner", "backend": "--backend", "battery_s": "--battery-s",
-                "exploring_s": "--battery-s", "pose_noise_xy": "--pose-noise", "pose_noise_tau_s": "--pose-noise-tau",
+                "exploring_s": "--battery-s", "pose_noise_xy": "--pose-noise", "pose_noise_yaw": "--pose-noise-yaw",
+                "pose_noise_tau_s": "--pose-noise-tau",
                 "passage_margin": "--passage-margin"}
 _TRACTOR_OPTIONS = {"preset": "--env", "speed": "--speed", "treatment_s": "--treatment-s", "tractors": "--tractors",
                     "capacity": "--capacity", "entrance": "--entrance", "time_limit_s": "--time-limit-s"}
@@ -413,7 +414,8 @@ def fly(
     seed: int = typer.Option(0, help="Seed of the barrels, the sensor noise and the planner."),
     battery_s: float = _float(360.0, "--battery-s", help="Flight time before the battery ends (s)."),
     pose_noise: float = _float(0.0, "--pose-noise", help="Std of the pose estimate's x/y error (m)."),
-    pose_noise_tau: float = _float(0.0, "--pose-noise-tau", help="Correlation time of that error (s; 0: drawn "
+    pose_noise_yaw: float = _float(0.0, "--pose-noise-yaw", help="Std of the pose estimate's yaw error (rad)."),
+    pose_noise_tau: float = _float(0.0, "--pose-noise-tau", help="Correlation time of the pose error (s; 0: drawn "
                                    "afresh at every estimate)."),
     passage_margin: float = _float(0.10, "--passage-margin", help="Room each side of the drone in the passage "
                                    "the random barrels must leave, in m (0: a gap the body fits)."),
@@ -438,7 +440,8 @@ def fly(
         # the exploring share follows the battery; a bad battery is reported once, as itself
         explore = min(300.0, battery_s) if battery_s > 0 else 300.0
         config = EpisodeConfig(battery_s=battery_s, exploring_s=explore, pose_noise_xy=pose_noise,
-                               pose_noise_tau_s=pose_noise_tau, record_maps_every_s=0.2 if gif else None)
+                               pose_noise_yaw=pose_noise_yaw, pose_noise_tau_s=pose_noise_tau,
+                               record_maps_every_s=0.2 if gif else None)
         with _from_file(world):
             scenario = build_scenario(ScenarioConfig(env=name, barrel_percent=pct, seed=seed,
                                                      passage_margin=passage_margin), world=given)

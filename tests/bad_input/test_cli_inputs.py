@@ -54,9 +54,9 @@ BAD_OUT = [
 FLOATS = {
     "plan": ["--barrels", "--spacing", "--budget"],
     "local": ["--barrels", "--standoff"],
-    "fly": ["--barrels", "--battery-s", "--pose-noise", "--pose-noise-tau"],
+    "fly": ["--barrels", "--battery-s", "--pose-noise", "--pose-noise-yaw", "--pose-noise-tau"],
     "tractor": ["--speed", "--treatment-s", "--time-limit-s"],
-    "reproduce waypoints": ["--battery-s", "--pose-noise", "--pose-noise-tau"],
+    "reproduce waypoints": ["--battery-s", "--pose-noise", "--pose-noise-yaw", "--pose-noise-tau"],
     "reproduce tractor": ["--speed", "--treatment-s", "--time-limit-s"],
 }
 INTS = {
@@ -113,6 +113,7 @@ def _cases() -> list:
         (["plan", "--aisles-per-pass", "0"], ["--aisles-per-pass", "aisles_per_pass"]),
         (["fly", "--pose-noise", "-1", "--no-gif"], ["--pose-noise", "pose_noise_xy"]),
         (["fly", "--pose-noise-tau", "-1", "--no-gif"], ["--pose-noise-tau", "pose_noise_tau_s"]),
+        (["fly", "--pose-noise-yaw", "-1", "--no-gif"], ["--pose-noise-yaw", "pose_noise_yaw"]),
         (["tractor", "--hotspots", "{hs}", "--env", "env1", "--speed", "0"], ["--speed", "positive"]),
         (["plan", "--world", "{tmp}/missing.geojson"], ["missing.geojson"]),
         (["tractor", "--hotspots", "{tmp}/missing.geojson", "--env", "env1"], ["missing.geojson"]),

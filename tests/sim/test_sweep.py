@@ -399,12 +399,14 @@ def test_cli_reproduce_waypoints_flies_on_a_drifting_pose_when_asked(tmp_path):
     runner = CliRunner()
     base = ["reproduce", "waypoints", "--envs", "1", "--densities", "10", "--planners", "W", "--seeds", "1",
             "--workers", "1", "--no-progress", "--pose-noise", "0.05"]
-    r = runner.invoke(app, [*base, "--pose-noise-tau", "1.5", "--out", str(tmp_path / "drift")])
+    r = runner.invoke(app, [*base, "--pose-noise-tau", "1.5", "--pose-noise-yaw", "0.01", "--out",
+                            str(tmp_path / "drift")])
     assert r.exit_code == 0, r.output
     meta = json.loads((tmp_path / "drift" / "waypoints.json").read_text())
-    assert meta["spec"]["episode"]["pose_noise_tau_s"] == 1.5
-    assert "0.05 m of x/y noise (standard deviation, drawn from each episode's seed, correlated over 1.5 s)" in (
-        tmp_path / "drift" / "waypoints.md").read_text()
-    r = runner.invoke(app, [*base, "--pose-noise-tau", "-1", "--out", str(tmp_path / "bad")])
-    assert r.exit_code == 2 and "--pose-noise-tau: pose_noise_tau_s must be a finite number >= 0" in r.output
-    assert not (tmp_path / "bad").exists()
+    assert meta["spec"]["episode"]["pose_noise_tau_s"] == 1.5 and meta["spec"]["episode"]["pose_noise_yaw"] == 0.01
+    assert ("0.05 m of x/y noise and 0.01 rad of yaw noise (standard deviation, drawn from each episode's seed, "
+            "correlated over 1.5 s)") in (tmp_path / "drift" / "waypoints.md").read_text()
+    for option, field in (("--pose-noise-tau", "pose_noise_tau_s"), ("--pose-noise-yaw", "pose_noise_yaw")):
+        r = runner.invoke(app, [*base, option, "-1", "--out", str(tmp_path / "bad")])
+        assert r.exit_code == 2 and f"{option}: {field} must be a finite number >= 0" in r.output
+        assert not (tmp_path / "bad").exists()

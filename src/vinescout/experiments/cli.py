@@ -42,6 +42,8 @@ def waypoints(
     pose_noise: float = typer.Option(0.0, "--pose-noise", callback=finite_option,
                                      help="Std of the pose estimate's x/y error the planners fly on (m); each "
                                           "episode draws it from its seed."),
+    pose_noise_yaw: float = typer.Option(0.0, "--pose-noise-yaw", callback=finite_option,
+                                         help="Std of the pose estimate's yaw error (rad)."),
     pose_noise_tau: float = typer.Option(0.0, "--pose-noise-tau", callback=finite_option,
                                          help="Correlation time of that error (s): 0 draws it afresh at every "
                                               "estimate; > 0 lets it drift as a filtered estimate's does."),
@@ -69,7 +71,8 @@ def waypoints(
                          planners=parse_list(planners, str, "--planners", "planner names"), seeds=seeds,
                          backend=backend,
                          episode=EpisodeConfig(battery_s=battery_s, exploring_s=min(300.0, battery_s),
-                                               pose_noise_xy=pose_noise, pose_noise_tau_s=pose_noise_tau),
+                                               pose_noise_xy=pose_noise, pose_noise_yaw=pose_noise_yaw,
+                                               pose_noise_tau_s=pose_noise_tau),
                          passage_margin=passage_margin)
     except ValueError as exc:  # name the options the user typed, not the fields
         raise VinescoutError(_sweep_options(str(exc))) from exc
@@ -98,7 +101,7 @@ def _sweep_options(message: str) -> str:
     options = (("envs", "--envs"), ("densities", "--densities"), ("planners", "--planners"), ("seeds", "--seeds"),
                ("backend", "--backend"), ("battery_s", "--battery-s"), ("exploring_s", "--battery-s"),
                ("passage_margin", "--passage-margin"), ("pose_noise_xy", "--pose-noise"),
-               ("pose_noise_tau_s", "--pose-noise-tau"))
+               ("pose_noise_yaw", "--pose-noise-yaw"), ("pose_noise_tau_s", "--pose-noise-tau"))
     parts = []
     for part in message.removeprefix("EpisodeConfig: ").split("; "):
         opt = next((o for field, o in options if part.startswith(field)), None)

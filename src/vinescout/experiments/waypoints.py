@@ -445,6 +445,18 @@ def paper_value(env: int, density: float, planner: str) -> float | None:
         return None
 
 
+def _pose_noise_sentence(episode: EpisodeConfig) -> str:
+    """What the table's heading says of the pose error ("" on an exact pose)."""
+    parts = [f"{v:g} {unit} of {what} noise" for v, unit, what in
+             ((episode.pose_noise_xy, "m", "x/y"), (episode.pose_noise_yaw, "rad", "yaw")) if v]
+    if not parts:
+        return ""
+    when = (f"correlated over {episode.pose_noise_tau_s:g} s" if episode.pose_noise_tau_s
+            else "independent at every estimate")
+    return (f" The planners fly on a pose estimate with {' and '.join(parts)} (standard deviation, drawn from "
+            f"each episode's seed, {when}).")
+
+
 def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
     """The paper's layout: densities down, env x planner across; ours (paper) per cell,
     then the collisions and blockages per cell."""
@@ -454,10 +466,7 @@ def table_markdown(rows: Sequence[dict], spec: SweepSpec) -> str:
              "parentheses (one layout per cell there). Reached = within "
              f"{spec.episode.reach_radius:g} m; end = last waypoint, collision, stuck, or "
              f"{spec.episode.battery_s:g} s of battery."
-             + (f" The planners fly on a pose estimate with {spec.episode.pose_noise_xy:g} m of x/y noise "
-                "(standard deviation, drawn from each episode's seed"
-                + (f", correlated over {spec.episode.pose_noise_tau_s:g} s" if spec.episode.pose_noise_tau_s
-                   else ", independent at every estimate") + ")." if spec.episode.pose_noise_xy else "")
+             + _pose_noise_sentence(spec.episode)
              + (f" `{KNOWN}` is not a planner but the reference: the coverage plan made with the barrels on "
                 "the map, flown blind (no stuck rule), i.e. what a drone that knew every barrel reaches in the "
                 "same battery." if KNOWN in spec.planners else "")
