@@ -171,7 +171,9 @@ def test_the_default_lens_is_the_recorded_studys_best():
         return {**mission, "rig": [{**c, "hfov_deg": None, "fps": None} for c in mission["rig"]], "seed": None}
 
     recorded = json.loads((results / "camera.json").read_text(encoding="utf-8"))["spec"]["mission"]
-    assert varied_out(recorded) == varied_out(json.loads(json.dumps(MissionConfig().to_dict())))
+    default = MissionConfig()
+    now = {**default.to_dict(), "episode": default.episode.identity()}  # rules added since, at their defaults, out
+    assert varied_out(recorded) == varied_out(json.loads(json.dumps(now)))
 
 
 def test_cli_runs_a_study_from_a_mission_config(tmp_path, monkeypatch):

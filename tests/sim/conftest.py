@@ -1,4 +1,5 @@
-"""Small worlds for closed-loop tests: a straight aisle with one barrel on the path."""
+"""Small worlds for closed-loop tests: a straight aisle with one barrel on the path; the
+pose estimates a planner is handed along it."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import numpy as np
 import pytest
 
 from vinescout.planning.coverage import CoveragePlan, CoverageSpec
+from vinescout.sim import EpisodeConfig, PlanResult, PlanStatus, run_episode
 from vinescout.world.model import BARREL_HEIGHT, BARREL_RADIUS, Circle, VineRow, World
 
 
@@ -29,3 +31,27 @@ def aisle_world(barrels: tuple[tuple[float, float], ...] = (), length: float = 1
 @pytest.fixture
 def aisle_plan() -> CoveragePlan:
     return straight_plan(0.5, 12.5, 1.4)
+
+
+class PoseRecorder:
+    """Flies the coverage path as planned and keeps every pose estimate it is handed."""
+
+    name = "recorder"
+    stuck_timeout_s = None
+
+    def reset(self, mission, rng):
+        self.seen = []
+        return PlanResult(PlanStatus.NEW, mission.global_path, kind="global")
+
+    def update(self, obs):
+        self.seen.append((obs.t, obs.pose.x, obs.pose.y))
+        return PlanResult(PlanStatus.KEEP)
+
+
+def estimate_errors(config: EpisodeConfig, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """x and y errors of the estimates handed to the planner over a 12 m aisle flight."""
+    rec = PoseRecorder()
+    r = run_episode(aisle_world(), straight_plan(0.5, 12.5, 1.4), rec, seed=seed, config=config)
+    seen = np.array(rec.seen)
+    k = np.searchsorted(r.trajectory[:, 0], seen[:, 0] - 1e-9)
+    return seen[:, 1] - r.trajectory[k, 1], seen[:, 2] - r.trajectory[k, 2]

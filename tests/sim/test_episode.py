@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.sim.conftest import aisle_world, straight_plan
+from tests.sim.conftest import aisle_world, estimate_errors, straight_plan
 from vinescout.sim import EndReason, EpisodeConfig, PlanResult, PlanStatus, make_planner, run_episode
 from vinescout.sim.backends.kinematic import FootprintChecker
 from vinescout.sim.planners.base import KEEP, PLANNERS, register_planner
@@ -383,25 +383,8 @@ def test_the_geofence_ends_a_flight_that_leaves_the_field_box(heading):
 
 
 def test_pose_noise_is_independent_in_x_and_y():
-    class Recorder:
-        name = "recorder"
-        stuck_timeout_s = None
-
-        def reset(self, mission, rng):
-            self.seen = []
-            return PlanResult(PlanStatus.NEW, mission.global_path, kind="global")
-
-        def update(self, obs):
-            self.seen.append((obs.t, obs.pose.x, obs.pose.y))
-            return KEEP
-
-    rec = Recorder()
     sigma = 0.05
-    r = run_episode(aisle_world(), straight_plan(0.5, 12.5, 1.4), rec, seed=0,
-                    config=EpisodeConfig(pose_noise_xy=sigma))
-    seen = np.array(rec.seen)
-    k = np.searchsorted(r.trajectory[:, 0], seen[:, 0] - 1e-9)
-    ex, ey = seen[:, 1] - r.trajectory[k, 1], seen[:, 2] - r.trajectory[k, 2]
+    ex, ey = estimate_errors(EpisodeConfig(pose_noise_xy=sigma))
     assert len(ex) > 100
     assert np.std(ex) == pytest.approx(sigma, rel=0.25) and np.std(ey) == pytest.approx(sigma, rel=0.25)
     assert abs(np.corrcoef(ex, ey)[0, 1]) < 0.3

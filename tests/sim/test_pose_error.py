@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from tests.sim.conftest import aisle_world, straight_plan
+from tests.sim.conftest import estimate_errors
 from vinescout.errors import VinescoutError
 from vinescout.geometry import Pose
-from vinescout.sim import EpisodeConfig, PlanResult, PlanStatus, run_episode
+from vinescout.sim import EpisodeConfig
 from vinescout.sim.pose_error import PoseError
 
 
@@ -48,27 +48,8 @@ def test_an_exact_estimate_is_the_pose_and_draws_nothing():
 
 
 def test_the_loop_hands_the_planner_a_drifting_estimate_when_asked():
-    class Recorder:
-        name = "recorder"
-        stuck_timeout_s = None
-
-        def reset(self, mission, rng):
-            self.seen = []
-            return PlanResult(PlanStatus.NEW, mission.global_path, kind="global")
-
-        def update(self, obs):
-            self.seen.append((obs.t, obs.pose.x))
-            return PlanResult(PlanStatus.KEEP)
-
-    def errors(tau):
-        rec = Recorder()
-        r = run_episode(aisle_world(), straight_plan(0.5, 12.5, 1.4), rec, seed=0,
-                        config=EpisodeConfig(pose_noise_xy=0.05, pose_noise_tau_s=tau))
-        seen = np.array(rec.seen)
-        k = np.searchsorted(r.trajectory[:, 0], seen[:, 0] - 1e-9)
-        return seen[:, 1] - r.trajectory[k, 1]
-
-    drift, white = errors(2.0), errors(0.0)
+    drift = estimate_errors(EpisodeConfig(pose_noise_xy=0.05, pose_noise_tau_s=2.0))[0]
+    white = estimate_errors(EpisodeConfig(pose_noise_xy=0.05))[0]
     assert len(drift) > 100 and np.corrcoef(drift[:-1], drift[1:])[0, 1] > 0.9
     assert abs(np.corrcoef(white[:-1], white[1:])[0, 1]) < 0.3
 

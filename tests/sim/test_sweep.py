@@ -386,9 +386,13 @@ def test_cli_reproduce_waypoints_flies_on_a_noisy_pose_when_asked(tmp_path):
 
 
 def test_a_rule_added_later_leaves_older_results_files_resumable():
-    """The hashes of the default and of a noisy sweep are those results files were written
-    with before ``pose_noise_tau_s`` existed; a correlation time is another configuration."""
+    """The hashes of the default and of a noisy sweep, and of the default camera study, are
+    those results files were written with before ``pose_noise_tau_s`` existed; a
+    correlation time is another configuration."""
+    from vinescout.experiments.camera import CameraStudySpec
     from vinescout.sim.types import EpisodeConfig
+
+    assert CameraStudySpec().config_hash() == "a336de0c5d1f"
 
     assert SweepSpec().config_hash() == "45684f0b069c"
     assert SweepSpec(episode=EpisodeConfig(pose_noise_xy=0.03)).config_hash() == "aacd76af6ba5"

@@ -113,8 +113,9 @@ class CameraStudySpec:
                 for h in self.hfovs for f in self.fps]
 
     def config_hash(self) -> str:
-        """Hash of everything but the seed and the variant (the mission, its rig's other fields)."""
-        cfg = self.mission.to_dict()
+        """Hash of everything but the seed and the variant (the mission, its rig's other fields;
+        its flight rules as ``EpisodeConfig.identity`` gives them)."""
+        cfg = {**self.mission.to_dict(), "episode": self.mission.episode.identity()}
         cfg.pop("seed", None)
         blob = json.dumps(cfg, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -67,8 +67,6 @@ COLUMNS: tuple[str, ...] = (
 
 MAX_EPISODES = 100_000
 """A sweep larger than this is refused (each episode is seconds to minutes of CPU)."""
-LATER_FIELDS = {"pose_noise_tau_s": 0.0}
-"""``EpisodeConfig`` fields added after results files were written, with their defaults."""
 
 
 def _default_passage_margin() -> float:
@@ -141,14 +139,10 @@ class SweepSpec:
                 for e in self.envs for d in self.densities for s in range(self.seeds) for p in self.planners]
 
     def config_hash(self) -> str:
-        """Hash of everything that changes an episode's outcome except its own key. A rule
-        added later leaves the hash as it was while at its default (``LATER_FIELDS``), so a
-        results file written before it resumes."""
-        episode = asdict(self.episode)
-        for name, default in LATER_FIELDS.items():
-            if episode.get(name) == default:
-                del episode[name]
-        blob = json.dumps({"episode": episode, "passage_margin": float(self.passage_margin)}, sort_keys=True)
+        """Hash of everything that changes an episode's outcome except its own key (a rule
+        added later, at its default, leaves it as it was: ``EpisodeConfig.identity``)."""
+        blob = json.dumps({"episode": self.episode.identity(), "passage_margin": float(self.passage_margin)},
+                          sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 

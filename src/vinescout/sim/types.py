@@ -100,6 +100,10 @@ MAX_CRUISE_SPEED = 10.0
 """Fastest cruise accepted, m/s: a Crazyflie-class drone flies a few m/s at most."""
 
 
+LATER_FIELDS = {"pose_noise_tau_s": 0.0}
+"""``EpisodeConfig`` fields added after results files were written, with their defaults."""
+
+
 @dataclass(frozen=True)
 class EpisodeConfig:
     """The rules of one closed-loop flight (defaults: the paper's setting, see README).
@@ -177,6 +181,16 @@ class EpisodeConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def identity(self) -> dict:
+        """``to_dict()`` less the fields added after results files were written, where they
+        hold their defaults (``LATER_FIELDS``): what a results file's config hash is made
+        of, so that a file written before them still resumes."""
+        d = self.to_dict()
+        for name, default in LATER_FIELDS.items():
+            if d.get(name) == default:
+                del d[name]
+        return d
 
 
 @dataclass(frozen=True, eq=False)
