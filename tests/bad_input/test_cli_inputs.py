@@ -114,6 +114,8 @@ def _cases() -> list:
         (["fly", "--pose-noise", "-1", "--no-gif"], ["--pose-noise", "pose_noise_xy"]),
         (["fly", "--pose-noise-tau", "-1", "--no-gif"], ["--pose-noise-tau", "pose_noise_tau_s"]),
         (["fly", "--pose-noise-yaw", "-1", "--no-gif"], ["--pose-noise-yaw", "pose_noise_yaw"]),
+        (["fly", "--pose-noise-tau", "2", "--no-gif"], ["--pose-noise-tau", "but there is none"]),
+        (["reproduce", "waypoints", "--pose-noise-tau", "2"], ["--pose-noise-tau", "but there is none"]),
         (["tractor", "--hotspots", "{hs}", "--env", "env1", "--speed", "0"], ["--speed", "positive"]),
         (["plan", "--world", "{tmp}/missing.geojson"], ["missing.geojson"]),
         (["tractor", "--hotspots", "{tmp}/missing.geojson", "--env", "env1"], ["missing.geojson"]),

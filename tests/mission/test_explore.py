@@ -144,7 +144,6 @@ def test_a_drifting_camera_pose_error_is_one_slow_process():
     assert np.std(e[:, 0]) == pytest.approx(0.05, rel=0.3)
     assert np.std(np.diff(e[:, 0])) < 0.2 * np.std(e[:, 0])
     assert _drift(times, EpisodeConfig(pose_noise_xy=0.05), np.random.default_rng(0)) is None
-    assert _drift(times, EpisodeConfig(pose_noise_tau_s=10.0), np.random.default_rng(0)) is None
 
 
 def test_detections_are_placed_from_the_drifting_estimate_when_it_drifts(flown):

@@ -58,3 +58,10 @@ def test_the_loop_hands_the_planner_a_drifting_estimate_when_asked():
 def test_a_bad_correlation_time_is_refused(bad):
     with pytest.raises(VinescoutError, match="pose_noise_tau_s must be a finite number >= 0"):
         EpisodeConfig(pose_noise_xy=0.03, pose_noise_tau_s=bad)
+
+
+def test_a_correlation_time_without_an_error_is_refused():
+    with pytest.raises(VinescoutError, match=r"pose_noise_tau_s \(2 s\) is the correlation time of a pose error, "
+                                             "but there is none"):
+        EpisodeConfig(pose_noise_tau_s=2.0)
+    EpisodeConfig(pose_noise_yaw=0.01, pose_noise_tau_s=2.0)
