@@ -177,8 +177,7 @@ _PLAN_OPTIONS = {**_SCENARIO_OPTIONS, "aisles_per_pass": "--aisles-per-pass", "w
                  "exploring_budget": "--budget"}
 _FLY_OPTIONS = {**_SCENARIO_OPTIONS, "planner": "--planner", "backend": "--backend", "battery_s": "--battery-s",
                 "exploring_s": "--battery-s", "pose_noise_xy": "--pose-noise", "pose_noise_yaw": "--pose-noise-yaw",
-                "pose_noise_tau_s": "--pose-noise-tau",
-                "passage_margin": "--passage-margin"}
+                "pose_noise_tau_s": "--pose-noise-tau", "passage_margin": "--passage-margin"}
 _TRACTOR_OPTIONS = {"preset": "--env", "speed": "--speed", "treatment_s": "--treatment-s", "tractors": "--tractors",
                     "capacity": "--capacity", "entrance": "--entrance", "time_limit_s": "--time-limit-s"}
 

@@ -31,6 +31,7 @@ from vinescout.planning.coverage import CoveragePlan
 from vinescout.sensing import camera as cam_model
 from vinescout.sensing.camera import CameraSpec
 from vinescout.sim.episode import run_episode
+from vinescout.sim.pose_error import PoseError
 from vinescout.sim.types import EndReason, EpisodeConfig, EpisodeResult
 from vinescout.world.model import World
 
@@ -194,21 +195,18 @@ def _believed(pose: np.ndarray, episode: EpisodeConfig, rng: np.random.Generator
     ``drift``, the camera's error series over its frame times (``_drift``)."""
     if episode.pose_noise_xy == 0 and episode.pose_noise_yaw == 0:
         return pose
-    if drift is not None:
-        dx, dy, dyaw = drift
-        return pose + np.array([dx, dy, 0.0, dyaw])
-    n = rng.standard_normal(3)
-    return pose + np.array([episode.pose_noise_xy * n[0], episode.pose_noise_xy * n[1], 0.0,
-                            episode.pose_noise_yaw * n[2]])
+    if drift is None:
+        drift = PoseError(episode.pose_noise_xy, episode.pose_noise_yaw, 0.0, rng).sample(0.0)
+    dx, dy, dyaw = drift
+    return pose + np.array([dx, dy, 0.0, dyaw])
 
 
 def _drift(times: np.ndarray, episode: EpisodeConfig, rng: np.random.Generator) -> np.ndarray | None:
     """(frames, 3) pose errors at the frame times when the error drifts, else None: one
-    process per camera, of the planner's spread and correlation time (not its very draws)."""
-    if episode.pose_noise_tau_s == 0 or (episode.pose_noise_xy == 0 and episode.pose_noise_yaw == 0):
+    process per camera, of the planner's spread and correlation time (not its very draws;
+    a correlation time comes with a spread, ``EpisodeConfig`` refuses one without)."""
+    if episode.pose_noise_tau_s == 0:
         return None
-    from vinescout.sim.pose_error import PoseError
-
     source = PoseError(episode.pose_noise_xy, episode.pose_noise_yaw, episode.pose_noise_tau_s, rng)
     return np.array([source.sample(float(t)) for t in times]).reshape(-1, 3)
 

@@ -153,7 +153,7 @@ class EpisodeConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 problems.append(f"{name} must be a finite number >= 0, got {v!r}")
-        if (not problems and self.pose_noise_tau_s > 0 and self.pose_noise_xy == 0 and self.pose_noise_yaw == 0):
+        if not problems and self.pose_noise_tau_s > 0 and self.pose_noise_xy == 0 and self.pose_noise_yaw == 0:
             problems.append(f"pose_noise_tau_s ({self.pose_noise_tau_s:g} s) is the correlation time of a pose "
                             "error, but there is none: set pose_noise_xy or pose_noise_yaw too")
         r = self.record_maps_every_s
